@@ -1,0 +1,10 @@
+//! dfps-nav: a Rust reimplementation of DFPS-Nav ("Robust Robot Navigation through Failure-Aversion
+//! Learning") — simulator, trainer, evaluation, and the planner core shared by the ROS 2 node and the
+//! rosbag replay harness.
+
+pub mod sim;
+
+#[cfg(feature = "train")]
+pub mod rl;
+
+pub use msg_bridge::contract;
