@@ -5,6 +5,27 @@
 //! the entropy, so these closed forms and their derivatives are the one place the actor head's gradient is
 //! defined. Computed in f64 so finite-difference checks are meaningful.
 
+use ndarray::Array2;
+
+/// Gradient of one scalar actor-loss term with respect to the Gaussian head over a batch of `n` samples:
+/// `d_mean` is `n × 2` (∂L/∂μ per sample, already divided by whatever the term averages over) and
+/// `d_log_std` is ∂L/∂logσ. Every actor loss term (PPO clip, entropy, SIL, PSIL, FAL) returns its value with
+/// one of these, so the unified objective (Eq. 9) is a weighted sum of `HeadGrad`s fed to one backward pass.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HeadGrad {
+    /// ∂L/∂μ, one row per sample.
+    pub d_mean: Array2<f32>,
+    /// ∂L/∂logσ (shared across samples).
+    pub d_log_std: [f64; 2],
+}
+
+impl HeadGrad {
+    /// A zero gradient for `n` samples.
+    pub fn zeros(n: usize) -> Self {
+        Self { d_mean: Array2::zeros((n, 2)), d_log_std: [0.0; 2] }
+    }
+}
+
 /// `0.5 · ln(2π)`.
 pub const HALF_LN_2PI: f64 = 0.918_938_533_204_672_8;
 
