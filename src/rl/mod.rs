@@ -3,3 +3,8 @@
 
 pub mod gaussian;
 pub mod trajectory;
+pub mod buffer;
+pub mod fal;
+pub mod psil;
+pub mod sil;
+pub mod sum_tree;

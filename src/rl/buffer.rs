@@ -1,0 +1,374 @@
+//! Compact FIFO sample storage shared by the PSIL, FAL and SIL replay buffers.
+//!
+//! The paper keeps 2×10⁷ samples in each of B_PSIL and B_FAL. As f32 one 184-float observation is 736 bytes,
+//! 14.7 GB per buffer. Here a sample is stored as
+//!
+//! | field                      | type | bytes |
+//! |----------------------------|------|-------|
+//! | goal `[x, y]`, vel `[x, y]`| f32  | 16    |
+//! | 180 LiDAR ranges           | u8   | 180   |
+//! | action `[a_x, a_y]`        | f32  | 8     |
+//! | one per-sample scalar      | f32  | 4     |
+//!
+//! 208 bytes, 3.5× smaller. The goal, velocity and action stay exact because the policy's log-probability
+//! is evaluated at exactly the stored action and the goal can be metres away; only the LiDAR, bounded by
+//! construction to `[0, lidar_range]`, is quantised (see [`LidarQuantizer`]). The scalar is what the owning
+//! module needs per sample: FAL's `w_guide`, SIL's return `R`, PSIL's trajectory score `S(τ)`.
+//!
+//! Columns are reserved at full capacity up front but only written pages become resident, so a paper-size
+//! buffer costs memory as it fills, with no reallocation spike when a `Vec` would otherwise double.
+
+use msg_bridge::contract::{ObservationContract, ACT_DIM, GOAL_DIM, LIDAR_OFFSET, VEL_DIM};
+use ndarray::{Array1, Array2};
+use thiserror::Error;
+
+use super::sum_tree::SumTreeError;
+
+/// f32 values kept exactly per sample: goal and velocity.
+const DENSE_DIM: usize = GOAL_DIM + VEL_DIM;
+
+/// Errors from the experience buffers and the replay losses.
+#[derive(Debug, Error, PartialEq)]
+pub enum ReplayError {
+    /// A buffer needs room for at least one sample.
+    #[error("replay buffer capacity must be at least 1 (got 0); set `capacity` in the config")]
+    ZeroCapacity,
+    /// Observation row of the wrong width.
+    #[error("observation has {got} values but the contract says {expected}; was the trajectory recorded with another LiDAR beam count?")]
+    ObsDim {
+        /// Expected width (the contract's `obs_dim`).
+        expected: usize,
+        /// Width received.
+        got: usize,
+    },
+    /// Goal, velocity, action or scalar was NaN or infinite.
+    #[error("sample {what} is not finite ({value}); the simulator or policy produced a NaN/inf")]
+    NonFinite {
+        /// Which field.
+        what: &'static str,
+        /// The value.
+        value: f32,
+    },
+    /// A trajectory whose columns disagree in length.
+    #[error("trajectory is inconsistent: {0}")]
+    BadTrajectory(String),
+    /// Sampling from an empty buffer.
+    #[error("cannot sample from an empty replay buffer; add trajectories first (or skip this term until one arrives)")]
+    Empty,
+    /// Array shapes handed to a loss disagree.
+    #[error("loss inputs disagree in shape: {0}")]
+    Shape(String),
+    /// A configuration value out of range.
+    #[error("invalid replay config: {0}")]
+    Config(String),
+    /// From the sum tree.
+    #[error(transparent)]
+    Tree(#[from] SumTreeError),
+}
+
+/// Linear u8 quantisation of a LiDAR range in `[0, lidar_range]`: `q = round(r / R · 255)`, `r̂ = q · R / 255`.
+///
+/// The reconstruction error is at most `R / 510` (half a step): 1.96 mm at the paper's R = 1 m, 25× below
+/// the 5 cm safety radius. Out-of-range inputs are clipped first and NaN reads as `R`, exactly as
+/// [`ObservationContract::write_observation`] would have stored them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LidarQuantizer {
+    range: f32,
+}
+
+impl LidarQuantizer {
+    /// Quantiser for ranges in `[0, lidar_range]`.
+    pub fn new(lidar_range: f32) -> Result<Self, ReplayError> {
+        if !(lidar_range.is_finite() && lidar_range > 0.0) {
+            return Err(ReplayError::Config(format!("lidar_range must be positive and finite, got {lidar_range}")));
+        }
+        Ok(Self { range: lidar_range })
+    }
+
+    /// Largest reconstruction error for any input in `[0, R]`: `R / 510`.
+    pub fn max_error(&self) -> f32 {
+        self.range / 510.0
+    }
+
+    /// Encode one range.
+    pub fn encode(&self, r: f32) -> u8 {
+        let r = if r.is_nan() { self.range } else { r.clamp(0.0, self.range) };
+        (r / self.range * 255.0).round() as u8
+    }
+
+    /// Decode one code.
+    pub fn decode(&self, q: u8) -> f32 {
+        q as f32 * (self.range / 255.0)
+    }
+}
+
+/// A dense batch drawn from a replay buffer, ready for the trainer's forward pass.
+#[derive(Debug, Clone)]
+pub struct ReplayBatch {
+    /// `n × obs_dim` raw observations (LiDAR dequantised), the layout of `msg_bridge::contract`.
+    pub obs: Array2<f32>,
+    /// `n × 2` actions.
+    pub actions: Array2<f32>,
+    /// `n` per-sample loss weights: FAL `w_guide ∈ {−1, +1}`, PSIL/SIL importance weights.
+    pub weights: Array1<f32>,
+    /// `n` per-sample stored scalars: FAL `w_guide`, PSIL `S(τ)`, SIL return `R`.
+    pub scalars: Array1<f32>,
+    /// Buffer slots the rows came from (for SIL's priority update).
+    pub slots: Vec<usize>,
+}
+
+impl ReplayBatch {
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.slots.len()
+    }
+
+    /// True for a zero-row batch.
+    pub fn is_empty(&self) -> bool {
+        self.slots.is_empty()
+    }
+}
+
+/// FIFO ring of compactly stored `(s, a, scalar)` samples (see the module docs for the layout).
+#[derive(Debug, Clone)]
+pub struct CompactStore {
+    capacity: usize,
+    n_beams: usize,
+    quant: LidarQuantizer,
+    dense: Vec<f32>,
+    lidar: Vec<u8>,
+    actions: Vec<f32>,
+    scalars: Vec<f32>,
+    /// Next slot to write.
+    head: usize,
+    len: usize,
+    pushed: u64,
+}
+
+impl CompactStore {
+    /// An empty store for up to `capacity` samples of observations laid out by `contract`.
+    pub fn new(capacity: usize, contract: &ObservationContract) -> Result<Self, ReplayError> {
+        if capacity == 0 {
+            return Err(ReplayError::ZeroCapacity);
+        }
+        let quant = LidarQuantizer::new(contract.lidar_range)?;
+        let n_beams = contract.n_beams;
+        Ok(Self {
+            capacity,
+            n_beams,
+            quant,
+            dense: Vec::with_capacity(capacity * DENSE_DIM),
+            lidar: Vec::with_capacity(capacity * n_beams),
+            actions: Vec::with_capacity(capacity * ACT_DIM),
+            scalars: Vec::with_capacity(capacity),
+            head: 0,
+            len: 0,
+            pushed: 0,
+        })
+    }
+
+    /// Maximum number of samples.
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Samples currently held (≤ capacity). Valid slots are always `0..len`.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// True when nothing has been stored.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Samples ever pushed, including evicted ones.
+    pub fn total_pushed(&self) -> u64 {
+        self.pushed
+    }
+
+    /// Slot the next push writes (and, once full, evicts).
+    pub fn head(&self) -> usize {
+        self.head
+    }
+
+    /// Observation width.
+    pub fn obs_dim(&self) -> usize {
+        LIDAR_OFFSET + self.n_beams
+    }
+
+    /// The LiDAR quantiser in use.
+    pub fn quantizer(&self) -> LidarQuantizer {
+        self.quant
+    }
+
+    /// Bytes one sample occupies in the columns.
+    pub fn bytes_per_sample(&self) -> usize {
+        (DENSE_DIM + ACT_DIM + 1) * std::mem::size_of::<f32>() + self.n_beams
+    }
+
+    /// Bytes reserved by the columns at full capacity (resident only once written).
+    pub fn reserved_bytes(&self) -> usize {
+        self.dense.capacity() * 4 + self.lidar.capacity() + self.actions.capacity() * 4 + self.scalars.capacity() * 4
+    }
+
+    /// Validate one sample without storing it.
+    pub fn validate(&self, obs: &[f32], action: &[f32], scalar: f32) -> Result<(), ReplayError> {
+        if obs.len() != self.obs_dim() {
+            return Err(ReplayError::ObsDim { expected: self.obs_dim(), got: obs.len() });
+        }
+        if action.len() != ACT_DIM {
+            return Err(ReplayError::BadTrajectory(format!("action has {} values, expected {ACT_DIM}", action.len())));
+        }
+        for &v in &obs[..DENSE_DIM] {
+            if !v.is_finite() {
+                return Err(ReplayError::NonFinite { what: "goal/velocity", value: v });
+            }
+        }
+        for &v in action {
+            if !v.is_finite() {
+                return Err(ReplayError::NonFinite { what: "action", value: v });
+            }
+        }
+        if !scalar.is_finite() {
+            return Err(ReplayError::NonFinite { what: "scalar", value: scalar });
+        }
+        Ok(())
+    }
+
+    /// Store one sample, evicting the oldest when full; returns the slot written.
+    pub fn push(&mut self, obs: &[f32], action: &[f32], scalar: f32) -> Result<usize, ReplayError> {
+        self.validate(obs, action, scalar)?;
+        let slot = self.head;
+        let q = self.quant;
+        if self.len < self.capacity {
+            // Still filling: slots are appended in order, so `slot == len`.
+            self.dense.extend_from_slice(&obs[..DENSE_DIM]);
+            self.lidar.extend(obs[LIDAR_OFFSET..].iter().map(|&r| q.encode(r)));
+            self.actions.extend_from_slice(action);
+            self.scalars.push(scalar);
+            self.len += 1;
+        } else {
+            self.dense[slot * DENSE_DIM..(slot + 1) * DENSE_DIM].copy_from_slice(&obs[..DENSE_DIM]);
+            let nb = self.n_beams;
+            for (d, &r) in self.lidar[slot * nb..(slot + 1) * nb].iter_mut().zip(&obs[LIDAR_OFFSET..]) {
+                *d = q.encode(r);
+            }
+            self.actions[slot * ACT_DIM..(slot + 1) * ACT_DIM].copy_from_slice(action);
+            self.scalars[slot] = scalar;
+        }
+        self.head = (self.head + 1) % self.capacity;
+        self.pushed += 1;
+        Ok(slot)
+    }
+
+    /// Stored scalar of `slot`.
+    pub fn scalar(&self, slot: usize) -> f32 {
+        self.scalars[slot]
+    }
+
+    /// Decode one stored observation into `out` (`obs_dim` long).
+    pub fn decode_obs(&self, slot: usize, out: &mut [f32]) {
+        out[..DENSE_DIM].copy_from_slice(&self.dense[slot * DENSE_DIM..(slot + 1) * DENSE_DIM]);
+        let nb = self.n_beams;
+        for (o, &c) in out[LIDAR_OFFSET..].iter_mut().zip(&self.lidar[slot * nb..(slot + 1) * nb]) {
+            *o = self.quant.decode(c);
+        }
+    }
+
+    /// Gather `slots` into a dense batch; `weights` are the loss weights of those rows (same length).
+    pub fn gather(&self, slots: Vec<usize>, weights: Vec<f32>) -> Result<ReplayBatch, ReplayError> {
+        if slots.len() != weights.len() {
+            return Err(ReplayError::Shape(format!("{} slots but {} weights", slots.len(), weights.len())));
+        }
+        if let Some(&bad) = slots.iter().find(|&&s| s >= self.len) {
+            return Err(ReplayError::Shape(format!("slot {bad} is not filled (buffer holds {})", self.len)));
+        }
+        let n = slots.len();
+        let d = self.obs_dim();
+        let mut obs = Array2::<f32>::zeros((n, d));
+        let mut actions = Array2::<f32>::zeros((n, ACT_DIM));
+        let mut scalars = Array1::<f32>::zeros(n);
+        {
+            let obs_s = obs.as_slice_mut().expect("fresh array is contiguous");
+            let act_s = actions.as_slice_mut().expect("fresh array is contiguous");
+            for (k, &s) in slots.iter().enumerate() {
+                self.decode_obs(s, &mut obs_s[k * d..(k + 1) * d]);
+                act_s[k * ACT_DIM..(k + 1) * ACT_DIM].copy_from_slice(&self.actions[s * ACT_DIM..(s + 1) * ACT_DIM]);
+                scalars[k] = self.scalars[s];
+            }
+        }
+        Ok(ReplayBatch { obs, actions, weights: Array1::from(weights), scalars, slots })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use msg_bridge::contract::OBS_DIM;
+
+    fn obs_with(goal: f32, lidar: f32) -> Vec<f32> {
+        let mut o = vec![lidar; OBS_DIM];
+        o[0] = goal;
+        o[1] = -goal;
+        o[2] = 0.1;
+        o[3] = -0.2;
+        o
+    }
+
+    #[test]
+    fn quantisation_error_within_stated_bound() {
+        let q = LidarQuantizer::new(1.0).unwrap();
+        assert!((q.max_error() - 1.0 / 510.0).abs() < 1e-9);
+        let mut worst = 0.0f32;
+        for k in 0..=100_000 {
+            let r = k as f32 / 100_000.0;
+            worst = worst.max((q.decode(q.encode(r)) - r).abs());
+        }
+        // The bound is tight (worst case is half a step) and never exceeded beyond f32 rounding.
+        assert!(worst <= q.max_error() * (1.0 + 1e-4), "worst {worst} > bound {}", q.max_error());
+        assert!(worst > 0.9 * q.max_error());
+        // Endpoints exact; out-of-range clipped; NaN is "nothing seen".
+        assert_eq!(q.decode(q.encode(0.0)), 0.0);
+        assert_eq!(q.decode(q.encode(1.0)), 1.0);
+        assert_eq!(q.decode(q.encode(3.0)), 1.0);
+        assert_eq!(q.decode(q.encode(-1.0)), 0.0);
+        assert_eq!(q.decode(q.encode(f32::NAN)), 1.0);
+        assert!(LidarQuantizer::new(0.0).is_err());
+    }
+
+    #[test]
+    fn fifo_evicts_oldest_and_roundtrips() {
+        let c = ObservationContract::default();
+        let mut s = CompactStore::new(3, &c).unwrap();
+        assert_eq!(s.bytes_per_sample(), 208);
+        for k in 0..5 {
+            let slot = s.push(&obs_with(k as f32, 0.25), &[k as f32, 1.0], 10.0 + k as f32).unwrap();
+            assert_eq!(slot, k % 3);
+        }
+        assert_eq!(s.len(), 3);
+        assert_eq!(s.total_pushed(), 5);
+        // Slots hold pushes 3, 4, 2 (0 and 1 evicted).
+        let b = s.gather(vec![0, 1, 2], vec![1.0, 1.0, 1.0]).unwrap();
+        assert_eq!(b.scalars.to_vec(), vec![13.0, 14.0, 12.0]);
+        assert_eq!(b.actions.column(0).to_vec(), vec![3.0, 4.0, 2.0]);
+        assert_eq!(b.obs[[0, 0]], 3.0);
+        assert_eq!(b.obs[[0, 1]], -3.0);
+        assert_eq!(b.obs[[0, 3]], -0.2);
+        assert!((b.obs[[2, LIDAR_OFFSET + 7]] - 0.25).abs() <= s.quantizer().max_error());
+        assert!(s.gather(vec![3], vec![1.0]).is_err());
+    }
+
+    #[test]
+    fn rejects_bad_samples() {
+        let c = ObservationContract::default();
+        let mut s = CompactStore::new(4, &c).unwrap();
+        assert!(matches!(s.push(&[0.0; 10], &[0.0, 0.0], 0.0), Err(ReplayError::ObsDim { .. })));
+        let mut o = obs_with(1.0, 0.5);
+        o[2] = f32::NAN;
+        assert!(matches!(s.push(&o, &[0.0, 0.0], 0.0), Err(ReplayError::NonFinite { .. })));
+        assert!(matches!(s.push(&obs_with(1.0, 0.5), &[f32::INFINITY, 0.0], 0.0), Err(ReplayError::NonFinite { .. })));
+        assert!(s.is_empty());
+        assert_eq!(CompactStore::new(0, &c).unwrap_err(), ReplayError::ZeroCapacity);
+    }
+}

@@ -1,0 +1,304 @@
+//! FAL — Failure-Aversion Learning (paper Section III-B, Eq. 3–6).
+//!
+//! A collided trajectory is scored per step from its raw rewards (Eq. 3, no critic), cut into fixed-length
+//! segments whose mean scores give a trend (Eq. 4); steps of a rising segment that beat its mean are marked
+//! for imitation (`w = −1`), steps of a falling segment below its mean for avoidance (`w = +1`), everything
+//! else is dropped (Eq. 5). Only the marked samples enter B_FAL, and `L_FAL = E[w·log π(a|s)]` (Eq. 6) is
+//! added to the actor loss with weight λ_FAL = 0.1 (Eq. 9).
+//!
+//! **Segments.** Segment `k` covers steps `[k·seg_len, min((k+1)·seg_len, T))`: the partition starts at
+//! `t = 0` and the *last* segment holds the `T mod seg_len` leftover steps when `T` is not a multiple. That
+//! short tail is a segment like any other — its own mean and trend — because it holds the steps right before
+//! the collision, whose `E` is dominated by the collision penalty, i.e. the most failure-inducing actions.
+//! A one-step tail can carry no weight (Eq. 5's inequalities are strict and a single step equals its mean).
+//!
+//! **Guard.** Minimising `+log π(a|s)` for an avoid sample is unbounded below: the policy can always push
+//! the action further into the tail or widen σ. With [`FalConfig::guard`] on (the default) an avoid term is
+//! `max(log π, logp_floor)`, so once an avoided action's log-density is below the floor it stops contributing
+//! gradient, like SIL's clamp of `−log π` at `max_nlogp` (floor −5 = SIL's default `max_nlogp` 5). Imitate
+//! terms are a bounded-below behaviour-cloning loss and are not clamped.
+
+use msg_bridge::contract::ObservationContract;
+use ndarray::{ArrayView1, ArrayView2};
+use rand::Rng;
+use serde::{Deserialize, Serialize};
+
+use super::buffer::{CompactStore, ReplayBatch, ReplayError};
+use super::gaussian::HeadGrad;
+use super::psil::{check_loss_shapes, check_trajectory, log_prob_loss};
+use super::trajectory::Trajectory;
+
+/// FAL hyperparameters; defaults are the paper's (Section IV) plus the guard.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct FalConfig {
+    /// Buffer capacity in samples (paper: 2×10⁷).
+    pub capacity: usize,
+    /// Samples drawn per PPO iteration (paper: 6×10⁴).
+    pub batch_size: usize,
+    /// λ_FAL in Eq. 9 (paper: 0.1).
+    pub lambda: f64,
+    /// Steps per segment (paper: 10; Table IV sweeps 5, 10, 15, 20).
+    pub seg_len: usize,
+    /// Clamp avoid terms at `logp_floor` (see the module docs). On by default.
+    pub guard: bool,
+    /// Log-density below which an avoided action no longer contributes gradient.
+    pub logp_floor: f64,
+}
+
+impl Default for FalConfig {
+    fn default() -> Self {
+        Self { capacity: 20_000_000, batch_size: 60_000, lambda: 0.1, seg_len: 10, guard: true, logp_floor: -5.0 }
+    }
+}
+
+impl FalConfig {
+    /// Reject values that make the segmentation or loss meaningless.
+    pub fn validate(&self) -> Result<(), ReplayError> {
+        let bad = |m: String| Err(ReplayError::Config(format!("[fal] {m}")));
+        if self.capacity == 0 || self.batch_size == 0 {
+            return bad("capacity and batch_size must be positive".into());
+        }
+        if self.seg_len < 2 {
+            return bad(format!(
+                "seg_len must be at least 2 (got {}); a one-step segment equals its own mean and marks nothing",
+                self.seg_len
+            ));
+        }
+        if !self.logp_floor.is_finite() {
+            return bad(format!("logp_floor must be finite, got {}", self.logp_floor));
+        }
+        if !(self.lambda >= 0.0 && self.lambda.is_finite()) {
+            return bad(format!("lambda must be non-negative, got {}", self.lambda));
+        }
+        Ok(())
+    }
+
+    /// The floor handed to [`fal_loss`]: `Some(logp_floor)` when the guard is on.
+    pub fn floor(&self) -> Option<f64> {
+        self.guard.then_some(self.logp_floor)
+    }
+}
+
+/// Eq. 3: `E(s_t, a_t) = (1/(T−t))·Σ_{i=t}^{T−1} r_i` — the mean of the raw rewards from `t` to the end,
+/// computed from a suffix sum in f64. Deliberately critic-free: failed trajectories visit states the critic
+/// knows least about.
+pub fn evaluation_scores(traj: &Trajectory) -> Vec<f64> {
+    let t = traj.rewards.len();
+    let mut e = vec![0.0; t];
+    let mut suffix = 0.0f64;
+    for i in (0..t).rev() {
+        suffix += traj.rewards[i] as f64;
+        e[i] = suffix / (t - i) as f64;
+    }
+    e
+}
+
+/// One FAL segment: steps `start..end`, mean score `Ē_k`, and trend `ΔĒ_k` (`None` for the first segment).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Segment {
+    /// First step.
+    pub start: usize,
+    /// One past the last step.
+    pub end: usize,
+    /// `Ē_k`, the mean of `E` over the segment.
+    pub mean: f64,
+    /// Eq. 4: `ΔĒ_k = Ē_k − Ē_{k−1}`; the first segment has no predecessor and no trend.
+    pub trend: Option<f64>,
+}
+
+/// Eq. 4: partition `scores` into segments of `seg_len` steps (the last may be shorter, see the module docs)
+/// and compute each segment's mean and trend. `seg_len = 0` is treated as 1.
+pub fn segments(scores: &[f64], seg_len: usize) -> Vec<Segment> {
+    let seg_len = seg_len.max(1);
+    let mut out: Vec<Segment> = Vec::with_capacity(scores.len().div_ceil(seg_len));
+    for (k, chunk) in scores.chunks(seg_len).enumerate() {
+        let mean = chunk.iter().sum::<f64>() / chunk.len() as f64;
+        let trend = out.last().map(|p| mean - p.mean);
+        out.push(Segment { start: k * seg_len, end: k * seg_len + chunk.len(), mean, trend });
+    }
+    out
+}
+
+/// Eq. 5: `w_guide = −1` (imitate) where the segment rises (`ΔĒ_k > 0`) and `E > Ē_k`, `+1` (avoid) where it
+/// falls (`ΔĒ_k < 0`) and `E < Ē_k`, else 0. One weight per step of `scores`.
+pub fn guidance_weights(scores: &[f64], segs: &[Segment]) -> Vec<i8> {
+    let mut w = vec![0i8; scores.len()];
+    for s in segs {
+        let Some(trend) = s.trend else { continue };
+        for t in s.start..s.end.min(scores.len()) {
+            let e = scores[t];
+            w[t] = if trend > 0.0 && e > s.mean {
+                -1
+            } else if trend < 0.0 && e < s.mean {
+                1
+            } else {
+                0
+            };
+        }
+    }
+    w
+}
+
+/// Eq. 3–5 on a trajectory: the guidance weight of every step.
+pub fn label_trajectory(traj: &Trajectory, seg_len: usize) -> Vec<i8> {
+    let e = evaluation_scores(traj);
+    let segs = segments(&e, seg_len);
+    guidance_weights(&e, &segs)
+}
+
+/// Eq. 6: `L_FAL = (1/n)·Σ_i w_i·g_i(log π(a_i|s_i))` over a batch from B_FAL, `w_i ∈ {−1, +1}`.
+/// With `floor = Some(f)`, avoid terms (`w_i > 0`) use `g = max(log π, f)` — zero gradient once the action is
+/// already that unlikely — and imitate terms use `g = log π`; with `None`, `g = log π` for all (the paper's
+/// unguarded form). Minimising raises `log π` of imitated actions and lowers it for avoided ones.
+pub fn fal_loss(
+    means: ArrayView2<f32>,
+    log_std: &[f32],
+    actions: ArrayView2<f32>,
+    w_guide: ArrayView1<f32>,
+    floor: Option<f64>,
+) -> Result<(f64, HeadGrad), ReplayError> {
+    check_loss_shapes(&means, log_std, &actions, &w_guide)?;
+    Ok(log_prob_loss(&means, log_std, &actions, |i, lp| {
+        let w = w_guide[i] as f64;
+        match floor {
+            Some(f) if w > 0.0 && lp < f => (w * f, 0.0),
+            _ => (w * lp, w),
+        }
+    }))
+}
+
+/// What labelling one failed trajectory produced (for the metrics CSV).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct FalLabelStats {
+    /// Steps in the trajectory.
+    pub steps: usize,
+    /// Steps marked imitate (`w = −1`).
+    pub imitate: usize,
+    /// Steps marked avoid (`w = +1`).
+    pub avoid: usize,
+}
+
+/// Fractions of imitate (`w < 0`) and avoid (`w > 0`) rows in a batch of guidance weights.
+pub fn weight_fractions(w_guide: ArrayView1<f32>) -> (f64, f64) {
+    let n = w_guide.len().max(1) as f64;
+    let imitate = w_guide.iter().filter(|&&w| w < 0.0).count() as f64;
+    let avoid = w_guide.iter().filter(|&&w| w > 0.0).count() as f64;
+    (imitate / n, avoid / n)
+}
+
+/// B_FAL: the non-zero-weight samples of failed trajectories, sampled uniformly.
+#[derive(Debug, Clone)]
+pub struct FalBuffer {
+    cfg: FalConfig,
+    store: CompactStore,
+    totals: FalLabelStats,
+    trajectories: u64,
+}
+
+impl FalBuffer {
+    /// An empty buffer.
+    pub fn new(cfg: FalConfig, contract: &ObservationContract) -> Result<Self, ReplayError> {
+        cfg.validate()?;
+        let store = CompactStore::new(cfg.capacity, contract)?;
+        Ok(Self { cfg, store, totals: FalLabelStats::default(), trajectories: 0 })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &FalConfig {
+        &self.cfg
+    }
+
+    /// Samples held.
+    pub fn len(&self) -> usize {
+        self.store.len()
+    }
+
+    /// True when empty.
+    pub fn is_empty(&self) -> bool {
+        self.store.is_empty()
+    }
+
+    /// Failed trajectories labelled so far.
+    pub fn trajectories(&self) -> u64 {
+        self.trajectories
+    }
+
+    /// Cumulative labelling counts over all trajectories added.
+    pub fn label_totals(&self) -> FalLabelStats {
+        self.totals
+    }
+
+    /// The underlying storage.
+    pub fn store(&self) -> &CompactStore {
+        &self.store
+    }
+
+    /// Bytes reserved at full capacity.
+    pub fn reserved_bytes(&self) -> usize {
+        self.store.reserved_bytes()
+    }
+
+    /// Label a failed trajectory (Eq. 3–5) and store its non-zero-weight samples, evicting the oldest when
+    /// full. Nothing is stored if any marked step is invalid.
+    pub fn add_trajectory(&mut self, traj: &Trajectory) -> Result<FalLabelStats, ReplayError> {
+        check_trajectory(traj, self.store.obs_dim())?;
+        let w = label_trajectory(traj, self.cfg.seg_len);
+        for (t, &wt) in w.iter().enumerate() {
+            if wt != 0 {
+                self.store.validate(traj.obs_at(t), traj.action_at(t), wt as f32)?;
+            }
+        }
+        let mut stats = FalLabelStats { steps: w.len(), ..Default::default() };
+        for (t, &wt) in w.iter().enumerate() {
+            match wt {
+                -1 => stats.imitate += 1,
+                1 => stats.avoid += 1,
+                _ => continue,
+            }
+            self.store.push(traj.obs_at(t), traj.action_at(t), wt as f32)?;
+        }
+        self.totals.steps += stats.steps;
+        self.totals.imitate += stats.imitate;
+        self.totals.avoid += stats.avoid;
+        self.trajectories += 1;
+        Ok(stats)
+    }
+
+    /// Draw `n` samples uniformly with replacement; the batch's `weights` are their `w_guide`.
+    pub fn sample(&self, n: usize, rng: &mut impl Rng) -> Result<ReplayBatch, ReplayError> {
+        let len = self.store.len();
+        if len == 0 {
+            return Err(ReplayError::Empty);
+        }
+        let slots: Vec<usize> = (0..n).map(|_| rng.random_range(0..len)).collect();
+        let w: Vec<f32> = slots.iter().map(|&s| self.store.scalar(s)).collect();
+        self.store.gather(slots, w)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn segments_cover_every_step_once_with_short_tail() {
+        let e: Vec<f64> = (0..23).map(|i| i as f64).collect();
+        let s = segments(&e, 10);
+        assert_eq!(s.len(), 3);
+        assert_eq!((s[0].start, s[0].end, s[0].trend), (0, 10, None));
+        assert_eq!((s[1].start, s[1].end), (10, 20));
+        assert_eq!((s[2].start, s[2].end), (20, 23));
+        assert!((s[2].mean - 21.0).abs() < 1e-12);
+        assert!((s[1].trend.unwrap() - 10.0).abs() < 1e-12);
+        assert!((s[2].trend.unwrap() - 6.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn config_rejects_degenerate_segments() {
+        let e = FalConfig { seg_len: 1, ..Default::default() }.validate().unwrap_err().to_string();
+        assert!(e.contains("seg_len"), "{e}");
+        assert_eq!(FalConfig::default().floor(), Some(-5.0));
+        assert_eq!(FalConfig { guard: false, ..Default::default() }.floor(), None);
+    }
+}
