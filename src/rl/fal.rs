@@ -48,7 +48,14 @@ pub struct FalConfig {
 
 impl Default for FalConfig {
     fn default() -> Self {
-        Self { capacity: 20_000_000, batch_size: 60_000, lambda: 0.1, seg_len: 10, guard: true, logp_floor: -5.0 }
+        Self {
+            capacity: 20_000_000,
+            batch_size: 60_000,
+            lambda: 0.1,
+            seg_len: 10,
+            guard: true,
+            logp_floor: -5.0,
+        }
     }
 }
 
@@ -66,7 +73,10 @@ impl FalConfig {
             ));
         }
         if !self.logp_floor.is_finite() {
-            return bad(format!("logp_floor must be finite, got {}", self.logp_floor));
+            return bad(format!(
+                "logp_floor must be finite, got {}",
+                self.logp_floor
+            ));
         }
         if !(self.lambda >= 0.0 && self.lambda.is_finite()) {
             return bad(format!("lambda must be non-negative, got {}", self.lambda));
@@ -115,7 +125,12 @@ pub fn segments(scores: &[f64], seg_len: usize) -> Vec<Segment> {
     for (k, chunk) in scores.chunks(seg_len).enumerate() {
         let mean = chunk.iter().sum::<f64>() / chunk.len() as f64;
         let trend = out.last().map(|p| mean - p.mean);
-        out.push(Segment { start: k * seg_len, end: k * seg_len + chunk.len(), mean, trend });
+        out.push(Segment {
+            start: k * seg_len,
+            end: k * seg_len + chunk.len(),
+            mean,
+            trend,
+        });
     }
     out
 }
@@ -201,7 +216,12 @@ impl FalBuffer {
     pub fn new(cfg: FalConfig, contract: &ObservationContract) -> Result<Self, ReplayError> {
         cfg.validate()?;
         let store = CompactStore::new(cfg.capacity, contract)?;
-        Ok(Self { cfg, store, totals: FalLabelStats::default(), trajectories: 0 })
+        Ok(Self {
+            cfg,
+            store,
+            totals: FalLabelStats::default(),
+            trajectories: 0,
+        })
     }
 
     /// The configuration.
@@ -246,17 +266,22 @@ impl FalBuffer {
         let w = label_trajectory(traj, self.cfg.seg_len);
         for (t, &wt) in w.iter().enumerate() {
             if wt != 0 {
-                self.store.validate(traj.obs_at(t), traj.action_at(t), wt as f32)?;
+                self.store
+                    .validate(traj.obs_at(t), traj.action_at(t), wt as f32)?;
             }
         }
-        let mut stats = FalLabelStats { steps: w.len(), ..Default::default() };
+        let mut stats = FalLabelStats {
+            steps: w.len(),
+            ..Default::default()
+        };
         for (t, &wt) in w.iter().enumerate() {
             match wt {
                 -1 => stats.imitate += 1,
                 1 => stats.avoid += 1,
                 _ => continue,
             }
-            self.store.push(traj.obs_at(t), traj.action_at(t), wt as f32)?;
+            self.store
+                .push(traj.obs_at(t), traj.action_at(t), wt as f32)?;
         }
         self.totals.steps += stats.steps;
         self.totals.imitate += stats.imitate;
@@ -296,9 +321,22 @@ mod tests {
 
     #[test]
     fn config_rejects_degenerate_segments() {
-        let e = FalConfig { seg_len: 1, ..Default::default() }.validate().unwrap_err().to_string();
+        let e = FalConfig {
+            seg_len: 1,
+            ..Default::default()
+        }
+        .validate()
+        .unwrap_err()
+        .to_string();
         assert!(e.contains("seg_len"), "{e}");
         assert_eq!(FalConfig::default().floor(), Some(-5.0));
-        assert_eq!(FalConfig { guard: false, ..Default::default() }.floor(), None);
+        assert_eq!(
+            FalConfig {
+                guard: false,
+                ..Default::default()
+            }
+            .floor(),
+            None
+        );
     }
 }

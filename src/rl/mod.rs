@@ -1,10 +1,10 @@
 //! Reinforcement learning: PPO + GAE (paper Eq. 1, 2, 10), PSIL (Eq. 7–8), FAL (Eq. 3–6), SIL, and the
 //! unified objective (Eq. 9).
 
-pub mod gaussian;
-pub mod trajectory;
 pub mod buffer;
 pub mod fal;
+pub mod gaussian;
 pub mod psil;
 pub mod sil;
 pub mod sum_tree;
+pub mod trajectory;

@@ -103,7 +103,10 @@ impl PsilConfig {
             return bad("w_eff and w_smooth must be non-negative and not both zero".into());
         }
         if !(0.0..=1.0).contains(&self.alpha) || !(0.0..=1.0).contains(&self.beta0) {
-            return bad(format!("alpha ({}) and beta0 ({}) must lie in [0, 1]", self.alpha, self.beta0));
+            return bad(format!(
+                "alpha ({}) and beta0 ({}) must lie in [0, 1]",
+                self.alpha, self.beta0
+            ));
         }
         if !(self.lambda >= 0.0 && self.lambda.is_finite()) {
             return bad(format!("lambda must be non-negative, got {}", self.lambda));
@@ -120,16 +123,27 @@ impl PsilConfig {
 /// PER's linear β schedule: `β₀ + (1 − β₀)·clamp(progress, 0, 1)`, reaching 1 at the end of training, when
 /// unbiased updates matter most (Schaul et al. 2016, Sec. 3.4).
 pub fn anneal_beta(beta0: f64, progress: f64) -> f64 {
-    let p = if progress.is_nan() { 0.0 } else { progress.clamp(0.0, 1.0) };
+    let p = if progress.is_nan() {
+        0.0
+    } else {
+        progress.clamp(0.0, 1.0)
+    };
     beta0 + (1.0 - beta0) * p
 }
 
 /// Eq. 7: `S(τ) = w_eff/T + w_smooth·(Σ_{t=1}^{T−1} ‖v_t − v_{t−1}‖₂ + η)⁻¹` from the trajectory's velocities.
 /// Shorter (more efficient) and smoother successes score higher. Errors on an empty trajectory.
-pub fn trajectory_score(traj: &Trajectory, w_eff: f64, w_smooth: f64, eta: f64) -> Result<f64, ReplayError> {
+pub fn trajectory_score(
+    traj: &Trajectory,
+    w_eff: f64,
+    w_smooth: f64,
+    eta: f64,
+) -> Result<f64, ReplayError> {
     let t = traj.velocities.len();
     if t == 0 {
-        return Err(ReplayError::BadTrajectory("an empty trajectory has no PSIL score".into()));
+        return Err(ReplayError::BadTrajectory(
+            "an empty trajectory has no PSIL score".into(),
+        ));
     }
     let jerk: f64 = traj
         .velocities
@@ -142,7 +156,10 @@ pub fn trajectory_score(traj: &Trajectory, w_eff: f64, w_smooth: f64, eta: f64) 
         .sum();
     let s = w_eff / t as f64 + w_smooth / (jerk + eta);
     if !s.is_finite() {
-        return Err(ReplayError::NonFinite { what: "PSIL score (velocities)", value: s as f32 });
+        return Err(ReplayError::NonFinite {
+            what: "PSIL score (velocities)",
+            value: s as f32,
+        });
     }
     Ok(s)
 }
@@ -154,7 +171,13 @@ pub fn trajectory_score(traj: &Trajectory, w_eff: f64, w_smooth: f64, eta: f64) 
 pub fn importance_weights(probs: &[f64], n_live: usize, beta: f64) -> Vec<f32> {
     let raw: Vec<f64> = probs
         .iter()
-        .map(|&p| if p > 0.0 { (n_live as f64 * p).powf(-beta) } else { 0.0 })
+        .map(|&p| {
+            if p > 0.0 {
+                (n_live as f64 * p).powf(-beta)
+            } else {
+                0.0
+            }
+        })
         .collect();
     let max = raw.iter().cloned().fold(0.0f64, f64::max);
     if max <= 0.0 {
@@ -256,7 +279,12 @@ impl PsilBuffer {
         cfg.validate()?;
         let store = CompactStore::new(cfg.capacity, contract)?;
         let tree = SumTree::new(cfg.capacity)?;
-        Ok(Self { cfg, store, tree, trajectories: 0 })
+        Ok(Self {
+            cfg,
+            store,
+            tree,
+            trajectories: 0,
+        })
     }
 
     /// The configuration.
@@ -297,21 +325,29 @@ impl PsilBuffer {
         let score = trajectory_score(traj, self.cfg.w_eff, self.cfg.w_smooth, self.cfg.eta)?;
         let t = traj.len();
         for k in 0..t {
-            self.store.validate(traj.obs_at(k), traj.action_at(k), score as f32)?;
+            self.store
+                .validate(traj.obs_at(k), traj.action_at(k), score as f32)?;
         }
         let skip = t.saturating_sub(self.store.capacity());
         let first = self.store.head();
         for k in skip..t {
-            self.store.push(traj.obs_at(k), traj.action_at(k), score as f32)?;
+            self.store
+                .push(traj.obs_at(k), traj.action_at(k), score as f32)?;
         }
-        self.tree.set_run(first, t - skip, score.powf(self.cfg.alpha))?;
+        self.tree
+            .set_run(first, t - skip, score.powf(self.cfg.alpha))?;
         self.trajectories += 1;
         Ok(score)
     }
 
     /// Draw `n` samples proportionally to priority (stratified), with importance weights at exponent `beta`
     /// (use [`PsilConfig::beta_at`]). The batch's `weights` are the `w_PSIL` of Eq. 8.
-    pub fn sample(&self, n: usize, beta: f64, rng: &mut impl Rng) -> Result<ReplayBatch, ReplayError> {
+    pub fn sample(
+        &self,
+        n: usize,
+        beta: f64,
+        rng: &mut impl Rng,
+    ) -> Result<ReplayBatch, ReplayError> {
         if self.store.is_empty() {
             return Err(ReplayError::Empty);
         }
@@ -331,7 +367,10 @@ impl PsilBuffer {
 pub(crate) fn check_trajectory(traj: &Trajectory, obs_dim: usize) -> Result<(), ReplayError> {
     let t = traj.rewards.len();
     if traj.obs_dim != obs_dim {
-        return Err(ReplayError::ObsDim { expected: obs_dim, got: traj.obs_dim });
+        return Err(ReplayError::ObsDim {
+            expected: obs_dim,
+            got: traj.obs_dim,
+        });
     }
     if traj.obs.len() != t * obs_dim || traj.actions.len() != t * 2 || traj.velocities.len() != t {
         return Err(ReplayError::BadTrajectory(format!(
@@ -363,7 +402,10 @@ mod tests {
 
     #[test]
     fn config_validation_names_the_field() {
-        let c = PsilConfig { eta: 0.0, ..Default::default() };
+        let c = PsilConfig {
+            eta: 0.0,
+            ..Default::default()
+        };
         let e = c.validate().unwrap_err().to_string();
         assert!(e.contains("eta"), "{e}");
         assert!(PsilConfig::default().validate().is_ok());

@@ -85,7 +85,10 @@ impl SilConfig {
             return bad(format!("gamma must lie in [0, 1], got {}", self.gamma));
         }
         if !(0.0..=1.0).contains(&self.alpha) || !(0.0..=1.0).contains(&self.beta) {
-            return bad(format!("alpha ({}) and beta ({}) must lie in [0, 1]", self.alpha, self.beta));
+            return bad(format!(
+                "alpha ({}) and beta ({}) must lie in [0, 1]",
+                self.alpha, self.beta
+            ));
         }
         if !(self.value_weight >= 0.0 && self.lambda >= 0.0 && self.max_nlogp.is_finite()) {
             return bad("value_weight and lambda must be non-negative, max_nlogp finite".into());
@@ -144,7 +147,11 @@ pub fn sil_loss(
 ) -> Result<SilLoss, ReplayError> {
     let n = check_loss_shapes(&means, log_std, &actions, &is_weights)?;
     if returns.len() != n || values.len() != n {
-        return Err(ReplayError::Shape(format!("{n} rows but {} returns and {} values", returns.len(), values.len())));
+        return Err(ReplayError::Shape(format!(
+            "{n} rows but {} returns and {} values",
+            returns.len(),
+            values.len()
+        )));
     }
     let inv_n = 1.0 / n as f64;
     let mut adv = Vec::with_capacity(n);
@@ -203,7 +210,12 @@ impl SilBuffer {
         cfg.validate()?;
         let store = CompactStore::new(cfg.capacity, contract)?;
         let tree = SumTree::new(cfg.capacity)?;
-        Ok(Self { cfg, store, tree, max_priority: 1.0 })
+        Ok(Self {
+            cfg,
+            store,
+            tree,
+            max_priority: 1.0,
+        })
     }
 
     /// The configuration.
@@ -232,14 +244,20 @@ impl SilBuffer {
         check_trajectory(traj, self.store.obs_dim())?;
         let r = discounted_returns(&traj.rewards, self.cfg.gamma);
         for (t, &rt) in r.iter().enumerate() {
-            self.store.validate(traj.obs_at(t), traj.action_at(t), rt as f32)?;
+            self.store
+                .validate(traj.obs_at(t), traj.action_at(t), rt as f32)?;
         }
         let skip = r.len().saturating_sub(self.store.capacity());
         let first = self.store.head();
         for (t, &rt) in r.iter().enumerate().skip(skip) {
-            self.store.push(traj.obs_at(t), traj.action_at(t), rt as f32)?;
+            self.store
+                .push(traj.obs_at(t), traj.action_at(t), rt as f32)?;
         }
-        self.tree.set_run(first, r.len() - skip, self.max_priority.powf(self.cfg.alpha))?;
+        self.tree.set_run(
+            first,
+            r.len() - skip,
+            self.max_priority.powf(self.cfg.alpha),
+        )?;
         Ok(())
     }
 
@@ -256,15 +274,30 @@ impl SilBuffer {
 
     /// Set the priorities of sampled `slots` to `max(A, 10⁻⁶)^α` from the loss's advantages. Call it before
     /// adding new trajectories, which may overwrite the sampled slots.
-    pub fn update_priorities(&mut self, slots: &[usize], advantages: &[f64]) -> Result<(), ReplayError> {
+    pub fn update_priorities(
+        &mut self,
+        slots: &[usize],
+        advantages: &[f64],
+    ) -> Result<(), ReplayError> {
         if slots.len() != advantages.len() {
-            return Err(ReplayError::Shape(format!("{} slots but {} advantages", slots.len(), advantages.len())));
+            return Err(ReplayError::Shape(format!(
+                "{} slots but {} advantages",
+                slots.len(),
+                advantages.len()
+            )));
         }
         for (&s, &a) in slots.iter().zip(advantages) {
             if s >= self.store.len() {
-                return Err(ReplayError::Shape(format!("slot {s} is not filled (buffer holds {})", self.store.len())));
+                return Err(ReplayError::Shape(format!(
+                    "slot {s} is not filled (buffer holds {})",
+                    self.store.len()
+                )));
             }
-            let p = if a.is_nan() { MIN_PRIORITY } else { a.max(MIN_PRIORITY) };
+            let p = if a.is_nan() {
+                MIN_PRIORITY
+            } else {
+                a.max(MIN_PRIORITY)
+            };
             self.max_priority = self.max_priority.max(p);
             self.tree.set(s, p.powf(self.cfg.alpha))?;
         }
