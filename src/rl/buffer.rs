@@ -20,6 +20,7 @@
 
 use msg_bridge::contract::{ObservationContract, ACT_DIM, GOAL_DIM, LIDAR_OFFSET, VEL_DIM};
 use ndarray::{Array1, Array2};
+use rayon::prelude::*;
 use thiserror::Error;
 
 use super::sum_tree::SumTreeError;
@@ -330,8 +331,13 @@ impl CompactStore {
         {
             let obs_s = obs.as_slice_mut().expect("fresh array is contiguous");
             let act_s = actions.as_slice_mut().expect("fresh array is contiguous");
+            // Rows are independent random reads from a multi-GB store: decode them in parallel.
+            obs_s
+                .par_chunks_mut(d)
+                .zip(slots.par_iter())
+                .with_min_len(256)
+                .for_each(|(row, &s)| self.decode_obs(s, row));
             for (k, &s) in slots.iter().enumerate() {
-                self.decode_obs(s, &mut obs_s[k * d..(k + 1) * d]);
                 act_s[k * ACT_DIM..(k + 1) * ACT_DIM]
                     .copy_from_slice(&self.actions[s * ACT_DIM..(s + 1) * ACT_DIM]);
                 scalars[k] = self.scalars[s];

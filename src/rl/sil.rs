@@ -94,7 +94,7 @@ impl SilConfig {
             return bad("value_weight and lambda must be non-negative, max_nlogp finite".into());
         }
         if let Some(c) = self.adv_clip {
-            if !(c > 0.0) {
+            if c.is_nan() || c <= 0.0 {
                 return bad(format!("adv_clip must be positive when set, got {c}"));
             }
         }

@@ -1,0 +1,202 @@
+//! Fill B_PSIL and B_FAL to a given capacity (default: the paper's 2×10⁷ each) and report bytes per sample,
+//! peak resident memory, and the cost of adding trajectories and drawing the paper's 6×10⁴-sample batches.
+//!
+//! ```text
+//! cargo run --release --example buffer_memory                 # paper capacity, needs ~8 GiB of RAM
+//! cargo run --release --example buffer_memory -- 1000000      # a quick smaller run
+//! ```
+
+use std::time::Instant;
+
+use dfps_nav::contract::{ObservationContract, LIDAR_OFFSET, OBS_DIM};
+use dfps_nav::rl::fal::{FalBuffer, FalConfig};
+use dfps_nav::rl::psil::{PsilBuffer, PsilConfig};
+use dfps_nav::rl::trajectory::Trajectory;
+use dfps_nav::sim::Outcome;
+use rand::{Rng, SeedableRng};
+use rand_xoshiro::Xoshiro256PlusPlus;
+
+/// `VmHWM` (peak) and `VmRSS` (current) of this process in bytes, from /proc/self/status.
+fn memory() -> (u64, u64) {
+    let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    let field = |name: &str| {
+        s.lines()
+            .find(|l| l.starts_with(name))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .and_then(|v| v.parse::<u64>().ok())
+            .map_or(0, |kb| kb * 1024)
+    };
+    (field("VmHWM:"), field("VmRSS:"))
+}
+
+/// CPU time this process has used so far, in seconds (user + system, all threads), from /proc/self/stat.
+/// Reported next to wall time because the build machine is shared and wall time includes waiting.
+fn cpu_seconds() -> f64 {
+    let s = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15 (1-based).
+    // Fields after the parenthesised command name start at field 3 (state); utime and stime are fields 14
+    // and 15, in clock ticks (100 per second on Linux).
+    let rest: Vec<&str> = s
+        .rsplit_once(')')
+        .map_or("", |(_, r)| r)
+        .split_whitespace()
+        .collect();
+    let field = |i: usize| {
+        rest.get(i - 3)
+            .and_then(|v| v.parse::<u64>().ok())
+            .unwrap_or(0)
+    };
+    let ticks = field(14) + field(15);
+    ticks as f64 / 100.0
+}
+
+fn gib(b: u64) -> f64 {
+    b as f64 / (1u64 << 30) as f64
+}
+
+/// A random trajectory: LiDAR uniform in [0, 1] m, goal within ±5 m, velocities within ±0.5 m/s.
+fn random_trajectory(rng: &mut impl Rng, len: usize, outcome: Outcome) -> Trajectory {
+    let mut tr = Trajectory::new(OBS_DIM);
+    let mut o = vec![0.0f32; OBS_DIM];
+    for _ in 0..len {
+        o[0] = rng.random_range(-5.0..5.0);
+        o[1] = rng.random_range(-5.0..5.0);
+        o[2] = rng.random_range(-0.5..0.5);
+        o[3] = rng.random_range(-0.5..0.5);
+        for r in &mut o[LIDAR_OFFSET..] {
+            *r = rng.random_range(0.0..1.0);
+        }
+        let a = [rng.random_range(-1.0..1.0), rng.random_range(-1.0..1.0)];
+        let reward = rng.random_range(-1.0..1.0);
+        tr.push(&o, &a, reward, [o[2], o[3]]);
+    }
+    tr.outcome = Some(outcome);
+    tr
+}
+
+fn main() -> Result<(), Box<dyn std::error::Error>> {
+    let capacity: usize = match std::env::args().nth(1) {
+        Some(a) => a
+            .parse()
+            .map_err(|_| format!("capacity must be a positive integer, got {a:?}"))?,
+        None => 20_000_000,
+    };
+    let batch = 60_000;
+    let contract = ObservationContract::default();
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(0);
+    let (hwm0, _) = memory();
+
+    // A pool of trajectories, cycled: content does not matter for memory, every stored byte is written.
+    let pool_s: Vec<Trajectory> = (0..16)
+        .map(|k| random_trajectory(&mut rng, 300 + 37 * k, Outcome::Success))
+        .collect();
+    let pool_f: Vec<Trajectory> = (0..16)
+        .map(|k| random_trajectory(&mut rng, 300 + 37 * k, Outcome::Collision))
+        .collect();
+    let (hwm_pool, _) = memory();
+
+    let psil_cfg = PsilConfig {
+        capacity,
+        batch_size: batch,
+        ..Default::default()
+    };
+    let fal_cfg = FalConfig {
+        capacity,
+        batch_size: batch,
+        ..Default::default()
+    };
+    let mut psil = PsilBuffer::new(psil_cfg, &contract)?;
+    let mut fal = FalBuffer::new(fal_cfg, &contract)?;
+
+    let (t0, c0) = (Instant::now(), cpu_seconds());
+    let mut k = 0;
+    while psil.store().total_pushed() < capacity as u64 {
+        psil.add_trajectory(&pool_s[k % pool_s.len()])?;
+        k += 1;
+    }
+    let (psil_fill, psil_fill_cpu) = (t0.elapsed().as_secs_f64(), cpu_seconds() - c0);
+    let (t0, c0) = (Instant::now(), cpu_seconds());
+    let (mut k, mut steps_in) = (0, 0u64);
+    while fal.store().total_pushed() < capacity as u64 {
+        let tr = &pool_f[k % pool_f.len()];
+        fal.add_trajectory(tr)?;
+        steps_in += tr.len() as u64;
+        k += 1;
+    }
+    let (fal_fill, fal_fill_cpu) = (t0.elapsed().as_secs_f64(), cpu_seconds() - c0);
+    let (hwm_full, rss_full) = memory();
+
+    // Draw the paper's per-iteration batches (6×10⁴ from each) and time them, dense ndarrays included.
+    let reps = 10;
+    let (t0, c0) = (Instant::now(), cpu_seconds());
+    let mut check = 0.0f32;
+    for _ in 0..reps {
+        let b = psil.sample(batch, 0.7, &mut rng)?;
+        check += b.weights.sum();
+    }
+    let psil_sample = t0.elapsed().as_secs_f64() / reps as f64;
+    let psil_sample_cpu = (cpu_seconds() - c0) / reps as f64;
+    let (t0, c0) = (Instant::now(), cpu_seconds());
+    for _ in 0..reps {
+        let b = fal.sample(batch, &mut rng)?;
+        check += b.weights.sum();
+    }
+    let fal_sample = t0.elapsed().as_secs_f64() / reps as f64;
+    let fal_sample_cpu = (cpu_seconds() - c0) / reps as f64;
+    let (hwm_end, _) = memory();
+
+    let psil_bps = psil.reserved_bytes() as f64 / capacity as f64;
+    let fal_bps = fal.reserved_bytes() as f64 / capacity as f64;
+    let f32_bps = ((OBS_DIM + 2 + 1) * 4) as f64;
+    println!("capacity per buffer        {capacity}");
+    println!(
+        "B_PSIL  held {:>10}  bytes/sample {psil_bps:.2} (store {} + sum tree)",
+        psil.len(),
+        psil.store().bytes_per_sample()
+    );
+    println!("B_FAL   held {:>10}  bytes/sample {fal_bps:.2}", fal.len());
+    println!(
+        "f32 layout would be          bytes/sample {f32_bps:.0}  ({:.2} GB for both)",
+        2.0 * f32_bps * capacity as f64 / 1e9
+    );
+    println!(
+        "reserved by both buffers   {:.3} GB = {:.3} GiB",
+        (psil.reserved_bytes() + fal.reserved_bytes()) as f64 / 1e9,
+        gib((psil.reserved_bytes() + fal.reserved_bytes()) as u64)
+    );
+    println!(
+        "peak RSS before buffers    {:.3} GiB (after trajectory pool {:.3} GiB)",
+        gib(hwm0),
+        gib(hwm_pool)
+    );
+    println!(
+        "peak RSS after filling     {:.3} GB = {:.3} GiB (current {:.3} GiB)",
+        hwm_full as f64 / 1e9,
+        gib(hwm_full),
+        gib(rss_full)
+    );
+    println!(
+        "peak RSS after sampling    {:.3} GB = {:.3} GiB",
+        hwm_end as f64 / 1e9,
+        gib(hwm_end)
+    );
+    println!(
+        "PSIL fill  {psil_fill:.1} s wall, {psil_fill_cpu:.1} s CPU  ({:.2} M samples/s of CPU)",
+        capacity as f64 / psil_fill_cpu.max(1e-9) / 1e6
+    );
+    println!(
+        "FAL  fill  {fal_fill:.1} s wall, {fal_fill_cpu:.1} s CPU  ({:.2} M steps/s of CPU labelled, {:.1}% kept)",
+        steps_in as f64 / fal_fill_cpu.max(1e-9) / 1e6,
+        100.0 * capacity as f64 / steps_in as f64
+    );
+    println!(
+        "sample {batch} from B_PSIL: {:.1} ms wall / {:.1} ms CPU   from B_FAL: {:.1} ms wall / {:.1} ms CPU   \
+         (mean of {reps}, {} rayon threads; checksum {check:.1})",
+        psil_sample * 1e3,
+        psil_sample_cpu * 1e3,
+        fal_sample * 1e3,
+        fal_sample_cpu * 1e3,
+        rayon::current_num_threads()
+    );
+    Ok(())
+}
