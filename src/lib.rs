@@ -2,6 +2,8 @@
 //! Learning") — simulator, trainer, evaluation, and the planner core shared by the ROS 2 node and the
 //! rosbag replay harness.
 
+pub mod model;
+pub mod nn;
 pub mod sim;
 
 #[cfg(feature = "train")]

@@ -1,0 +1,602 @@
+//! The exported policy file: actor MLP + observation normaliser + log-std + the observation contract, in one
+//! `.safetensors` file that the robot node loads.
+//!
+//! Why one self-describing file: the node must refuse a policy trained against a different observation
+//! layout (beam count, LiDAR range, speed/acceleration limits, control period) instead of silently driving
+//! with it, so the contract travels in the metadata and is checked on load. The normaliser statistics are
+//! part of the model because the network was trained on normalised inputs.
+//!
+//! Tensors (all `F32`, row-major): `actor.{i}.weight` (`in × out`), `actor.{i}.bias` (`out`),
+//! `obs_norm.mean`, `obs_norm.var` (`obs_dim`), `log_std` (`2`). Metadata keys: see [`keys`].
+
+use std::collections::HashMap;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use msg_bridge::contract::{ObservationContract, ACT_DIM, CONTRACT_VERSION};
+use ndarray::{Array1, Array2};
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use thiserror::Error;
+
+use crate::nn::{Activation, Layer, Mlp, Scratch};
+
+/// Value of the `format` metadata key.
+pub const FORMAT: &str = "dfps-nav-policy";
+/// Version of this file layout.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// Metadata keys written into every model file.
+pub mod keys {
+    /// Always [`super::FORMAT`].
+    pub const FORMAT: &str = "format";
+    /// [`super::FORMAT_VERSION`].
+    pub const FORMAT_VERSION: &str = "format_version";
+    /// `msg_bridge::contract::CONTRACT_VERSION` at export time.
+    pub const CONTRACT_VERSION: &str = "contract_version";
+    /// Number of LiDAR beams.
+    pub const N_BEAMS: &str = "n_beams";
+    /// LiDAR range (m).
+    pub const LIDAR_RANGE: &str = "lidar_range";
+    /// Speed limit (m/s).
+    pub const V_MAX: &str = "v_max";
+    /// Acceleration limit (m/s²).
+    pub const A_MAX: &str = "a_max";
+    /// Control period (s).
+    pub const DT: &str = "dt";
+    /// Observation length.
+    pub const OBS_DIM: &str = "obs_dim";
+    /// Comma-separated actor widths, e.g. `184,256,256,128,2`.
+    pub const LAYER_SIZES: &str = "layer_sizes";
+    /// `tanh` or `relu`.
+    pub const ACTIVATION: &str = "activation";
+    /// Normalised observations are clipped to ±this.
+    pub const OBS_CLIP: &str = "obs_clip";
+    /// Variance epsilon of the normaliser.
+    pub const NORM_EPS: &str = "norm_eps";
+    /// The training config (TOML text), for provenance.
+    pub const CONFIG: &str = "config";
+    /// Environment steps trained.
+    pub const ENV_STEPS: &str = "env_steps";
+    /// `git rev-parse HEAD` of the trainer, or `unknown`.
+    pub const GIT_COMMIT: &str = "git_commit";
+}
+
+/// Why a model file could not be used. Messages say what to do.
+#[derive(Debug, Error)]
+pub enum ModelError {
+    /// File system error.
+    #[error("model file {path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// Not a safetensors file at all.
+    #[error("model file {path} is not a valid safetensors file ({reason}); export one with `dfps-nav train` or check the path")]
+    Format {
+        /// The file.
+        path: PathBuf,
+        /// Parser message.
+        reason: String,
+    },
+    /// A safetensors file, but not a dfps-nav policy or an incompatible one.
+    #[error("model file {path}: {reason}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong and what to do.
+        reason: String,
+    },
+    /// The model's contract is not the one the caller provides.
+    #[error("model was trained for {model:?} but this robot provides {expected:?}; retrain or export a policy for this contract")]
+    ContractMismatch {
+        /// Contract in the file.
+        model: ObservationContract,
+        /// Contract the caller has.
+        expected: ObservationContract,
+    },
+    /// `act` got an observation of the wrong length.
+    #[error(
+        "observation has {got} values but the model expects {expected} (see msg_bridge::contract)"
+    )]
+    ObsLen {
+        /// Provided length.
+        got: usize,
+        /// Required length.
+        expected: usize,
+    },
+    /// `act` got a NaN or infinity.
+    #[error("observation value {index} is not finite ({value}); sanitise sensor data before calling act")]
+    NonFinite {
+        /// Index in the observation.
+        index: usize,
+        /// The bad value.
+        value: f32,
+    },
+}
+
+/// Provenance recorded with a model.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ModelInfo {
+    /// Training config text (TOML).
+    pub config: String,
+    /// Environment steps trained.
+    pub env_steps: u64,
+    /// Trainer git commit.
+    pub git_commit: String,
+}
+
+/// A deployable policy: normalise → actor MLP → Gaussian mean, clipped to ±a_max.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PolicyModel {
+    /// The actor network (`obs_dim → … → 2`).
+    pub actor: Mlp,
+    /// Running observation mean used in training.
+    pub obs_mean: Vec<f32>,
+    /// Running observation variance used in training.
+    pub obs_var: Vec<f32>,
+    /// Normalised inputs are clipped to ±`obs_clip` (CleanRL: 10).
+    pub obs_clip: f32,
+    /// Normaliser epsilon: `(x − μ)/√(σ² + eps)`.
+    pub norm_eps: f32,
+    /// State-independent log standard deviation of the Gaussian (not used by `act`, kept for evaluation of
+    /// stochastic policies and for resuming from an export).
+    pub log_std: [f32; 2],
+    /// The observation/action contract the model was trained with.
+    pub contract: ObservationContract,
+    /// Provenance.
+    pub info: ModelInfo,
+}
+
+/// Reusable buffers for [`PolicyModel::act`], so inference does not allocate.
+#[derive(Debug, Clone)]
+pub struct ActScratch {
+    input: Vec<f32>,
+    mlp: Scratch,
+}
+
+impl PolicyModel {
+    /// Buffers for [`PolicyModel::act`].
+    pub fn scratch(&self) -> ActScratch {
+        ActScratch {
+            input: vec![0.0; self.actor.inputs()],
+            mlp: self.actor.scratch(),
+        }
+    }
+
+    /// Deterministic action (the Gaussian mean, clipped per axis to ±a_max) for one raw observation laid out
+    /// as in `msg_bridge::contract`. Allocation-free; rejects wrong lengths and non-finite values.
+    pub fn act(&self, obs: &[f32], scratch: &mut ActScratch) -> Result<[f32; 2], ModelError> {
+        let d = self.actor.inputs();
+        if obs.len() != d {
+            return Err(ModelError::ObsLen {
+                got: obs.len(),
+                expected: d,
+            });
+        }
+        for (i, ((dst, &x), (&m, &v))) in scratch
+            .input
+            .iter_mut()
+            .zip(obs)
+            .zip(self.obs_mean.iter().zip(&self.obs_var))
+            .enumerate()
+        {
+            if !x.is_finite() {
+                return Err(ModelError::NonFinite { index: i, value: x });
+            }
+            *dst = ((x - m) / (v + self.norm_eps).sqrt()).clamp(-self.obs_clip, self.obs_clip);
+        }
+        let out = self.actor.forward_one(&scratch.input, &mut scratch.mlp);
+        let a = self.contract.a_max;
+        Ok([out[0].clamp(-a, a), out[1].clamp(-a, a)])
+    }
+
+    /// Error unless this model was trained for `expected`.
+    pub fn check_contract(&self, expected: &ObservationContract) -> Result<(), ModelError> {
+        if self.contract != *expected {
+            return Err(ModelError::ContractMismatch {
+                model: self.contract,
+                expected: *expected,
+            });
+        }
+        Ok(())
+    }
+
+    /// Write the model atomically (temp file, fsync, rename).
+    pub fn save(&self, path: &Path) -> Result<(), ModelError> {
+        let mut t = TensorWriter::default();
+        for (i, l) in self.actor.layers.iter().enumerate() {
+            t.add(
+                format!("actor.{i}.weight"),
+                vec![l.inputs(), l.outputs()],
+                l.w.as_slice().expect("standard"),
+            );
+            t.add(
+                format!("actor.{i}.bias"),
+                vec![l.outputs()],
+                l.b.as_slice().expect("standard"),
+            );
+        }
+        t.add(
+            "obs_norm.mean".into(),
+            vec![self.obs_mean.len()],
+            &self.obs_mean,
+        );
+        t.add(
+            "obs_norm.var".into(),
+            vec![self.obs_var.len()],
+            &self.obs_var,
+        );
+        t.add("log_std".into(), vec![ACT_DIM], &self.log_std);
+        let c = &self.contract;
+        let sizes = self
+            .actor
+            .sizes()
+            .iter()
+            .map(|s| s.to_string())
+            .collect::<Vec<_>>()
+            .join(",");
+        let meta: HashMap<String, String> = [
+            (keys::FORMAT, FORMAT.to_string()),
+            (keys::FORMAT_VERSION, FORMAT_VERSION.to_string()),
+            (keys::CONTRACT_VERSION, CONTRACT_VERSION.to_string()),
+            (keys::N_BEAMS, c.n_beams.to_string()),
+            (keys::LIDAR_RANGE, c.lidar_range.to_string()),
+            (keys::V_MAX, c.v_max.to_string()),
+            (keys::A_MAX, c.a_max.to_string()),
+            (keys::DT, c.dt.to_string()),
+            (keys::OBS_DIM, c.obs_dim().to_string()),
+            (keys::LAYER_SIZES, sizes),
+            (keys::ACTIVATION, self.actor.activation.as_str().to_string()),
+            (keys::OBS_CLIP, self.obs_clip.to_string()),
+            (keys::NORM_EPS, self.norm_eps.to_string()),
+            (keys::CONFIG, self.info.config.clone()),
+            (keys::ENV_STEPS, self.info.env_steps.to_string()),
+            (keys::GIT_COMMIT, self.info.git_commit.clone()),
+        ]
+        .into_iter()
+        .map(|(k, v)| (k.to_string(), v))
+        .collect();
+        let bytes = t.serialize(meta).map_err(|reason| ModelError::Invalid {
+            path: path.into(),
+            reason,
+        })?;
+        atomic_write(path, &bytes).map_err(|source| ModelError::Io {
+            path: path.into(),
+            source,
+        })
+    }
+
+    /// Load and validate a model file.
+    pub fn load(path: &Path) -> Result<Self, ModelError> {
+        let bytes = std::fs::read(path).map_err(|source| ModelError::Io {
+            path: path.into(),
+            source,
+        })?;
+        Self::from_bytes(&bytes, path)
+    }
+
+    /// Parse and validate model bytes (`path` is only used in error messages).
+    pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Self, ModelError> {
+        let invalid = |reason: String| ModelError::Invalid {
+            path: path.into(),
+            reason,
+        };
+        let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| ModelError::Format {
+            path: path.into(),
+            reason: e.to_string(),
+        })?;
+        let st = SafeTensors::deserialize(bytes).map_err(|e| ModelError::Format {
+            path: path.into(),
+            reason: e.to_string(),
+        })?;
+        let meta = header.metadata().clone().unwrap_or_default();
+        let get = |k: &str| -> Result<&str, ModelError> {
+            meta.get(k).map(String::as_str).ok_or_else(|| {
+                invalid(format!(
+                    "metadata key `{k}` is missing; this is not a dfps-nav policy export"
+                ))
+            })
+        };
+        fn num<T: std::str::FromStr>(k: &str, v: &str, path: &Path) -> Result<T, ModelError> {
+            v.parse().map_err(|_| ModelError::Invalid {
+                path: path.into(),
+                reason: format!("metadata `{k}` = {v:?} is not a number"),
+            })
+        }
+        if get(keys::FORMAT)? != FORMAT {
+            return Err(invalid(format!(
+                "format is {:?}, expected {FORMAT:?}",
+                get(keys::FORMAT)?
+            )));
+        }
+        let fv: u32 = num(keys::FORMAT_VERSION, get(keys::FORMAT_VERSION)?, path)?;
+        if fv != FORMAT_VERSION {
+            return Err(invalid(format!("file format version {fv}, this build reads {FORMAT_VERSION}; use a matching dfps-nav build")));
+        }
+        let cv: u32 = num(keys::CONTRACT_VERSION, get(keys::CONTRACT_VERSION)?, path)?;
+        if cv != CONTRACT_VERSION {
+            return Err(invalid(format!(
+                "observation contract version {cv}, this build uses {CONTRACT_VERSION}; retrain or use the matching build"
+            )));
+        }
+        let contract = ObservationContract {
+            n_beams: num(keys::N_BEAMS, get(keys::N_BEAMS)?, path)?,
+            lidar_range: num(keys::LIDAR_RANGE, get(keys::LIDAR_RANGE)?, path)?,
+            v_max: num(keys::V_MAX, get(keys::V_MAX)?, path)?,
+            a_max: num(keys::A_MAX, get(keys::A_MAX)?, path)?,
+            dt: num(keys::DT, get(keys::DT)?, path)?,
+        };
+        let obs_dim: usize = num(keys::OBS_DIM, get(keys::OBS_DIM)?, path)?;
+        if obs_dim != contract.obs_dim() {
+            return Err(invalid(format!(
+                "obs_dim {obs_dim} does not match n_beams {} (+4)",
+                contract.n_beams
+            )));
+        }
+        let sizes: Vec<usize> = get(keys::LAYER_SIZES)?
+            .split(',')
+            .map(|s| num(keys::LAYER_SIZES, s.trim(), path))
+            .collect::<Result<_, _>>()?;
+        if sizes.len() < 2 || sizes[0] != obs_dim || *sizes.last().unwrap_or(&0) != ACT_DIM {
+            return Err(invalid(format!(
+                "layer_sizes {sizes:?} must start at obs_dim {obs_dim} and end at {ACT_DIM}"
+            )));
+        }
+        let act_name = get(keys::ACTIVATION)?;
+        let activation = Activation::parse(act_name)
+            .ok_or_else(|| invalid(format!("unknown activation {act_name:?} (tanh|relu)")))?;
+        let mut layers = Vec::with_capacity(sizes.len() - 1);
+        for i in 0..sizes.len() - 1 {
+            let w = read_tensor(&st, &format!("actor.{i}.weight"), &[sizes[i], sizes[i + 1]])
+                .map_err(invalid)?;
+            let b =
+                read_tensor(&st, &format!("actor.{i}.bias"), &[sizes[i + 1]]).map_err(invalid)?;
+            layers.push(Layer {
+                w: Array2::from_shape_vec((sizes[i], sizes[i + 1]), w).expect("shape checked"),
+                b: Array1::from_vec(b),
+            });
+        }
+        if st
+            .tensor(&format!("actor.{}.weight", sizes.len() - 1))
+            .is_ok()
+        {
+            return Err(invalid(
+                "file has more actor layers than layer_sizes describes".into(),
+            ));
+        }
+        let obs_mean = read_tensor(&st, "obs_norm.mean", &[obs_dim]).map_err(invalid)?;
+        let obs_var = read_tensor(&st, "obs_norm.var", &[obs_dim]).map_err(invalid)?;
+        if obs_var.iter().any(|&v| v < 0.0) {
+            return Err(invalid("obs_norm.var has negative entries".into()));
+        }
+        let ls = read_tensor(&st, "log_std", &[ACT_DIM]).map_err(invalid)?;
+        let model = PolicyModel {
+            actor: Mlp { layers, activation },
+            obs_mean,
+            obs_var,
+            obs_clip: num(keys::OBS_CLIP, get(keys::OBS_CLIP)?, path)?,
+            norm_eps: num(keys::NORM_EPS, get(keys::NORM_EPS)?, path)?,
+            log_std: [ls[0], ls[1]],
+            contract,
+            info: ModelInfo {
+                config: meta.get(keys::CONFIG).cloned().unwrap_or_default(),
+                env_steps: num(keys::ENV_STEPS, get(keys::ENV_STEPS)?, path)?,
+                git_commit: meta.get(keys::GIT_COMMIT).cloned().unwrap_or_default(),
+            },
+        };
+        Ok(model)
+    }
+}
+
+/// Collects named f32 tensors (as little-endian bytes) for one safetensors file; shared with the trainer's
+/// checkpoints.
+#[derive(Debug, Default)]
+pub struct TensorWriter {
+    items: Vec<(String, Vec<usize>, Vec<u8>)>,
+}
+
+impl TensorWriter {
+    /// Add a tensor; `data.len()` must equal the product of `shape`.
+    pub fn add(&mut self, name: String, shape: Vec<usize>, data: &[f32]) {
+        debug_assert_eq!(shape.iter().product::<usize>(), data.len());
+        let bytes = data.iter().flat_map(|v| v.to_le_bytes()).collect();
+        self.items.push((name, shape, bytes));
+    }
+
+    /// Serialise with the given metadata.
+    pub fn serialize(&self, meta: HashMap<String, String>) -> Result<Vec<u8>, String> {
+        let views = self
+            .items
+            .iter()
+            .map(|(n, s, b)| TensorView::new(Dtype::F32, s.clone(), b).map(|v| (n.clone(), v)))
+            .collect::<Result<Vec<_>, _>>()
+            .map_err(|e| e.to_string())?;
+        safetensors::serialize(views, Some(meta)).map_err(|e| e.to_string())
+    }
+}
+
+/// Read a finite `F32` tensor of exactly `shape`; the error string names the tensor and the problem.
+pub fn read_tensor(st: &SafeTensors<'_>, name: &str, shape: &[usize]) -> Result<Vec<f32>, String> {
+    let t = st
+        .tensor(name)
+        .map_err(|_| format!("tensor `{name}` is missing"))?;
+    if t.dtype() != Dtype::F32 {
+        return Err(format!(
+            "tensor `{name}` has dtype {:?}, expected F32",
+            t.dtype()
+        ));
+    }
+    if t.shape() != shape {
+        return Err(format!(
+            "tensor `{name}` has shape {:?}, expected {shape:?}",
+            t.shape()
+        ));
+    }
+    let v: Vec<f32> = t
+        .data()
+        .chunks_exact(4)
+        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+        .collect();
+    if let Some(i) = v.iter().position(|x| !x.is_finite()) {
+        return Err(format!(
+            "tensor `{name}` has a non-finite value at {i}; the training run diverged"
+        ));
+    }
+    Ok(v)
+}
+
+/// Write `bytes` to `path` so that a crash leaves either the old file or the new one, never a torn one:
+/// write a sibling temp file, fsync it, rename over `path`, fsync the directory.
+pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
+    let dir = match path.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    {
+        let mut f = std::fs::File::create(&tmp)?;
+        f.write_all(bytes)?;
+        f.sync_all()?;
+    }
+    std::fs::rename(&tmp, path)?;
+    if let Ok(d) = std::fs::File::open(&dir) {
+        let _ = d.sync_all();
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_xoshiro::Xoshiro256PlusPlus;
+
+    fn model() -> PolicyModel {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
+        let c = ObservationContract::default();
+        PolicyModel {
+            actor: Mlp::new(&[c.obs_dim(), 16, 2], Activation::Tanh, 1.0, &mut rng),
+            obs_mean: (0..c.obs_dim()).map(|i| i as f32 * 0.01).collect(),
+            obs_var: vec![0.5; c.obs_dim()],
+            obs_clip: 10.0,
+            norm_eps: 1e-8,
+            log_std: [-0.5, -0.25],
+            contract: c,
+            info: ModelInfo {
+                config: "x = 1\n".into(),
+                env_steps: 1234,
+                git_commit: "abc".into(),
+            },
+        }
+    }
+
+    #[test]
+    fn save_load_roundtrip_and_act_is_deterministic() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m.safetensors");
+        let m = model();
+        m.save(&p).unwrap();
+        let l = PolicyModel::load(&p).unwrap();
+        assert_eq!(m, l);
+        let obs = vec![0.3f32; 184];
+        let (mut s1, mut s2) = (m.scratch(), l.scratch());
+        let a = m.act(&obs, &mut s1).unwrap();
+        assert_eq!(a, l.act(&obs, &mut s2).unwrap());
+        assert!(a.iter().all(|v| v.abs() <= m.contract.a_max));
+        l.check_contract(&ObservationContract::default()).unwrap();
+        let other = ObservationContract {
+            n_beams: 360,
+            ..Default::default()
+        };
+        assert!(matches!(
+            l.check_contract(&other),
+            Err(ModelError::ContractMismatch { .. })
+        ));
+    }
+
+    #[test]
+    fn act_normalises_like_the_formula() {
+        let m = model();
+        let obs: Vec<f32> = (0..184).map(|i| (i as f32 * 0.37).sin()).collect();
+        let norm: Vec<f32> = obs
+            .iter()
+            .zip(&m.obs_mean)
+            .map(|(&x, &mu)| ((x - mu) / (0.5f32 + 1e-8).sqrt()).clamp(-10.0, 10.0))
+            .collect();
+        let mut s = m.actor.scratch();
+        let raw = m.actor.forward_one(&norm, &mut s).to_vec();
+        let a = m.act(&obs, &mut m.scratch()).unwrap();
+        assert!(
+            (a[0] - raw[0].clamp(-1.0, 1.0)).abs() < 1e-6
+                && (a[1] - raw[1].clamp(-1.0, 1.0)).abs() < 1e-6
+        );
+    }
+
+    #[test]
+    fn act_rejects_bad_input() {
+        let m = model();
+        let mut s = m.scratch();
+        assert!(matches!(
+            m.act(&[0.0; 10], &mut s),
+            Err(ModelError::ObsLen {
+                got: 10,
+                expected: 184
+            })
+        ));
+        let mut obs = vec![0.0f32; 184];
+        obs[7] = f32::NAN;
+        assert!(matches!(
+            m.act(&obs, &mut s),
+            Err(ModelError::NonFinite { index: 7, .. })
+        ));
+    }
+
+    #[test]
+    fn load_rejects_wrong_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("junk.safetensors");
+        std::fs::write(&p, b"not a model").unwrap();
+        assert!(matches!(
+            PolicyModel::load(&p),
+            Err(ModelError::Format { .. })
+        ));
+        assert!(matches!(
+            PolicyModel::load(&dir.path().join("missing")),
+            Err(ModelError::Io { .. })
+        ));
+        // A safetensors file without our metadata.
+        let mut t = TensorWriter::default();
+        t.add("x".into(), vec![1], &[1.0]);
+        std::fs::write(&p, t.serialize(HashMap::new()).unwrap()).unwrap();
+        let e = PolicyModel::load(&p).unwrap_err().to_string();
+        assert!(e.contains("not a dfps-nav policy"), "{e}");
+        // A policy whose weights disagree with its declared layer sizes.
+        let mut m = model();
+        m.actor.layers[0] = Layer::zeros(184, 8);
+        m.save(&p).unwrap();
+        let e = PolicyModel::load(&p).unwrap_err().to_string();
+        assert!(e.contains("shape"), "{e}");
+        // Diverged weights.
+        let mut m = model();
+        m.actor.layers[1].b[0] = f32::NAN;
+        m.save(&p).unwrap();
+        let e = PolicyModel::load(&p).unwrap_err().to_string();
+        assert!(e.contains("non-finite"), "{e}");
+    }
+
+    #[test]
+    fn atomic_write_replaces_and_leaves_no_temp() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("f.bin");
+        atomic_write(&p, b"one").unwrap();
+        atomic_write(&p, b"two").unwrap();
+        assert_eq!(std::fs::read(&p).unwrap(), b"two");
+        assert_eq!(std::fs::read_dir(dir.path()).unwrap().count(), 1);
+    }
+}
