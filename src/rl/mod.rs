@@ -1,6 +1,15 @@
 //! Reinforcement learning: PPO + GAE (paper Eq. 1, 2, 10), PSIL (Eq. 7–8), FAL (Eq. 3–6), SIL, and the
 //! unified objective (Eq. 9).
 
+pub mod bench;
+pub mod checkpoint;
+pub mod config;
 pub mod experience;
+pub mod gae;
 pub mod gaussian;
+pub mod normalizer;
+pub mod plot;
+pub mod ppo;
+pub mod rollout;
+pub mod train;
 pub mod trajectory;

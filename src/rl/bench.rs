@@ -1,0 +1,120 @@
+//! `dfps-nav bench train` and `dfps-nav bench infer`: throughput of the full training loop and of the update
+//! alone, and batch-1 latency of the paper's actor, as one JSON object each.
+
+use std::time::Instant;
+
+use rand::SeedableRng;
+use serde::Serialize;
+
+use super::config::TrainConfig;
+use super::experience::TrainRng;
+use super::train::{TrainError, Trainer};
+use crate::model::{ModelInfo, PolicyModel};
+use crate::nn::{Activation, Mlp};
+
+/// Result of `bench train`.
+#[derive(Debug, Clone, Serialize)]
+pub struct TrainBench {
+    /// Full loop (rollout + update) environment steps per second.
+    pub env_steps_per_s: f64,
+    /// Update samples (rollout samples × epochs) per second.
+    pub update_samples_per_s: f64,
+    /// Rollout alone, environment steps per second (simulator + policy forward).
+    pub rollout_steps_per_s: f64,
+    /// PPO epochs per update.
+    pub epochs: usize,
+    /// Parallel environments.
+    pub num_envs: usize,
+    /// Steps per env per rollout.
+    pub rollout_len: usize,
+    /// Minibatch size.
+    pub minibatch_size: usize,
+    /// Timed iterations (after one warm-up iteration).
+    pub iterations: usize,
+    /// Hidden layer widths.
+    pub hidden: Vec<usize>,
+    /// rayon threads.
+    pub threads: usize,
+    /// Build features that change numerics speed.
+    pub features: Vec<&'static str>,
+}
+
+/// Compiled-in features relevant to speed.
+pub fn features() -> Vec<&'static str> {
+    let mut f = vec![];
+    if cfg!(feature = "blas") {
+        f.push("blas");
+    }
+    f
+}
+
+/// Time `iterations` training iterations after one warm-up.
+pub fn bench_train(cfg: TrainConfig, iterations: usize) -> Result<TrainBench, TrainError> {
+    let mut t = Trainer::new(cfg.clone(), Vec::new())?;
+    t.iterate()?;
+    let (mut roll, mut upd, mut n) = (0.0, 0.0, 0usize);
+    for _ in 0..iterations.max(1) {
+        let r = t.iterate()?;
+        roll += r.rollout_s;
+        upd += r.update_s;
+        n += r.samples;
+    }
+    Ok(TrainBench {
+        env_steps_per_s: n as f64 / (roll + upd),
+        update_samples_per_s: (n * cfg.epochs) as f64 / upd,
+        rollout_steps_per_s: n as f64 / roll,
+        epochs: cfg.epochs,
+        num_envs: cfg.num_envs,
+        rollout_len: cfg.rollout_len,
+        minibatch_size: cfg.minibatch_size,
+        iterations: iterations.max(1),
+        hidden: cfg.hidden.clone(),
+        threads: rayon::current_num_threads(),
+        features: features(),
+    })
+}
+
+/// Result of `bench infer`.
+#[derive(Debug, Clone, Serialize)]
+pub struct InferBench {
+    /// Median latency of one `PolicyModel::act` (µs).
+    pub infer_us_p50: f64,
+    /// 99th percentile (µs).
+    pub infer_us_p99: f64,
+    /// Calls timed.
+    pub calls: usize,
+    /// Actor widths.
+    pub layer_sizes: Vec<usize>,
+}
+
+/// Batch-1 latency of the paper's actor (`184 → 256 → 256 → 128 → 2`, tanh) through `PolicyModel::act`,
+/// on the calling thread.
+pub fn bench_infer(calls: usize) -> InferBench {
+    let mut rng = TrainRng::seed_from_u64(0);
+    let c = msg_bridge::contract::ObservationContract::default();
+    let model = PolicyModel {
+        actor: Mlp::new(&[c.obs_dim(), 256, 256, 128, 2], Activation::Tanh, 0.01, &mut rng),
+        obs_mean: vec![0.0; c.obs_dim()],
+        obs_var: vec![1.0; c.obs_dim()],
+        obs_clip: 10.0,
+        norm_eps: 1e-8,
+        log_std: [0.0; 2],
+        contract: c,
+        info: ModelInfo::default(),
+    };
+    let mut s = model.scratch();
+    let obs: Vec<f32> = (0..c.obs_dim()).map(|i| ((i * 37 % 101) as f32) / 101.0).collect();
+    for _ in 0..200 {
+        std::hint::black_box(model.act(&obs, &mut s).ok());
+    }
+    let mut us: Vec<f64> = (0..calls.max(1))
+        .map(|_| {
+            let t = Instant::now();
+            std::hint::black_box(model.act(std::hint::black_box(&obs), &mut s).ok());
+            t.elapsed().as_secs_f64() * 1e6
+        })
+        .collect();
+    us.sort_by(|a, b| a.total_cmp(b));
+    let q = |p: f64| us[((us.len() - 1) as f64 * p).round() as usize];
+    InferBench { infer_us_p50: q(0.5), infer_us_p99: q(0.99), calls: us.len(), layer_sizes: model.actor.sizes() }
+}

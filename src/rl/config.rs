@@ -1,0 +1,259 @@
+//! Experiment configuration: one TOML file per experiment under `configs/`, hyper-parameters named as in the
+//! paper (Section IV-A) with the paper's values where it gives them, and `--set key=value` overrides.
+//!
+//! Unknown keys are rejected so a typo in a config cannot silently fall back to a default.
+
+use std::path::Path;
+
+use serde::{Deserialize, Serialize};
+use thiserror::Error;
+
+use crate::nn::Activation;
+use crate::sim::{Scenario, SimConfig};
+
+/// Config loading errors.
+#[derive(Debug, Error)]
+pub enum ConfigError {
+    /// File could not be read.
+    #[error("cannot read config {path}: {source}")]
+    Io {
+        /// File.
+        path: String,
+        /// OS error.
+        source: std::io::Error,
+    },
+    /// Not valid TOML / wrong keys or types.
+    #[error("config {path}: {message}")]
+    Parse {
+        /// File (or `--set`).
+        path: String,
+        /// Parser message, naming the offending key.
+        message: String,
+    },
+    /// A `--set` argument without `=`.
+    #[error("--set expects key=value (e.g. --set lr=1e-4 or --set sim.horizon=500), got {0:?}")]
+    BadOverride(String),
+    /// Semantically invalid values.
+    #[error("invalid config: {0}")]
+    Invalid(String),
+}
+
+/// All trainer hyper-parameters. Field names are the config keys.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Scenario trained on (`static`, `dynamic`, `static-noh`, `dynamic-noh`).
+    pub scenario: Scenario,
+    /// Run seed (networks, sampling, and the simulator's episode seeds).
+    pub seed: u64,
+    /// Total environment steps (paper: 1.2×10⁸).
+    pub total_steps: u64,
+    /// Parallel environments (paper: 600).
+    pub num_envs: usize,
+    /// Steps per environment per rollout (not given by the paper; 200 gives 1.2×10⁵ samples per update).
+    pub rollout_len: usize,
+    /// Discount γ (paper: 0.99).
+    pub gamma: f32,
+    /// GAE λ (paper: 0.95).
+    pub gae_lambda: f32,
+    /// PPO minibatch size (paper: 6×10⁴).
+    pub minibatch_size: usize,
+    /// Passes over the rollout per update.
+    pub epochs: usize,
+    /// PPO clip range ε.
+    pub clip_eps: f32,
+    /// Entropy bonus coefficient (the S(θ) term of Eq. 9).
+    pub ent_coef: f64,
+    /// Critic loss coefficient (Eq. 10).
+    pub vf_coef: f64,
+    /// Adam learning rate.
+    pub lr: f32,
+    /// Linearly anneal the learning rate to 0 over `total_steps`.
+    pub anneal_lr: bool,
+    /// Adam ε (CleanRL: 1e-5).
+    pub adam_eps: f32,
+    /// Global gradient-norm clip.
+    pub max_grad_norm: f64,
+    /// Normalise advantages per minibatch.
+    pub norm_adv: bool,
+    /// Hidden layer widths of actor and critic (paper: [256, 256, 128]).
+    pub hidden: Vec<usize>,
+    /// Hidden activation.
+    pub activation: Activation,
+    /// Initial log standard deviation of the Gaussian policy.
+    pub init_log_std: f32,
+    /// Normalised observations are clipped to ±this.
+    pub obs_clip: f32,
+    /// Episodes in the rolling window of success/collision rates and mean return.
+    pub stats_window: usize,
+    /// Checkpoint every this many iterations (0: only at the end / on Ctrl-C).
+    pub checkpoint_every: u64,
+    /// λ_PSIL of Eq. 9 (paper: 1; 0 turns PSIL off).
+    pub lambda_psil: f64,
+    /// λ_FAL of Eq. 9 (paper: 0.1; 0 turns FAL off).
+    pub lambda_fal: f64,
+    /// PSIL buffer capacity in samples (paper: 2×10⁷).
+    pub psil_buffer_size: usize,
+    /// Samples drawn from the PSIL buffer per minibatch update (paper: 6×10⁴).
+    pub psil_batch_size: usize,
+    /// PSIL efficiency weight w_eff (paper: 1).
+    pub psil_w_eff: f64,
+    /// PSIL smoothness weight w_smooth (paper: 0.5).
+    pub psil_w_smooth: f64,
+    /// PSIL priority exponent α (PER style).
+    pub psil_alpha: f64,
+    /// FAL buffer capacity in samples (paper: 2×10⁷).
+    pub fal_buffer_size: usize,
+    /// Samples drawn from the FAL buffer per minibatch update (paper: 6×10⁴).
+    pub fal_batch_size: usize,
+    /// FAL segment length (paper Table IV: 5 is best).
+    pub fal_segment_len: usize,
+    /// SIL loss coefficient (0: off).
+    pub sil_coef: f64,
+    /// SIL critic-term coefficient β.
+    pub sil_value_coef: f64,
+    /// SIL buffer capacity in samples.
+    pub sil_buffer_size: usize,
+    /// Samples drawn from the SIL buffer per minibatch update.
+    pub sil_batch_size: usize,
+    /// Simulator settings (defaults: paper Table I).
+    pub sim: SimConfig,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        Self {
+            scenario: Scenario::Static,
+            seed: 1,
+            total_steps: 120_000_000,
+            num_envs: 600,
+            rollout_len: 200,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            minibatch_size: 60_000,
+            epochs: 4,
+            clip_eps: 0.2,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            lr: 3e-4,
+            anneal_lr: true,
+            adam_eps: 1e-5,
+            max_grad_norm: 0.5,
+            norm_adv: true,
+            hidden: vec![256, 256, 128],
+            activation: Activation::Tanh,
+            init_log_std: 0.0,
+            obs_clip: 10.0,
+            stats_window: 500,
+            checkpoint_every: 10,
+            lambda_psil: 0.0,
+            lambda_fal: 0.0,
+            psil_buffer_size: 20_000_000,
+            psil_batch_size: 60_000,
+            psil_w_eff: 1.0,
+            psil_w_smooth: 0.5,
+            psil_alpha: 0.6,
+            fal_buffer_size: 20_000_000,
+            fal_batch_size: 60_000,
+            fal_segment_len: 5,
+            sil_coef: 0.0,
+            sil_value_coef: 0.01,
+            sil_buffer_size: 1_000_000,
+            sil_batch_size: 512,
+            sim: SimConfig::default(),
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Load `path` and apply `--set` overrides (`key=value`, dotted keys for nested tables, value parsed as
+    /// TOML and otherwise taken as a string).
+    pub fn load(path: &Path, overrides: &[String]) -> Result<Self, ConfigError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ConfigError::Io { path: path.display().to_string(), source })?;
+        Self::from_toml_str(&text, overrides, &path.display().to_string())
+    }
+
+    /// Parse TOML text and apply overrides (`origin` names the source in errors).
+    pub fn from_toml_str(text: &str, overrides: &[String], origin: &str) -> Result<Self, ConfigError> {
+        let mut table: toml::Table =
+            text.parse().map_err(|e: toml::de::Error| ConfigError::Parse { path: origin.into(), message: e.to_string() })?;
+        for o in overrides {
+            let (k, v) = o.split_once('=').ok_or_else(|| ConfigError::BadOverride(o.clone()))?;
+            let value: toml::Value = match format!("x = {v}").parse::<toml::Table>() {
+                Ok(mut t) => t.remove("x").unwrap_or(toml::Value::String(v.into())),
+                Err(_) => toml::Value::String(v.into()),
+            };
+            let mut cur = &mut table;
+            let parts: Vec<&str> = k.trim().split('.').collect();
+            for p in &parts[..parts.len() - 1] {
+                cur = cur
+                    .entry(p.to_string())
+                    .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+                    .as_table_mut()
+                    .ok_or_else(|| ConfigError::Invalid(format!("--set {k}: `{p}` is not a table")))?;
+            }
+            cur.insert(parts[parts.len() - 1].to_string(), value);
+        }
+        let cfg: TrainConfig = table
+            .try_into()
+            .map_err(|e: toml::de::Error| ConfigError::Parse { path: origin.into(), message: e.to_string() })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// The config as TOML text (stored in checkpoints and model metadata).
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).unwrap_or_default()
+    }
+
+    /// Check values that would make training meaningless or crash.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let bad = |m: String| Err(ConfigError::Invalid(m));
+        if self.num_envs == 0 || self.rollout_len == 0 {
+            return bad("num_envs and rollout_len must be ≥ 1".into());
+        }
+        if self.minibatch_size == 0 || self.epochs == 0 {
+            return bad("minibatch_size and epochs must be ≥ 1".into());
+        }
+        if !(0.0..1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.gae_lambda) {
+            return bad(format!("gamma must be in [0,1) and gae_lambda in [0,1], got {} and {}", self.gamma, self.gae_lambda));
+        }
+        if self.clip_eps <= 0.0 || self.lr <= 0.0 {
+            return bad("clip_eps and lr must be > 0".into());
+        }
+        if self.hidden.is_empty() || self.hidden.contains(&0) {
+            return bad("hidden must list at least one non-zero layer width".into());
+        }
+        Ok(())
+    }
+
+    /// Samples per rollout (`num_envs × rollout_len`).
+    pub fn batch_size(&self) -> usize {
+        self.num_envs * self.rollout_len
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn overrides_apply_and_typos_are_rejected() {
+        let c = TrainConfig::from_toml_str("lr = 1e-3\nepochs = 2\n", &["epochs=7".into(), "hidden=[32, 32]".into()], "t")
+            .unwrap();
+        assert_eq!((c.lr, c.epochs, c.hidden.clone()), (1e-3, 7, vec![32, 32]));
+        assert_eq!(c.gamma, 0.99);
+        let e = TrainConfig::from_toml_str("lerning_rate = 1\n", &[], "t").unwrap_err().to_string();
+        assert!(e.contains("lerning_rate"), "{e}");
+        assert!(matches!(TrainConfig::from_toml_str("", &["epochs".into()], "t"), Err(ConfigError::BadOverride(_))));
+        assert!(matches!(TrainConfig::from_toml_str("gamma = 1.5", &[], "t"), Err(ConfigError::Invalid(_))));
+    }
+
+    #[test]
+    fn roundtrips_through_toml() {
+        let c = TrainConfig::default();
+        let back = TrainConfig::from_toml_str(&c.to_toml(), &[], "t").unwrap();
+        assert_eq!(c, back);
+    }
+}

@@ -1,0 +1,431 @@
+//! The training loop behind `dfps-nav train`: rollout → GAE → PPO update (+ experience-module terms),
+//! per-iteration `metrics.csv`, `curves.svg`, atomic checkpoints, Ctrl-C handling, and the policy export.
+
+use std::fs::OpenOptions;
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Instant;
+
+use rand::SeedableRng;
+use thiserror::Error;
+
+use super::checkpoint::{Checkpoint, CheckpointError, CheckpointMeta};
+use super::config::{ConfigError, TrainConfig};
+use super::experience::{ExperienceModule, TrainRng};
+use super::normalizer::{RunningNorm, NORM_EPS};
+use super::ppo::{update, Agent, UpdateStats, UpdateWork};
+use super::rollout::{Collector, RolloutBuffer};
+use crate::model::{ModelError, ModelInfo, PolicyModel};
+use crate::sim::{Outcome, SimError};
+
+/// Training errors.
+#[derive(Debug, Error)]
+pub enum TrainError {
+    /// Bad config.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// Simulator failure.
+    #[error("simulator: {0}")]
+    Sim(#[from] SimError),
+    /// Checkpoint failure.
+    #[error(transparent)]
+    Checkpoint(#[from] CheckpointError),
+    /// Export failure.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// Output files.
+    #[error("{path}: {source}")]
+    Io {
+        /// File.
+        path: PathBuf,
+        /// OS error.
+        source: std::io::Error,
+    },
+    /// Anything else the user must act on.
+    #[error("{0}")]
+    Other(String),
+}
+
+/// What one iteration did.
+#[derive(Debug, Clone, Default)]
+pub struct IterationReport {
+    /// Loss terms and diagnostics.
+    pub update: UpdateStats,
+    /// Seconds spent collecting.
+    pub rollout_s: f64,
+    /// Seconds spent updating.
+    pub update_s: f64,
+    /// Samples in the rollout.
+    pub samples: usize,
+}
+
+/// The complete, resumable training state.
+pub struct Trainer {
+    /// Config.
+    pub cfg: TrainConfig,
+    /// Networks + optimiser.
+    pub agent: Agent,
+    /// Observation normaliser.
+    pub norm: RunningNorm,
+    /// The one RNG of the learner (sampling, shuffling, module sampling).
+    pub rng: TrainRng,
+    /// Environments and trajectories.
+    pub collector: Collector,
+    /// Rollout storage.
+    pub buf: RolloutBuffer,
+    /// Experience modules (PSIL, FAL, SIL).
+    pub modules: Vec<Box<dyn ExperienceModule>>,
+    /// Completed iterations.
+    pub iteration: u64,
+    /// Environment steps taken.
+    pub env_steps: u64,
+    /// Wall-clock seconds trained (all sessions).
+    pub wall_s: f64,
+    work: UpdateWork,
+}
+
+impl Trainer {
+    /// A fresh run.
+    pub fn new(cfg: TrainConfig, modules: Vec<Box<dyn ExperienceModule>>) -> Result<Self, TrainError> {
+        cfg.validate()?;
+        let collector = Collector::new(&cfg.sim, cfg.scenario, cfg.num_envs, cfg.seed, cfg.stats_window)?;
+        let d = collector.obs_dim();
+        // The learner RNG is seeded apart from the simulator's episode seeds.
+        let mut rng = TrainRng::seed_from_u64(cfg.seed ^ 0x5EED_0F_1EA2_7E2);
+        let agent = Agent::new(&cfg, d, &mut rng);
+        Ok(Self {
+            norm: RunningNorm::new(d, cfg.obs_clip),
+            buf: RolloutBuffer::new(cfg.num_envs, cfg.rollout_len, d),
+            agent,
+            rng,
+            collector,
+            modules,
+            iteration: 0,
+            env_steps: 0,
+            wall_s: 0.0,
+            work: UpdateWork::default(),
+            cfg,
+        })
+    }
+
+    /// One rollout + update.
+    pub fn iterate(&mut self) -> Result<IterationReport, TrainError> {
+        if self.cfg.anneal_lr {
+            let frac = 1.0 - (self.env_steps as f64 / self.cfg.total_steps.max(1) as f64);
+            self.agent.adam.lr = (self.cfg.lr as f64 * frac.max(0.0)) as f32;
+        } else {
+            self.agent.adam.lr = self.cfg.lr;
+        }
+        let t0 = Instant::now();
+        self.collector.collect(
+            &self.agent,
+            &mut self.norm,
+            &mut self.rng,
+            &mut self.buf,
+            &mut self.modules,
+            self.cfg.gamma,
+            self.cfg.gae_lambda,
+        )?;
+        let rollout_s = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let st = update(&mut self.agent, &self.cfg, &self.buf, &mut self.modules, &self.norm, &mut self.rng, &mut self.work);
+        let update_s = t1.elapsed().as_secs_f64();
+        self.iteration += 1;
+        self.env_steps += self.buf.len() as u64;
+        self.wall_s += rollout_s + update_s;
+        Ok(IterationReport { update: st, rollout_s, update_s, samples: self.buf.len() })
+    }
+
+    /// The deployable policy (actor + normaliser + contract + provenance).
+    pub fn policy_model(&self) -> PolicyModel {
+        PolicyModel {
+            actor: self.agent.actor.clone(),
+            obs_mean: self.norm.mean_f32(),
+            obs_var: self.norm.var_f32(),
+            obs_clip: self.norm.clip,
+            norm_eps: NORM_EPS,
+            log_std: self.agent.log_std,
+            contract: self.cfg.sim.contract,
+            info: ModelInfo { config: self.cfg.to_toml(), env_steps: self.env_steps, git_commit: git_commit() },
+        }
+    }
+
+    /// Snapshot the whole state.
+    pub fn checkpoint(&self) -> Checkpoint {
+        let mut traj_actions = Vec::new();
+        let mut traj_len = Vec::new();
+        for t in &self.collector.trajs {
+            traj_actions.extend_from_slice(&t.actions);
+            traj_len.push(t.len());
+        }
+        Checkpoint {
+            agent: self.agent.clone(),
+            meta: CheckpointMeta {
+                config: self.cfg.to_toml(),
+                iteration: self.iteration,
+                env_steps: self.env_steps,
+                wall_s: self.wall_s,
+                rng: self.rng.clone(),
+                adam_t: self.agent.adam.t,
+                adam_lr: self.agent.adam.lr,
+                norm: self.norm.clone(),
+                recent: self.collector.stats.recent.iter().map(|e| (e.outcome, e.episode_return, e.steps)).collect(),
+                episodes_total: self.collector.stats.total,
+                env_episode: self.collector.envs.iter().map(|e| e.episode()).collect(),
+                traj_len,
+                actor_sizes: self.agent.actor.sizes(),
+                critic_sizes: self.agent.critic.sizes(),
+                activation: self.agent.actor.activation.as_str().into(),
+            },
+            traj_actions,
+        }
+    }
+
+    /// Rebuild a trainer from a checkpoint: learner state is restored exactly and every environment is put
+    /// back mid-episode by replaying its ongoing trajectory, so training continues as if never stopped.
+    /// The config stored in the checkpoint is used (except `total_steps`, which `cfg` may extend).
+    pub fn from_checkpoint(
+        ck: Checkpoint,
+        total_steps: Option<u64>,
+        modules: Vec<Box<dyn ExperienceModule>>,
+    ) -> Result<Self, TrainError> {
+        let mut cfg = TrainConfig::from_toml_str(&ck.meta.config, &[], "checkpoint")?;
+        if let Some(s) = total_steps {
+            cfg.total_steps = s;
+        }
+        let mut collector = Collector::new(&cfg.sim, cfg.scenario, cfg.num_envs, cfg.seed, cfg.stats_window)?;
+        if ck.meta.env_episode.len() != cfg.num_envs || ck.meta.traj_len.len() != cfg.num_envs {
+            return Err(TrainError::Other("checkpoint env count does not match its config".into()));
+        }
+        let mut off = 0;
+        for e in 0..cfg.num_envs {
+            let k = ck.meta.traj_len[e];
+            collector.restore(e, ck.meta.env_episode[e], &ck.traj_actions[off * 2..(off + k) * 2])?;
+            off += k;
+        }
+        collector.stats.recent = ck.recent().collect();
+        collector.stats.total = ck.meta.episodes_total;
+        let d = collector.obs_dim();
+        let mut agent = ck.agent;
+        agent.adam.eps = cfg.adam_eps;
+        Ok(Self {
+            norm: ck.meta.norm,
+            buf: RolloutBuffer::new(cfg.num_envs, cfg.rollout_len, d),
+            agent,
+            rng: ck.meta.rng,
+            collector,
+            modules,
+            iteration: ck.meta.iteration,
+            env_steps: ck.meta.env_steps,
+            wall_s: ck.meta.wall_s,
+            work: UpdateWork::default(),
+            cfg,
+        })
+    }
+
+    /// Success rate over the rolling window.
+    pub fn success_rate(&self) -> f64 {
+        self.collector.stats.rate(Outcome::Success)
+    }
+}
+
+/// `git rev-parse HEAD`, or `unknown` outside a repository.
+pub fn git_commit() -> String {
+    std::process::Command::new("git")
+        .args(["rev-parse", "HEAD"])
+        .output()
+        .ok()
+        .filter(|o| o.status.success())
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_else(|| "unknown".into())
+}
+
+/// Options of `dfps-nav train`.
+#[derive(Debug, Clone)]
+pub struct TrainOptions {
+    /// Config file.
+    pub config: PathBuf,
+    /// Run directory.
+    pub out: PathBuf,
+    /// Seed override.
+    pub seed: Option<u64>,
+    /// `total_steps` override.
+    pub steps: Option<u64>,
+    /// Continue from `out/checkpoint.safetensors`.
+    pub resume: bool,
+    /// `--set key=value` overrides.
+    pub overrides: Vec<String>,
+    /// Show the progress bar.
+    pub progress: bool,
+}
+
+/// Files in a run directory.
+pub mod files {
+    /// Per-iteration metrics.
+    pub const METRICS: &str = "metrics.csv";
+    /// Fig. 4-style curves.
+    pub const CURVES: &str = "curves.svg";
+    /// Resumable state.
+    pub const CHECKPOINT: &str = "checkpoint.safetensors";
+    /// Exported policy.
+    pub const POLICY: &str = "policy.safetensors";
+    /// Config as used.
+    pub const CONFIG: &str = "config.toml";
+}
+
+/// Column names of `metrics.csv` (module loss columns follow the fixed ones).
+pub const METRIC_COLUMNS: &[&str] = &[
+    "iteration",
+    "env_steps",
+    "wall_s",
+    "mean_return",
+    "entropy",
+    "success_rate",
+    "collision_rate",
+    "timeout_rate",
+    "episodes",
+    "loss_policy",
+    "loss_value",
+    "loss_entropy",
+    "approx_kl",
+    "clip_frac",
+    "grad_norm",
+    "lr",
+    "env_steps_per_s",
+    "update_samples_per_s",
+];
+
+fn metrics_header(modules: &[Box<dyn ExperienceModule>]) -> String {
+    let mut h: Vec<String> = METRIC_COLUMNS.iter().map(|s| s.to_string()).collect();
+    h.extend(modules.iter().map(|m| format!("loss_{}", m.name())));
+    h.join(",")
+}
+
+fn metrics_row(t: &Trainer, r: &IterationReport) -> String {
+    let s = &t.collector.stats;
+    let u = &r.update;
+    let ent = u.term("entropy").unwrap_or(f64::NAN);
+    let mut v: Vec<String> = vec![
+        t.iteration.to_string(),
+        t.env_steps.to_string(),
+        format!("{:.3}", t.wall_s),
+        format!("{:.6}", s.mean_return()),
+        format!("{ent:.6}"),
+        format!("{:.6}", s.rate(Outcome::Success)),
+        format!("{:.6}", s.rate(Outcome::Collision)),
+        format!("{:.6}", s.rate(Outcome::Timeout)),
+        s.total.to_string(),
+        format!("{:.6}", u.term("policy").unwrap_or(f64::NAN)),
+        format!("{:.6}", u.term("value").unwrap_or(f64::NAN)),
+        format!("{:.6}", -ent),
+        format!("{:.6}", u.approx_kl),
+        format!("{:.6}", u.clip_frac),
+        format!("{:.6}", u.grad_norm),
+        format!("{:.3e}", t.agent.adam.lr),
+        format!("{:.1}", r.samples as f64 / (r.rollout_s + r.update_s).max(1e-9)),
+        format!("{:.1}", (r.samples * t.cfg.epochs) as f64 / r.update_s.max(1e-9)),
+    ];
+    v.extend(t.modules.iter().map(|m| format!("{:.6}", u.term(m.name()).unwrap_or(0.0))));
+    v.join(",")
+}
+
+/// Keep header + rows with `iteration ≤ keep` (rows logged after the last checkpoint are replayed on resume).
+fn truncate_metrics(path: &Path, keep: u64) -> std::io::Result<()> {
+    let Ok(text) = std::fs::read_to_string(path) else { return Ok(()) };
+    let mut out = String::new();
+    for (i, line) in text.lines().enumerate() {
+        let it: Option<u64> = line.split(',').next().and_then(|s| s.parse().ok());
+        if i == 0 || it.is_some_and(|it| it <= keep) {
+            out.push_str(line);
+            out.push('\n');
+        }
+    }
+    crate::model::atomic_write(path, out.as_bytes())
+}
+
+/// Run `dfps-nav train`. Returns the trainer at the end (for tests and the CLI summary).
+pub fn run(opts: &TrainOptions, make_modules: &dyn Fn(&TrainConfig) -> Vec<Box<dyn ExperienceModule>>) -> Result<Trainer, TrainError> {
+    let io = |path: &Path| {
+        let path = path.to_path_buf();
+        move |source| TrainError::Io { path: path.clone(), source }
+    };
+    std::fs::create_dir_all(&opts.out).map_err(io(&opts.out))?;
+    let ck_path = opts.out.join(files::CHECKPOINT);
+    let metrics_path = opts.out.join(files::METRICS);
+    let mut trainer = if opts.resume {
+        let ck = Checkpoint::load(&ck_path)?;
+        let cfg = TrainConfig::from_toml_str(&ck.meta.config, &[], "checkpoint")?;
+        let t = Trainer::from_checkpoint(ck, opts.steps, make_modules(&cfg))?;
+        truncate_metrics(&metrics_path, t.iteration).map_err(io(&metrics_path))?;
+        t
+    } else {
+        let mut cfg = TrainConfig::load(&opts.config, &opts.overrides)?;
+        if let Some(s) = opts.seed {
+            cfg.seed = s;
+        }
+        if let Some(s) = opts.steps {
+            cfg.total_steps = s;
+        }
+        let modules = make_modules(&cfg);
+        Trainer::new(cfg, modules)?
+    };
+    std::fs::write(opts.out.join(files::CONFIG), trainer.cfg.to_toml()).map_err(io(&opts.out))?;
+    let fresh_metrics = !opts.resume || !metrics_path.exists();
+    let mut metrics = OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&metrics_path)
+        .map_err(io(&metrics_path))?;
+    if fresh_metrics {
+        metrics.set_len(0).map_err(io(&metrics_path))?;
+        writeln!(metrics, "{}", metrics_header(&trainer.modules)).map_err(io(&metrics_path))?;
+    }
+
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        // A second handler registration (tests calling `run` twice) is harmless: the first flag keeps working.
+        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
+    }
+    let total = trainer.cfg.total_steps;
+    let bar = if opts.progress {
+        let b = indicatif::ProgressBar::new(total);
+        b.set_style(
+            indicatif::ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:30}] {human_pos}/{human_len} steps · {msg}",
+            )
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar())
+            .progress_chars("=> "),
+        );
+        b.set_position(trainer.env_steps);
+        b
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    while trainer.env_steps < total && !stop.load(Ordering::SeqCst) {
+        let r = trainer.iterate()?;
+        writeln!(metrics, "{}", metrics_row(&trainer, &r)).map_err(io(&metrics_path))?;
+        metrics.flush().map_err(io(&metrics_path))?;
+        let s = &trainer.collector.stats;
+        bar.set_position(trainer.env_steps.min(total));
+        bar.set_message(format!(
+            "{:.0} steps/s · return {:.2} · success {:.1}% · collision {:.1}%",
+            r.samples as f64 / (r.rollout_s + r.update_s).max(1e-9),
+            s.mean_return(),
+            100.0 * s.rate(Outcome::Success),
+            100.0 * s.rate(Outcome::Collision)
+        ));
+        if trainer.cfg.checkpoint_every > 0 && trainer.iteration % trainer.cfg.checkpoint_every == 0 {
+            trainer.checkpoint().save(&ck_path)?;
+            let _ = super::plot::plot_runs(&[opts.out.clone()], &opts.out.join(files::CURVES));
+        }
+    }
+    bar.finish();
+    trainer.checkpoint().save(&ck_path)?;
+    trainer.policy_model().save(&opts.out.join(files::POLICY))?;
+    super::plot::plot_runs(&[opts.out.clone()], &opts.out.join(files::CURVES))
+        .map_err(|e| TrainError::Other(format!("writing curves: {e}")))?;
+    Ok(trainer)
+}
