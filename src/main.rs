@@ -1,5 +1,127 @@
-//! `dfps-nav`: the workstation CLI (simulator benchmarks, training, evaluation, replay, demo).
+//! `dfps-nav`: the workstation CLI — simulator benchmarks and rendering, training, evaluation, rosbag
+//! replay and the closed-loop demo.
 
-fn main() {
-    println!("dfps-nav");
+use clap::{Parser, Subcommand};
+use dfps_nav::sim::{self, render, Env, Scenario, SimConfig};
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+#[derive(Parser)]
+#[command(
+    name = "dfps-nav",
+    version,
+    about = "DFPS-Nav: failure-aversion learning for robot navigation",
+    long_about = "DFPS-Nav: train, evaluate and benchmark the paper's navigation policy on a fast Rust simulator of the paper's Table I world.\n\nStart with `dfps-nav render` to see a scene, `dfps-nav bench sim` to measure the simulator, and the README for training and deployment."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Measure throughput (simulator, trainer, inference).
+    #[command(subcommand)]
+    Bench(BenchCommand),
+    /// Draw a generated scene (obstacles, traps, start, goal, LiDAR rays) as SVG.
+    Render(RenderArgs),
+}
+
+#[derive(Subcommand)]
+enum BenchCommand {
+    /// Simulator env-steps per second with random actions, LiDAR on, all obstacles.
+    Sim(BenchSimArgs),
+}
+
+#[derive(clap::Args)]
+struct BenchSimArgs {
+    /// Scenario family: static, dynamic, static-noh, dynamic-noh.
+    #[arg(long, default_value = "dynamic")]
+    scenario: Scenario,
+    /// Parallel environments.
+    #[arg(long, default_value_t = 600)]
+    envs: usize,
+    /// Timed steps per environment.
+    #[arg(long, default_value_t = 200)]
+    steps: usize,
+    /// Seed of the generated worlds and the random actions.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Simulator config TOML (defaults: the paper's Table I).
+    #[arg(long)]
+    sim_config: Option<PathBuf>,
+    /// Print one JSON object instead of a sentence.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args)]
+struct RenderArgs {
+    /// Scenario family: static, dynamic, static-noh, dynamic-noh.
+    #[arg(long, default_value = "static")]
+    scenario: Scenario,
+    /// Seed of the scene (the run seed of environment 0, episode `--episode`).
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Episode index within the seed.
+    #[arg(long, default_value_t = 0)]
+    episode: u64,
+    /// Simulator config TOML (defaults: the paper's Table I).
+    #[arg(long)]
+    sim_config: Option<PathBuf>,
+    /// Output SVG path.
+    #[arg(long, default_value = "scene.svg")]
+    out: PathBuf,
+}
+
+fn load_sim_config(path: Option<&PathBuf>) -> Result<SimConfig, String> {
+    match path {
+        None => Ok(SimConfig::default()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
+            let cfg: SimConfig = toml::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?;
+            cfg.validate().map_err(|e| format!("{}: {e}", p.display()))?;
+            Ok(cfg)
+        }
+    }
+}
+
+fn run(cli: Cli) -> Result<(), String> {
+    match cli.command {
+        Command::Bench(BenchCommand::Sim(a)) => {
+            let cfg = load_sim_config(a.sim_config.as_ref())?;
+            let r = sim::bench::run(&cfg, a.scenario, a.envs, a.steps, a.seed).map_err(|e| e.to_string())?;
+            if a.json {
+                println!("{}", serde_json::to_string(&r).map_err(|e| e.to_string())?);
+            } else {
+                println!(
+                    "{}: {:.0} env-steps/s ({} envs × {} steps in {:.2} s on {} threads, {} episodes ended)",
+                    r.scenario, r.env_steps_per_s, r.envs, r.steps, r.seconds, r.threads, r.episodes
+                );
+            }
+        }
+        Command::Render(a) => {
+            let cfg = load_sim_config(a.sim_config.as_ref())?;
+            let mut env = Env::new(&cfg, a.scenario, a.seed, 0).map_err(|e| e.to_string())?;
+            env.reset_to(a.episode).map_err(|e| e.to_string())?;
+            let mut obs = vec![0.0; cfg.contract.obs_dim()];
+            env.observe(&mut obs);
+            let lidar = sim::lidar::Lidar::new(cfg.contract.n_beams, cfg.contract.lidar_range);
+            let drawing =
+                render::SceneDrawing { rays: Some((&lidar, env.position(), env.last_scan())), traces: vec![] };
+            render::render_svg(&a.out, env.world(), &drawing)?;
+            eprintln!("wrote {}", a.out.display());
+        }
+    }
+    Ok(())
+}
+
+fn main() -> ExitCode {
+    match run(Cli::parse()) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::FAILURE
+        }
+    }
 }

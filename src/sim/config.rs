@@ -1,0 +1,295 @@
+//! Every simulator default in one typed, serde-(de)serialisable place, so an experiment TOML can change any
+//! of them. Defaults follow the paper's Table I and Section III-A; where the paper is silent the choice is
+//! documented here and in `docs/simulator.md` / `docs/reward.md`.
+
+use msg_bridge::contract::ObservationContract;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+use std::str::FromStr;
+
+/// A scenario family, selectable by name on the command line and in configs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, Default)]
+pub enum Scenario {
+    /// Static discs + H-shaped traps.
+    #[default]
+    #[serde(rename = "static")]
+    Static,
+    /// Static discs + traps + dynamic discs.
+    #[serde(rename = "dynamic")]
+    Dynamic,
+    /// Static discs, no traps (the paper's † rows).
+    #[serde(rename = "static-noh")]
+    StaticNoH,
+    /// Static + dynamic discs, no traps (the paper's † rows).
+    #[serde(rename = "dynamic-noh")]
+    DynamicNoH,
+}
+
+impl Scenario {
+    /// All scenario families, in the paper's order.
+    pub const ALL: [Scenario; 4] = [Scenario::Static, Scenario::Dynamic, Scenario::StaticNoH, Scenario::DynamicNoH];
+
+    /// Whether this family spawns H-shaped traps.
+    pub fn has_traps(self) -> bool {
+        matches!(self, Scenario::Static | Scenario::Dynamic)
+    }
+
+    /// Whether this family spawns dynamic discs.
+    pub fn has_dynamic(self) -> bool {
+        matches!(self, Scenario::Dynamic | Scenario::DynamicNoH)
+    }
+
+    /// The name used on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Scenario::Static => "static",
+            Scenario::Dynamic => "dynamic",
+            Scenario::StaticNoH => "static-noh",
+            Scenario::DynamicNoH => "dynamic-noh",
+        }
+    }
+}
+
+impl fmt::Display for Scenario {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl FromStr for Scenario {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        Scenario::ALL
+            .into_iter()
+            .find(|sc| sc.name() == s)
+            .ok_or_else(|| format!("unknown scenario '{s}': expected one of static, dynamic, static-noh, dynamic-noh"))
+    }
+}
+
+/// An inclusive range `[lo, hi]` sampled uniformly.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Range<T> {
+    /// Lower bound.
+    pub lo: T,
+    /// Upper bound.
+    pub hi: T,
+}
+
+impl<T> Range<T> {
+    /// `[lo, hi]`.
+    pub const fn new(lo: T, hi: T) -> Self {
+        Self { lo, hi }
+    }
+}
+
+/// The reward of Section III-A. `k1…k6, rho0, r_safe, n_r, delta_max` are the paper's; `r_step`, `r_succ`,
+/// `r_coll` and the definitions of θ_dir and θ_v are ours (see `docs/reward.md`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RewardConfig {
+    /// Goal-progress weight (per Δmax of progress).
+    pub k1: f32,
+    /// Heading-improvement weight (θ_dir).
+    pub k2: f32,
+    /// Heading-error weight (θ_v).
+    pub k3: f32,
+    /// Obstacle-proximity weight (r_o1).
+    pub k4: f32,
+    /// Obstacle-approach weight (r_o2).
+    pub k5: f32,
+    /// Speed reward weight.
+    pub k6: f32,
+    /// Distance below which the obstacle terms act (m).
+    pub rho0: f32,
+    /// Success radius around the goal and collision distance to a surface (m).
+    pub r_safe: f32,
+    /// Exponent of r_o1.
+    pub n_r: f32,
+    /// Normalising step length Δmax (m).
+    pub delta_max: f32,
+    /// Constant per-step reward (negative: a cost of time).
+    pub r_step: f32,
+    /// Terminal reward on success.
+    pub r_succ: f32,
+    /// Terminal reward on collision.
+    pub r_coll: f32,
+}
+
+impl Default for RewardConfig {
+    fn default() -> Self {
+        Self {
+            k1: 5.0,
+            k2: 3.0,
+            k3: 1.0,
+            k4: 3.0,
+            k5: 2.0,
+            k6: 0.1,
+            rho0: 0.3,
+            r_safe: 0.05,
+            n_r: 1.8,
+            delta_max: 0.1,
+            r_step: -0.05,
+            r_succ: 200.0,
+            r_coll: -400.0,
+        }
+    }
+}
+
+/// The world of Table I.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SimConfig {
+    /// Half the side of the square map: the map is `[-h, h]²` (Table I: 1.0 → 2 m × 2 m).
+    pub map_half_size: f32,
+    /// Agent disc radius (Table I: 0.05 m).
+    pub agent_radius: f32,
+    /// Number of static discs (Table I: 5–15).
+    pub static_count: Range<u32>,
+    /// Radius of static discs (Table I: 0.15–0.3 m).
+    pub static_radius: Range<f32>,
+    /// Number of H-shaped traps in families with traps (Table I: 2).
+    pub trap_count: u32,
+    /// Length of each H bar and of its crossbar (Table I: 0.3–0.5 m).
+    pub trap_length: Range<f32>,
+    /// Thickness of the H bars (Table I: 0.08 m).
+    pub trap_thickness: f32,
+    /// Number of dynamic discs in dynamic families (Table I: 1–3).
+    pub dynamic_count: Range<u32>,
+    /// Radius of dynamic discs (paper silent; 0.1 m).
+    pub dynamic_radius: f32,
+    /// Each velocity axis of a dynamic disc is drawn from `U[-s, s]` (Table I: 0.5 m/s).
+    pub dynamic_speed: f32,
+    /// Episode horizon in steps (Table I: 1000).
+    pub horizon: u32,
+    /// Minimum straight-line start–goal distance (paper silent; 1.0 m).
+    pub min_start_goal_distance: f32,
+    /// Minimum free space around start and goal, surface distance from the agent centre (0.15 m).
+    pub spawn_clearance: f32,
+    /// Minimum initial surface distance between the agent and a dynamic disc (0.3 m).
+    pub dynamic_spawn_clearance: f32,
+    /// Reject worlds in which the goal cannot be reached from the start around the static obstacles
+    /// (grid flood fill at `grid_resolution`). The paper is silent; an unreachable goal would only teach timeouts.
+    pub require_reachable: bool,
+    /// Cell size of the occupancy grid used for reachability (and for the sim-robot's global planner).
+    pub grid_resolution: f32,
+    /// World generation gives up with an error after this many rejected worlds.
+    pub max_world_attempts: u32,
+    /// Start/goal samples tried per world before the world is rejected.
+    pub max_spawn_samples: u32,
+    /// Beam count, LiDAR range, v_max, a_max and dt: the observation contract shared with the robot.
+    pub contract: ObservationContract,
+    /// The reward.
+    pub reward: RewardConfig,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self {
+            map_half_size: 1.0,
+            agent_radius: 0.05,
+            static_count: Range::new(5, 15),
+            static_radius: Range::new(0.15, 0.3),
+            trap_count: 2,
+            trap_length: Range::new(0.3, 0.5),
+            trap_thickness: 0.08,
+            dynamic_count: Range::new(1, 3),
+            dynamic_radius: 0.1,
+            dynamic_speed: 0.5,
+            horizon: 1000,
+            min_start_goal_distance: 1.0,
+            spawn_clearance: 0.15,
+            dynamic_spawn_clearance: 0.3,
+            require_reachable: true,
+            grid_resolution: 0.05,
+            max_world_attempts: 1000,
+            max_spawn_samples: 200,
+            contract: ObservationContract::default(),
+            reward: RewardConfig::default(),
+        }
+    }
+}
+
+impl SimConfig {
+    /// Check that the configuration describes a world that can exist; called by every constructor.
+    pub fn validate(&self) -> Result<(), String> {
+        let h = self.map_half_size;
+        let pos = |name: &str, v: f32| {
+            if v > 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("{name} must be > 0, got {v}"))
+            }
+        };
+        pos("map_half_size", h)?;
+        pos("agent_radius", self.agent_radius)?;
+        pos("trap_thickness", self.trap_thickness)?;
+        pos("dynamic_radius", self.dynamic_radius)?;
+        pos("grid_resolution", self.grid_resolution)?;
+        pos("contract.dt", self.contract.dt)?;
+        pos("contract.v_max", self.contract.v_max)?;
+        pos("contract.lidar_range", self.contract.lidar_range)?;
+        pos("reward.delta_max", self.reward.delta_max)?;
+        pos("reward.r_safe", self.reward.r_safe)?;
+        if self.reward.rho0 <= self.reward.r_safe {
+            return Err(format!(
+                "reward.rho0 ({}) must exceed reward.r_safe ({})",
+                self.reward.rho0, self.reward.r_safe
+            ));
+        }
+        if self.static_count.lo > self.static_count.hi || self.dynamic_count.lo > self.dynamic_count.hi {
+            return Err("count ranges need lo <= hi".into());
+        }
+        if self.static_radius.lo > self.static_radius.hi || self.trap_length.lo > self.trap_length.hi {
+            return Err("radius/length ranges need lo <= hi".into());
+        }
+        if self.static_radius.lo <= 0.0 || self.trap_length.lo <= 0.0 {
+            return Err("static_radius and trap_length must be > 0".into());
+        }
+        if self.min_start_goal_distance >= 2.0 * std::f32::consts::SQRT_2 * h {
+            return Err(format!(
+                "min_start_goal_distance {} cannot fit in a {}-m map",
+                self.min_start_goal_distance,
+                2.0 * h
+            ));
+        }
+        let side = super::grid::OccupancyGrid::side_for(h, self.grid_resolution);
+        if side > super::grid::MAX_SIDE {
+            return Err(format!(
+                "grid_resolution {} gives a {side}-cell grid side for a {}-m map; the limit is {}: raise grid_resolution",
+                self.grid_resolution,
+                2.0 * h,
+                super::grid::MAX_SIDE
+            ));
+        }
+        if self.contract.n_beams == 0 {
+            return Err("contract.n_beams must be > 0".into());
+        }
+        if self.horizon == 0 || self.max_world_attempts == 0 || self.max_spawn_samples == 0 {
+            return Err("horizon, max_world_attempts and max_spawn_samples must be > 0".into());
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scenario_names_round_trip() {
+        for s in Scenario::ALL {
+            assert_eq!(s.name().parse::<Scenario>().unwrap(), s);
+        }
+        assert!("nope".parse::<Scenario>().is_err());
+    }
+
+    #[test]
+    fn default_is_valid_and_paper_values() {
+        let c = SimConfig::default();
+        c.validate().unwrap();
+        assert_eq!(c.horizon, 1000);
+        assert_eq!(c.contract.n_beams, 180);
+        assert_eq!(c.reward.k1, 5.0);
+        assert_eq!(c.reward.n_r, 1.8);
+    }
+}

@@ -1,0 +1,278 @@
+//! One navigation environment: a holonomic double-integrator disc in a [`World`], the LiDAR, and the
+//! reward. [`super::VecEnv`] runs many of these in parallel; evaluation and rendering use one directly.
+
+use super::config::{Scenario, SimConfig};
+use super::lidar::Lidar;
+use super::reward::{heading_error, reward_terms, RewardState, RewardTerms, Terminal};
+use super::world::{SimError, World};
+use super::Outcome;
+use rand::SeedableRng;
+use rand_xoshiro::Xoshiro256PlusPlus;
+use serde::{Deserialize, Serialize};
+use std::sync::Arc;
+
+/// What an episode was, for evaluation (SPL, SCT) and logs.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeRecord {
+    /// Environment index within its `VecEnv` (0 for a lone `Env`).
+    pub env: usize,
+    /// Episode index within that environment (with the run seed, it regenerates the episode exactly).
+    pub episode: u64,
+    /// How it ended.
+    pub outcome: Outcome,
+    /// Steps taken.
+    pub steps: u32,
+    /// Distance travelled P (m).
+    pub path_length: f32,
+    /// Straight start–goal distance L (m).
+    pub start_goal_distance: f32,
+    /// Episode time T_act = steps·dt (s).
+    pub time_s: f32,
+    /// Undiscounted return.
+    pub episode_return: f32,
+}
+
+/// The result of one [`Env::step`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepResult {
+    /// r_{t+1}.
+    pub reward: f32,
+    /// The reward broken into its terms.
+    pub terms: RewardTerms,
+    /// Success or collision (a true terminal state: no bootstrap).
+    pub terminated: bool,
+    /// The horizon ran out (not terminal: bootstrap from V(s_T)).
+    pub truncated: bool,
+    /// Agent velocity after the step.
+    pub velocity: [f32; 2],
+    /// Set when the episode ended on this step.
+    pub record: Option<EpisodeRecord>,
+}
+
+/// The seed of episode `episode` of environment `env` in a run seeded `run_seed` (splitmix64 mixing, so
+/// neighbouring indices give unrelated streams).
+pub fn episode_seed(run_seed: u64, env: usize, episode: u64) -> u64 {
+    fn splitmix(mut z: u64) -> u64 {
+        z = z.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    splitmix(splitmix(splitmix(run_seed) ^ env as u64) ^ episode)
+}
+
+/// A single environment.
+#[derive(Debug, Clone)]
+pub struct Env {
+    cfg: Arc<SimConfig>,
+    lidar: Arc<Lidar>,
+    scenario: Scenario,
+    run_seed: u64,
+    index: usize,
+    episode: u64,
+    world: World,
+    pos: [f32; 2],
+    vel: [f32; 2],
+    steps: u32,
+    path_length: f32,
+    episode_return: f32,
+    state: RewardState,
+    scan: Vec<f32>,
+}
+
+impl Env {
+    /// Environment `index` of a run seeded `run_seed`, at its first episode.
+    pub fn new(cfg: &SimConfig, scenario: Scenario, run_seed: u64, index: usize) -> Result<Self, SimError> {
+        cfg.validate().map_err(SimError::Config)?;
+        let lidar = Arc::new(Lidar::new(cfg.contract.n_beams, cfg.contract.lidar_range));
+        Self::with_shared(Arc::new(cfg.clone()), lidar, scenario, run_seed, index)
+    }
+
+    pub(crate) fn with_shared(
+        cfg: Arc<SimConfig>,
+        lidar: Arc<Lidar>,
+        scenario: Scenario,
+        run_seed: u64,
+        index: usize,
+    ) -> Result<Self, SimError> {
+        let n = cfg.contract.n_beams;
+        let world = World {
+            half_size: cfg.map_half_size,
+            discs: vec![],
+            rects: vec![],
+            dynamic: vec![],
+            start: [0.0; 2],
+            goal: [0.0; 2],
+        };
+        let state = RewardState { goal_distance: 0.0, obstacle_distance: 0.0, heading_error: 0.0, speed: 0.0 };
+        let mut env = Self {
+            cfg,
+            lidar,
+            scenario,
+            run_seed,
+            index,
+            episode: 0,
+            world,
+            pos: [0.0; 2],
+            vel: [0.0; 2],
+            steps: 0,
+            path_length: 0.0,
+            episode_return: 0.0,
+            state,
+            scan: vec![0.0; n],
+        };
+        env.reset_to(0)?;
+        Ok(env)
+    }
+
+    /// Regenerate episode `episode` of this environment exactly.
+    pub fn reset_to(&mut self, episode: u64) -> Result<(), SimError> {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(episode_seed(self.run_seed, self.index, episode));
+        self.world = World::generate(&self.cfg, self.scenario, &mut rng)?;
+        self.episode = episode;
+        self.pos = self.world.start;
+        self.vel = [0.0; 2];
+        self.steps = 0;
+        self.path_length = 0.0;
+        self.episode_return = 0.0;
+        self.state = self.measure();
+        Ok(())
+    }
+
+    /// Move on to the next episode.
+    pub fn reset_next(&mut self) -> Result<(), SimError> {
+        self.reset_to(self.episode + 1)
+    }
+
+    fn measure(&self) -> RewardState {
+        let to_goal = [self.world.goal[0] - self.pos[0], self.world.goal[1] - self.pos[1]];
+        RewardState {
+            goal_distance: (to_goal[0] * to_goal[0] + to_goal[1] * to_goal[1]).sqrt(),
+            obstacle_distance: self.world.surface_distance(self.pos[0], self.pos[1]),
+            heading_error: heading_error(self.vel, to_goal),
+            speed: (self.vel[0] * self.vel[0] + self.vel[1] * self.vel[1]).sqrt(),
+        }
+    }
+
+    /// Write the current observation (layout: `msg_bridge::contract`) into `out`.
+    pub fn observe(&mut self, out: &mut [f32]) {
+        self.lidar.scan(&self.world, self.pos[0], self.pos[1], &mut self.scan);
+        let goal_rel = [self.world.goal[0] - self.pos[0], self.world.goal[1] - self.pos[1]];
+        self.cfg.contract.write_observation(goal_rel, self.vel, &self.scan, out);
+    }
+
+    /// Apply a 2-D acceleration for one `dt` (clipped to ±a_max per axis, speed clamped to v_max), move the
+    /// dynamic obstacles, and score the step. Does not reset: call [`Env::reset_next`] when the step ended the
+    /// episode.
+    pub fn step(&mut self, action: [f32; 2]) -> StepResult {
+        let c = &self.cfg.contract;
+        let a = [sanitize(action[0]), sanitize(action[1])];
+        self.vel = c.integrate_velocity(self.vel, a, c.v_max);
+        let old = self.pos;
+        self.pos = [old[0] + self.vel[0] * c.dt, old[1] + self.vel[1] * c.dt];
+        self.path_length += ((self.pos[0] - old[0]).powi(2) + (self.pos[1] - old[1]).powi(2)).sqrt();
+        self.world.step_dynamic(c.dt);
+        self.steps += 1;
+
+        let now = self.measure();
+        let r_safe = self.cfg.reward.r_safe;
+        let terminal = if now.obstacle_distance < r_safe {
+            Terminal::Collision
+        } else if now.goal_distance < r_safe {
+            Terminal::Success
+        } else {
+            Terminal::None
+        };
+        let terms = reward_terms(&self.cfg.reward, c.v_max, c.dt, &self.state, &now, terminal);
+        let reward = terms.total();
+        self.state = now;
+        self.episode_return += reward;
+        let terminated = terminal != Terminal::None;
+        let truncated = !terminated && self.steps >= self.cfg.horizon;
+        let record = (terminated || truncated).then(|| EpisodeRecord {
+            env: self.index,
+            episode: self.episode,
+            outcome: match terminal {
+                Terminal::Success => Outcome::Success,
+                Terminal::Collision => Outcome::Collision,
+                Terminal::None => Outcome::Timeout,
+            },
+            steps: self.steps,
+            path_length: self.path_length,
+            start_goal_distance: ((self.world.goal[0] - self.world.start[0]).powi(2)
+                + (self.world.goal[1] - self.world.start[1]).powi(2))
+            .sqrt(),
+            time_s: self.steps as f32 * c.dt,
+            episode_return: self.episode_return,
+        });
+        StepResult { reward, terms, terminated, truncated, velocity: self.vel, record }
+    }
+
+    /// The current world (obstacles at their current positions, start, goal).
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+
+    /// Agent position.
+    pub fn position(&self) -> [f32; 2] {
+        self.pos
+    }
+
+    /// Agent velocity.
+    pub fn velocity(&self) -> [f32; 2] {
+        self.vel
+    }
+
+    /// Steps taken in this episode.
+    pub fn steps(&self) -> u32 {
+        self.steps
+    }
+
+    /// Index of the current episode.
+    pub fn episode(&self) -> u64 {
+        self.episode
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &SimConfig {
+        &self.cfg
+    }
+
+    /// The scenario family.
+    pub fn scenario(&self) -> Scenario {
+        self.scenario
+    }
+
+    /// The last LiDAR scan taken by [`Env::observe`].
+    pub fn last_scan(&self) -> &[f32] {
+        &self.scan
+    }
+
+    /// Put the agent at an exact state (for scripted tests and the sim-robot).
+    pub fn set_agent_state(&mut self, pos: [f32; 2], vel: [f32; 2]) {
+        self.pos = pos;
+        self.vel = vel;
+        self.state = self.measure();
+    }
+
+    /// Replace the world (for scripted tests); the agent is put at its start at rest.
+    pub fn set_world(&mut self, world: World) {
+        self.world = world;
+        self.pos = self.world.start;
+        self.vel = [0.0; 2];
+        self.steps = 0;
+        self.path_length = 0.0;
+        self.episode_return = 0.0;
+        self.state = self.measure();
+    }
+}
+
+/// A NaN/inf action component becomes 0 (no acceleration) rather than poisoning the state.
+#[inline]
+fn sanitize(a: f32) -> f32 {
+    if a.is_finite() {
+        a
+    } else {
+        0.0
+    }
+}

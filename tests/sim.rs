@@ -1,0 +1,202 @@
+//! Simulator behaviour a user relies on: safe spawning, exact reproducibility, and a reward that ranks
+//! behaviours the right way round.
+
+use dfps_nav::sim::geometry::Disc;
+use dfps_nav::sim::{episode_seed, Env, Outcome, Scenario, SimConfig, VecEnv, World};
+use rand::SeedableRng;
+
+#[test]
+fn no_spawn_in_collision_over_10000_resets_per_scenario() {
+    let cfg = SimConfig::default();
+    for scenario in Scenario::ALL {
+        for seed in 0..10_000u64 {
+            let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(episode_seed(42, 0, seed));
+            let w = World::generate(&cfg, scenario, &mut rng).unwrap_or_else(|e| panic!("{scenario} seed {seed}: {e}"));
+            let ds = w.static_surface_distance(w.start[0], w.start[1]);
+            let dg = w.static_surface_distance(w.goal[0], w.goal[1]);
+            assert!(ds >= cfg.spawn_clearance, "{scenario} seed {seed}: start clearance {ds}");
+            assert!(dg >= cfg.spawn_clearance, "{scenario} seed {seed}: goal clearance {dg}");
+            let d_all = w.surface_distance(w.start[0], w.start[1]);
+            assert!(
+                d_all > cfg.reward.r_safe + cfg.agent_radius,
+                "{scenario} seed {seed}: dynamic disc at start ({d_all})"
+            );
+            let l = ((w.goal[0] - w.start[0]).powi(2) + (w.goal[1] - w.start[1]).powi(2)).sqrt();
+            assert!(l >= cfg.min_start_goal_distance);
+            assert_eq!(w.rects.is_empty(), !scenario.has_traps());
+            assert_eq!(w.dynamic.is_empty(), !scenario.has_dynamic());
+            assert!((5..=15).contains(&w.discs.len()));
+            if scenario.has_traps() {
+                assert_eq!(w.rects.len(), 6, "two H traps of three bars each");
+            }
+            if scenario.has_dynamic() {
+                assert!((1..=3).contains(&w.dynamic.len()));
+            }
+        }
+    }
+}
+
+#[test]
+fn impossible_world_fails_loudly() {
+    let mut cfg = SimConfig::default();
+    cfg.static_count.lo = 60;
+    cfg.static_count.hi = 60;
+    cfg.static_radius.lo = 0.3;
+    cfg.max_world_attempts = 20;
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1);
+    let err = World::generate(&cfg, Scenario::Static, &mut rng).unwrap_err();
+    assert!(err.to_string().contains("too crowded"), "{err}");
+}
+
+fn scripted_actions(step: usize, n: usize) -> Vec<f32> {
+    (0..n * 2).map(|k| (((step * 31 + k * 17) % 13) as f32 / 6.0) - 1.0).collect()
+}
+
+#[test]
+fn same_seed_gives_the_same_episodes_bit_for_bit() {
+    let cfg = SimConfig::default();
+    let run = |seed: u64| {
+        let mut v = VecEnv::new(&cfg, Scenario::Dynamic, 16, seed).unwrap();
+        let mut trace: Vec<u32> = v.observations().iter().map(|x| x.to_bits()).collect();
+        let mut records = vec![];
+        for t in 0..300 {
+            v.step(&scripted_actions(t, 16)).unwrap();
+            trace.extend(v.observations().iter().map(|x| x.to_bits()));
+            trace.extend(v.rewards().iter().map(|x| x.to_bits()));
+            records.extend(v.finished().iter().copied());
+        }
+        (trace, records)
+    };
+    let (a, ra) = run(5);
+    let (b, rb) = run(5);
+    assert!(a == b, "same seed must reproduce observations and rewards exactly");
+    assert_eq!(ra, rb);
+    assert!(!ra.is_empty(), "episodes ended during the run");
+    let (c, _) = run(6);
+    assert!(a != c, "a different seed gives different episodes");
+}
+
+#[test]
+fn any_episode_regenerates_from_its_indices() {
+    let cfg = SimConfig::default();
+    let mut v = VecEnv::new(&cfg, Scenario::Static, 4, 9).unwrap();
+    for t in 0..400 {
+        v.step(&scripted_actions(t, 4)).unwrap();
+    }
+    for (i, e) in v.envs().iter().enumerate() {
+        // Rebuild env i's current episode from (seed, env index, episode index) alone.
+        let mut rebuilt = Env::new(&cfg, Scenario::Static, 9, i).unwrap();
+        rebuilt.reset_to(e.episode()).unwrap();
+        let fresh = rebuilt.world();
+        let now = e.world();
+        assert_eq!(fresh.discs, now.discs);
+        assert_eq!(fresh.rects, now.rects);
+        assert_eq!((fresh.start, fresh.goal), (now.start, now.goal));
+    }
+    assert!(v.envs().iter().any(|e| e.episode() > 0), "some environment moved past its first episode");
+}
+
+#[test]
+fn auto_reset_keeps_the_final_observation_and_records_the_episode() {
+    let cfg = SimConfig::default();
+    let mut v = VecEnv::new(&cfg, Scenario::Static, 8, 3).unwrap();
+    let mut seen = 0;
+    for t in 0..600 {
+        v.step(&scripted_actions(t, 8)).unwrap();
+        for r in v.finished() {
+            seen += 1;
+            assert!(v.terminated()[r.env] || v.truncated()[r.env]);
+            assert_eq!(v.truncated()[r.env], r.outcome == Outcome::Timeout);
+            // The new episode starts at rest; the final observation is the ended one's.
+            let obs = &v.observations()[r.env * v.obs_dim()..(r.env + 1) * v.obs_dim()];
+            assert_eq!(&obs[2..4], &[0.0, 0.0]);
+            assert_ne!(v.final_observation(r.env), obs);
+            assert!(r.path_length > 0.0 && r.start_goal_distance >= 1.0);
+            assert!((r.time_s - r.steps as f32 * 0.1).abs() < 1e-4);
+        }
+    }
+    assert!(seen > 0);
+}
+
+// ---- reward ranking ----------------------------------------------------------------------------------
+
+/// A fixed, open world: start (−0.6, −0.3), goal (0.6, −0.3), one disc up and to the right of the start.
+fn ranking_world() -> World {
+    World {
+        half_size: 1.0,
+        discs: vec![Disc { x: 0.0, y: 0.5, r: 0.2 }],
+        rects: vec![],
+        dynamic: vec![],
+        start: [-0.6, -0.3],
+        goal: [0.6, -0.3],
+    }
+}
+
+/// Drive `env` with a velocity-tracking controller: `desired(pos, vel, t)` gives the wanted velocity and the
+/// action is the acceleration that reaches it in one step. Returns (return, outcome).
+fn drive(env: &mut Env, mut desired: impl FnMut([f32; 2], usize) -> [f32; 2]) -> (f32, Outcome) {
+    let mut ret = 0.0;
+    for t in 0..1000 {
+        let (p, v) = (env.position(), env.velocity());
+        let d = desired(p, t);
+        let a = [(d[0] - v[0]) / 0.1, (d[1] - v[1]) / 0.1];
+        let r = env.step(a);
+        ret += r.reward;
+        if let Some(rec) = r.record {
+            assert!((rec.episode_return - ret).abs() < 1e-2);
+            return (ret, rec.outcome);
+        }
+    }
+    unreachable!("the horizon ends every episode")
+}
+
+fn toward(p: [f32; 2], target: [f32; 2], speed: f32) -> [f32; 2] {
+    let (dx, dy) = (target[0] - p[0], target[1] - p[1]);
+    let n = (dx * dx + dy * dy).sqrt().max(1e-9);
+    let s = speed.min(n / 0.1); // do not overshoot in one step
+    [dx / n * s, dy / n * s]
+}
+
+#[test]
+fn reward_ranks_fast_over_slow_over_circling_over_colliding() {
+    let cfg = SimConfig::default();
+    let mut env = Env::new(&cfg, Scenario::StaticNoH, 0, 0).unwrap();
+    let goal = ranking_world().goal;
+
+    env.set_world(ranking_world());
+    let (fast, o_fast) = drive(&mut env, |p, _| toward(p, goal, 0.5));
+    env.set_world(ranking_world());
+    let (slow, o_slow) = drive(&mut env, |p, _| toward(p, goal, 0.1));
+    env.set_world(ranking_world());
+    let centre = [-0.6, -0.1];
+    let (circle, o_circle) = drive(&mut env, |p, _| {
+        // Orbit (−0.6, −0.1) at radius 0.2 and full speed: tangent plus a radial correction.
+        let (rx, ry) = (p[0] - centre[0], p[1] - centre[1]);
+        let r = (rx * rx + ry * ry).sqrt().max(1e-6);
+        let corr = (0.2 - r) * 2.0;
+        [(-ry / r) * 0.45 + rx / r * corr, (rx / r) * 0.45 + ry / r * corr]
+    });
+    env.set_world(ranking_world());
+    let (crash, o_crash) = drive(&mut env, |p, _| toward(p, [0.0, 0.5], 0.5));
+
+    eprintln!("returns: fast {fast:.1}, slow {slow:.1}, circling {circle:.1}, colliding {crash:.1}");
+    assert_eq!(
+        (o_fast, o_slow, o_circle, o_crash),
+        (Outcome::Success, Outcome::Success, Outcome::Timeout, Outcome::Collision)
+    );
+    assert!(fast > slow, "full speed straight ({fast}) must beat creeping ({slow})");
+    assert!(slow > circle, "creeping to the goal ({slow}) must beat circling until timeout ({circle})");
+    assert!(circle > crash, "circling until timeout ({circle}) must beat colliding ({crash})");
+}
+
+#[test]
+fn nan_actions_do_not_poison_the_state() {
+    let cfg = SimConfig::default();
+    let mut env = Env::new(&cfg, Scenario::Static, 1, 0).unwrap();
+    let r = env.step([f32::NAN, f32::INFINITY]);
+    assert!(r.reward.is_finite());
+    assert!(env.position().iter().all(|x| x.is_finite()));
+    let mut obs = vec![0.0; 184];
+    env.observe(&mut obs);
+    assert!(obs.iter().all(|x| x.is_finite()));
+}
