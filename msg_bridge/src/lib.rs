@@ -12,5 +12,6 @@
 
 pub mod contract;
 pub mod msgs;
+pub mod scan;
 
 pub use contract::ObservationContract;
