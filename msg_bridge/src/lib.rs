@@ -13,5 +13,6 @@
 pub mod contract;
 pub mod msgs;
 pub mod scan;
+pub mod tf;
 
 pub use contract::ObservationContract;

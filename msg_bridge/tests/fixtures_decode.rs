@@ -138,3 +138,24 @@ fn real_humble_scan_decodes() {
         assert!(s.ranges.iter().any(|r| r.is_finite()));
     }
 }
+
+#[test]
+fn corridor_tf_chain_gives_truth_pose() {
+    use msg_bridge::tf::{planar, TfBuffer};
+    let mut tf = TfBuffer::new();
+    tf.add_message(&decode_exact::<TFMessage>("corridor_tf_static.cdr"), true).unwrap();
+    tf.add_message(&decode_exact::<TFMessage>("corridor_tf_map_odom_t5.cdr"), false).unwrap();
+    tf.add_message(&decode_exact::<TFMessage>("corridor_tf_odom_base_t5.cdr"), false).unwrap();
+    // trajectory_10hz row t = 5.0: (2.100072, -0.161128, yaw 0.001572) in map.
+    let (x, y, yaw) = planar(&tf.lookup("map", "base_link", stamp_at(5.05), 0.1).unwrap());
+    assert!((x - 2.100072).abs() < 1e-5 && (y + 0.161128).abs() < 1e-5 && (yaw - 0.001572).abs() < 1e-5);
+    // The laser is 0.05 m ahead of base_link, looking backwards.
+    let (lx, ly, lyaw) = planar(&tf.lookup("map", "laser", stamp_at(5.05), 0.1).unwrap());
+    assert!((lx - (x + 0.05 * yaw.cos())).abs() < 1e-6 && (ly - (y + 0.05 * yaw.sin())).abs() < 1e-6);
+    assert!(((lyaw - yaw).abs() - std::f64::consts::PI).abs() < 1e-6);
+    // 0.5 s later nothing new arrived: the odometry link is stale.
+    assert!(matches!(
+        tf.lookup("map", "base_link", stamp_at(5.5), 0.1),
+        Err(msg_bridge::tf::TfError::Stale { .. })
+    ));
+}
