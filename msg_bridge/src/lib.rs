@@ -12,6 +12,8 @@
 
 pub mod contract;
 pub mod msgs;
+pub mod odom;
+pub mod path;
 pub mod scan;
 pub mod tf;
 
