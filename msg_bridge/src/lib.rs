@@ -10,6 +10,7 @@
 //! - [`odom`]: robot velocity in `base_link` from `nav_msgs/Odometry`.
 //! - [`command`]: policy action → velocity command (`integrate_velocity` + Nav2 speed limits) → `Twist`.
 
+pub mod command;
 pub mod contract;
 pub mod msgs;
 pub mod odom;
