@@ -18,7 +18,8 @@
 //! (see `docs/msg_bridge.md` for measured timings).
 
 use crate::contract::ObservationContract;
-use crate::msgs::LaserScan;
+use crate::msgs::{LaserScan, Time};
+use crate::tf::{TfBuffer, TfError};
 use nalgebra::Isometry3;
 
 /// Radius of the simulated robot the policy was trained with (VMAS agent radius), in metres.
@@ -107,6 +108,23 @@ impl LaserMount {
             y: tr.y,
             m: [[r[(0, 0)], r[(0, 1)]], [r[(1, 0)], r[(1, 1)]]],
         }
+    }
+
+    /// The mount of the laser that produced `scan`: looks up `base_frame ← scan.header.frame_id` in `tf`
+    /// (normally a static link, which never goes stale).
+    pub fn lookup(
+        tf: &TfBuffer,
+        base_frame: &str,
+        scan: &LaserScan,
+        now: Time,
+        max_age_s: f64,
+    ) -> Result<Self, TfError> {
+        Ok(Self::from_isometry(&tf.lookup(
+            base_frame,
+            &scan.header.frame_id,
+            now,
+            max_age_s,
+        )?))
     }
 
     fn is_finite(&self) -> bool {
@@ -248,7 +266,7 @@ pub fn downsample_scan(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::msgs::{Header, Time};
+    use crate::msgs::Header;
 
     fn cfg(range: f32) -> ScanConfig {
         ScanConfig {

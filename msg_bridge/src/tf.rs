@@ -37,7 +37,10 @@ pub enum TfError {
         source_root: String,
     },
     /// A dynamic link on the route is older than allowed.
-    #[error("transform {parent} -> {child} is {age_s:.3} s old at lookup time (limit {max_age_s:.3} s); its publisher may have stopped")]
+    #[error(
+        "transform {parent} -> {child} is {age_s:.3} s old at lookup time (limit {max_age_s:.3} s); its publisher \
+         may have stopped (a negative age means it is stamped in the future: check clock sync / use_sim_time)"
+    )]
     Stale {
         /// Parent frame of the stale link.
         parent: String,
@@ -222,7 +225,9 @@ impl TfBuffer {
             let l = &self.links[child];
             if !l.is_static {
                 let age = now.seconds_since(l.stamp);
-                if age > max_age_s {
+                // A stamp far in the future is as untrustworthy as an old one: it usually means a clock
+                // mismatch (sim time vs wall time), which would otherwise make every link look fresh forever.
+                if age > max_age_s || age < -max_age_s {
                     return Err(TfError::Stale {
                         parent: l.parent.clone(),
                         child: child.to_owned(),
@@ -236,8 +241,8 @@ impl TfBuffer {
         Ok(t)
     }
 
-    /// `T_target_source` from the latest transforms, requiring every dynamic link on the route to be at most
-    /// `max_age_s` seconds older than `now` (links stamped after `now` count as fresh).
+    /// `T_target_source` from the latest transforms, requiring every dynamic link on the route to be stamped
+    /// within `max_age_s` seconds of `now` (before or after it).
     pub fn lookup(
         &self,
         target: &str,
@@ -389,6 +394,11 @@ mod tests {
             other => panic!("expected stale, got {other:?}"),
         }
         assert!(b.lookup("base_link", "laser", now(1000), 0.5).is_ok());
+        // Stamped 3 s in the future (clock mismatch) is refused too.
+        assert!(
+            matches!(b.lookup("map", "odom", now(7), 0.5), Err(TfError::Stale { age_s, .. }) if age_s < -2.9)
+        );
+        assert!(b.lookup("map", "odom", now(10), 0.5).is_ok());
     }
 
     #[test]

@@ -4,6 +4,7 @@
 
 use msg_bridge::msgs::{decode, Header, LaserScan, TFMessage, Time};
 use msg_bridge::scan::{downsample_scan, LaserMount, ScanConfig};
+use msg_bridge::tf::TfBuffer;
 use nalgebra::{Isometry3, Translation3, UnitQuaternion};
 use proptest::prelude::*;
 use std::f64::consts::PI;
@@ -152,15 +153,12 @@ fn fixture(name: &str) -> Vec<u8> {
 #[test]
 fn corridor_scan_through_tf_static_mount() {
     // corridor_truth.json at t = 0: robot at (0.5, 0) yaw 0; walls y = ±1; open ends; pillar (1.6, 0.45) r 0.2.
-    let tf: TFMessage = decode(&fixture("corridor_tf_static.cdr")).unwrap();
-    let t = &tf.transforms[0].transform;
-    let q = t.rotation;
-    let iso = Isometry3::from_parts(
-        Translation3::new(t.translation.x, t.translation.y, t.translation.z),
-        UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(q.w, q.x, q.y, q.z)),
-    );
-    let mount = LaserMount::from_isometry(&iso);
+    let mut tf = TfBuffer::new();
+    let tf_static: TFMessage = decode(&fixture("corridor_tf_static.cdr")).unwrap();
+    tf.add_message(&tf_static, true).unwrap();
     let scan: LaserScan = decode(&fixture("corridor_scan_t0.cdr")).unwrap();
+    let mount = LaserMount::lookup(&tf, "base_link", &scan, scan.header.stamp, 0.1).unwrap();
+    assert!((mount.x - 0.05).abs() < 1e-12 && (mount.m[0][0] + 1.0).abs() < 1e-12);
     let cfg = ScanConfig {
         n_beams: 180,
         lidar_range: 3.0,
