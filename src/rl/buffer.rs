@@ -23,6 +23,7 @@ use ndarray::{Array1, Array2};
 use rayon::prelude::*;
 use thiserror::Error;
 
+use super::experience::ExperienceBatch;
 use super::sum_tree::SumTreeError;
 
 /// f32 values kept exactly per sample: goal and velocity.
@@ -81,9 +82,7 @@ impl LidarQuantizer {
     /// Quantiser for ranges in `[0, lidar_range]`.
     pub fn new(lidar_range: f32) -> Result<Self, ReplayError> {
         if !(lidar_range.is_finite() && lidar_range > 0.0) {
-            return Err(ReplayError::Config(format!(
-                "lidar_range must be positive and finite, got {lidar_range}"
-            )));
+            return Err(ReplayError::Config(format!("lidar_range must be positive and finite, got {lidar_range}")));
         }
         Ok(Self { range: lidar_range })
     }
@@ -95,11 +94,7 @@ impl LidarQuantizer {
 
     /// Encode one range.
     pub fn encode(&self, r: f32) -> u8 {
-        let r = if r.is_nan() {
-            self.range
-        } else {
-            r.clamp(0.0, self.range)
-        };
+        let r = if r.is_nan() { self.range } else { r.clamp(0.0, self.range) };
         (r / self.range * 255.0).round() as u8
     }
 
@@ -133,6 +128,17 @@ impl ReplayBatch {
     /// True for a zero-row batch.
     pub fn is_empty(&self) -> bool {
         self.slots.is_empty()
+    }
+
+    /// The trainer's batch type: `coef` are the loss weights, `returns` the scalars when `with_returns`.
+    pub fn into_experience(self, with_returns: bool) -> ExperienceBatch {
+        ExperienceBatch {
+            obs: self.obs,
+            actions: self.actions,
+            coef: self.weights,
+            returns: with_returns.then_some(self.scalars),
+            indices: self.slots,
+        }
     }
 }
 
@@ -216,47 +222,29 @@ impl CompactStore {
 
     /// Bytes reserved by the columns at full capacity (resident only once written).
     pub fn reserved_bytes(&self) -> usize {
-        self.dense.capacity() * 4
-            + self.lidar.capacity()
-            + self.actions.capacity() * 4
-            + self.scalars.capacity() * 4
+        self.dense.capacity() * 4 + self.lidar.capacity() + self.actions.capacity() * 4 + self.scalars.capacity() * 4
     }
 
     /// Validate one sample without storing it.
     pub fn validate(&self, obs: &[f32], action: &[f32], scalar: f32) -> Result<(), ReplayError> {
         if obs.len() != self.obs_dim() {
-            return Err(ReplayError::ObsDim {
-                expected: self.obs_dim(),
-                got: obs.len(),
-            });
+            return Err(ReplayError::ObsDim { expected: self.obs_dim(), got: obs.len() });
         }
         if action.len() != ACT_DIM {
-            return Err(ReplayError::BadTrajectory(format!(
-                "action has {} values, expected {ACT_DIM}",
-                action.len()
-            )));
+            return Err(ReplayError::BadTrajectory(format!("action has {} values, expected {ACT_DIM}", action.len())));
         }
         for &v in &obs[..DENSE_DIM] {
             if !v.is_finite() {
-                return Err(ReplayError::NonFinite {
-                    what: "goal/velocity",
-                    value: v,
-                });
+                return Err(ReplayError::NonFinite { what: "goal/velocity", value: v });
             }
         }
         for &v in action {
             if !v.is_finite() {
-                return Err(ReplayError::NonFinite {
-                    what: "action",
-                    value: v,
-                });
+                return Err(ReplayError::NonFinite { what: "action", value: v });
             }
         }
         if !scalar.is_finite() {
-            return Err(ReplayError::NonFinite {
-                what: "scalar",
-                value: scalar,
-            });
+            return Err(ReplayError::NonFinite { what: "scalar", value: scalar });
         }
         Ok(())
     }
@@ -269,18 +257,14 @@ impl CompactStore {
         if self.len < self.capacity {
             // Still filling: slots are appended in order, so `slot == len`.
             self.dense.extend_from_slice(&obs[..DENSE_DIM]);
-            self.lidar
-                .extend(obs[LIDAR_OFFSET..].iter().map(|&r| q.encode(r)));
+            self.lidar.extend(obs[LIDAR_OFFSET..].iter().map(|&r| q.encode(r)));
             self.actions.extend_from_slice(action);
             self.scalars.push(scalar);
             self.len += 1;
         } else {
             self.dense[slot * DENSE_DIM..(slot + 1) * DENSE_DIM].copy_from_slice(&obs[..DENSE_DIM]);
             let nb = self.n_beams;
-            for (d, &r) in self.lidar[slot * nb..(slot + 1) * nb]
-                .iter_mut()
-                .zip(&obs[LIDAR_OFFSET..])
-            {
+            for (d, &r) in self.lidar[slot * nb..(slot + 1) * nb].iter_mut().zip(&obs[LIDAR_OFFSET..]) {
                 *d = q.encode(r);
             }
             self.actions[slot * ACT_DIM..(slot + 1) * ACT_DIM].copy_from_slice(action);
@@ -300,10 +284,7 @@ impl CompactStore {
     pub fn decode_obs(&self, slot: usize, out: &mut [f32]) {
         out[..DENSE_DIM].copy_from_slice(&self.dense[slot * DENSE_DIM..(slot + 1) * DENSE_DIM]);
         let nb = self.n_beams;
-        for (o, &c) in out[LIDAR_OFFSET..]
-            .iter_mut()
-            .zip(&self.lidar[slot * nb..(slot + 1) * nb])
-        {
+        for (o, &c) in out[LIDAR_OFFSET..].iter_mut().zip(&self.lidar[slot * nb..(slot + 1) * nb]) {
             *o = self.quant.decode(c);
         }
     }
@@ -311,17 +292,10 @@ impl CompactStore {
     /// Gather `slots` into a dense batch; `weights` are the loss weights of those rows (same length).
     pub fn gather(&self, slots: Vec<usize>, weights: Vec<f32>) -> Result<ReplayBatch, ReplayError> {
         if slots.len() != weights.len() {
-            return Err(ReplayError::Shape(format!(
-                "{} slots but {} weights",
-                slots.len(),
-                weights.len()
-            )));
+            return Err(ReplayError::Shape(format!("{} slots but {} weights", slots.len(), weights.len())));
         }
         if let Some(&bad) = slots.iter().find(|&&s| s >= self.len) {
-            return Err(ReplayError::Shape(format!(
-                "slot {bad} is not filled (buffer holds {})",
-                self.len
-            )));
+            return Err(ReplayError::Shape(format!("slot {bad} is not filled (buffer holds {})", self.len)));
         }
         let n = slots.len();
         let d = self.obs_dim();
@@ -338,18 +312,11 @@ impl CompactStore {
                 .with_min_len(256)
                 .for_each(|(row, &s)| self.decode_obs(s, row));
             for (k, &s) in slots.iter().enumerate() {
-                act_s[k * ACT_DIM..(k + 1) * ACT_DIM]
-                    .copy_from_slice(&self.actions[s * ACT_DIM..(s + 1) * ACT_DIM]);
+                act_s[k * ACT_DIM..(k + 1) * ACT_DIM].copy_from_slice(&self.actions[s * ACT_DIM..(s + 1) * ACT_DIM]);
                 scalars[k] = self.scalars[s];
             }
         }
-        Ok(ReplayBatch {
-            obs,
-            actions,
-            weights: Array1::from(weights),
-            scalars,
-            slots,
-        })
+        Ok(ReplayBatch { obs, actions, weights: Array1::from(weights), scalars, slots })
     }
 }
 
@@ -377,11 +344,7 @@ mod tests {
             worst = worst.max((q.decode(q.encode(r)) - r).abs());
         }
         // The bound is tight (worst case is half a step) and never exceeded beyond f32 rounding.
-        assert!(
-            worst <= q.max_error() * (1.0 + 1e-4),
-            "worst {worst} > bound {}",
-            q.max_error()
-        );
+        assert!(worst <= q.max_error() * (1.0 + 1e-4), "worst {worst} > bound {}", q.max_error());
         assert!(worst > 0.9 * q.max_error());
         // Endpoints exact; out-of-range clipped; NaN is "nothing seen".
         assert_eq!(q.decode(q.encode(0.0)), 0.0);
@@ -398,9 +361,7 @@ mod tests {
         let mut s = CompactStore::new(3, &c).unwrap();
         assert_eq!(s.bytes_per_sample(), 208);
         for k in 0..5 {
-            let slot = s
-                .push(&obs_with(k as f32, 0.25), &[k as f32, 1.0], 10.0 + k as f32)
-                .unwrap();
+            let slot = s.push(&obs_with(k as f32, 0.25), &[k as f32, 1.0], 10.0 + k as f32).unwrap();
             assert_eq!(slot, k % 3);
         }
         assert_eq!(s.len(), 3);
@@ -420,24 +381,12 @@ mod tests {
     fn rejects_bad_samples() {
         let c = ObservationContract::default();
         let mut s = CompactStore::new(4, &c).unwrap();
-        assert!(matches!(
-            s.push(&[0.0; 10], &[0.0, 0.0], 0.0),
-            Err(ReplayError::ObsDim { .. })
-        ));
+        assert!(matches!(s.push(&[0.0; 10], &[0.0, 0.0], 0.0), Err(ReplayError::ObsDim { .. })));
         let mut o = obs_with(1.0, 0.5);
         o[2] = f32::NAN;
-        assert!(matches!(
-            s.push(&o, &[0.0, 0.0], 0.0),
-            Err(ReplayError::NonFinite { .. })
-        ));
-        assert!(matches!(
-            s.push(&obs_with(1.0, 0.5), &[f32::INFINITY, 0.0], 0.0),
-            Err(ReplayError::NonFinite { .. })
-        ));
+        assert!(matches!(s.push(&o, &[0.0, 0.0], 0.0), Err(ReplayError::NonFinite { .. })));
+        assert!(matches!(s.push(&obs_with(1.0, 0.5), &[f32::INFINITY, 0.0], 0.0), Err(ReplayError::NonFinite { .. })));
         assert!(s.is_empty());
-        assert_eq!(
-            CompactStore::new(0, &c).unwrap_err(),
-            ReplayError::ZeroCapacity
-        );
+        assert_eq!(CompactStore::new(0, &c).unwrap_err(), ReplayError::ZeroCapacity);
     }
 }

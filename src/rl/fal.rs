@@ -24,9 +24,12 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use super::buffer::{CompactStore, ReplayBatch, ReplayError};
+use super::config::TrainConfig;
+use super::experience::{ExperienceBatch, ExperienceModule, ModuleLoss, TrainRng};
 use super::gaussian::HeadGrad;
 use super::psil::{check_loss_shapes, check_trajectory, log_prob_loss};
 use super::trajectory::Trajectory;
+use crate::sim::Outcome;
 
 /// FAL hyperparameters; defaults are the paper's (Section IV) plus the guard.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -48,14 +51,7 @@ pub struct FalConfig {
 
 impl Default for FalConfig {
     fn default() -> Self {
-        Self {
-            capacity: 20_000_000,
-            batch_size: 60_000,
-            lambda: 0.1,
-            seg_len: 10,
-            guard: true,
-            logp_floor: -5.0,
-        }
+        Self { capacity: 20_000_000, batch_size: 60_000, lambda: 0.1, seg_len: 10, guard: true, logp_floor: -5.0 }
     }
 }
 
@@ -73,15 +69,24 @@ impl FalConfig {
             ));
         }
         if !self.logp_floor.is_finite() {
-            return bad(format!(
-                "logp_floor must be finite, got {}",
-                self.logp_floor
-            ));
+            return bad(format!("logp_floor must be finite, got {}", self.logp_floor));
         }
         if !(self.lambda >= 0.0 && self.lambda.is_finite()) {
             return bad(format!("lambda must be non-negative, got {}", self.lambda));
         }
         Ok(())
+    }
+
+    /// The FAL settings of a training config (`fal_buffer_size`, `fal_batch_size`, `lambda_fal`,
+    /// `fal_segment_len`); the guard keeps its default (on, floor −5) until `TrainConfig` has keys for it.
+    pub fn from_train(cfg: &TrainConfig) -> Self {
+        Self {
+            capacity: cfg.fal_buffer_size,
+            batch_size: cfg.fal_batch_size,
+            lambda: cfg.lambda_fal,
+            seg_len: cfg.fal_segment_len,
+            ..Self::default()
+        }
     }
 
     /// The floor handed to [`fal_loss`]: `Some(logp_floor)` when the guard is on.
@@ -125,12 +130,7 @@ pub fn segments(scores: &[f64], seg_len: usize) -> Vec<Segment> {
     for (k, chunk) in scores.chunks(seg_len).enumerate() {
         let mean = chunk.iter().sum::<f64>() / chunk.len() as f64;
         let trend = out.last().map(|p| mean - p.mean);
-        out.push(Segment {
-            start: k * seg_len,
-            end: k * seg_len + chunk.len(),
-            mean,
-            trend,
-        });
+        out.push(Segment { start: k * seg_len, end: k * seg_len + chunk.len(), mean, trend });
     }
     out
 }
@@ -216,12 +216,7 @@ impl FalBuffer {
     pub fn new(cfg: FalConfig, contract: &ObservationContract) -> Result<Self, ReplayError> {
         cfg.validate()?;
         let store = CompactStore::new(cfg.capacity, contract)?;
-        Ok(Self {
-            cfg,
-            store,
-            totals: FalLabelStats::default(),
-            trajectories: 0,
-        })
+        Ok(Self { cfg, store, totals: FalLabelStats::default(), trajectories: 0 })
     }
 
     /// The configuration.
@@ -266,22 +261,17 @@ impl FalBuffer {
         let w = label_trajectory(traj, self.cfg.seg_len);
         for (t, &wt) in w.iter().enumerate() {
             if wt != 0 {
-                self.store
-                    .validate(traj.obs_at(t), traj.action_at(t), wt as f32)?;
+                self.store.validate(traj.obs_at(t), traj.action_at(t), wt as f32)?;
             }
         }
-        let mut stats = FalLabelStats {
-            steps: w.len(),
-            ..Default::default()
-        };
+        let mut stats = FalLabelStats { steps: w.len(), ..Default::default() };
         for (t, &wt) in w.iter().enumerate() {
             match wt {
                 -1 => stats.imitate += 1,
                 1 => stats.avoid += 1,
                 _ => continue,
             }
-            self.store
-                .push(traj.obs_at(t), traj.action_at(t), wt as f32)?;
+            self.store.push(traj.obs_at(t), traj.action_at(t), wt as f32)?;
         }
         self.totals.steps += stats.steps;
         self.totals.imitate += stats.imitate;
@@ -299,6 +289,89 @@ impl FalBuffer {
         let slots: Vec<usize> = (0..n).map(|_| rng.random_range(0..len)).collect();
         let w: Vec<f32> = slots.iter().map(|&s| self.store.scalar(s)).collect();
         self.store.gather(slots, w)
+    }
+}
+
+/// FAL as a trainer [`ExperienceModule`]: labels collisions, samples B_FAL uniformly.
+#[derive(Debug)]
+pub struct FalModule {
+    buf: FalBuffer,
+    samples_drawn: u64,
+    rejected: u64,
+    last_fractions: (f64, f64),
+}
+
+impl FalModule {
+    /// A module with an empty buffer.
+    pub fn new(cfg: FalConfig, contract: &ObservationContract) -> Result<Self, ReplayError> {
+        Ok(Self { buf: FalBuffer::new(cfg, contract)?, samples_drawn: 0, rejected: 0, last_fractions: (0.0, 0.0) })
+    }
+
+    /// The buffer.
+    pub fn buffer(&self) -> &FalBuffer {
+        &self.buf
+    }
+
+    /// Values for the metrics CSV: buffer fill, trajectories, samples drawn, the imitate/avoid fractions of
+    /// the last batch and of everything labelled, and collisions refused as invalid.
+    pub fn metrics(&self) -> Vec<(&'static str, f64)> {
+        let t = self.buf.label_totals();
+        let steps = t.steps.max(1) as f64;
+        vec![
+            ("fal_fill", self.buf.len() as f64),
+            ("fal_trajectories", self.buf.trajectories() as f64),
+            ("fal_drawn", self.samples_drawn as f64),
+            ("fal_imitate_frac", self.last_fractions.0),
+            ("fal_avoid_frac", self.last_fractions.1),
+            ("fal_labelled_imitate_frac", t.imitate as f64 / steps),
+            ("fal_labelled_avoid_frac", t.avoid as f64 / steps),
+            ("fal_rejected", self.rejected as f64),
+        ]
+    }
+}
+
+impl ExperienceModule for FalModule {
+    fn name(&self) -> &'static str {
+        "fal"
+    }
+
+    fn weight(&self) -> f64 {
+        self.buf.config().lambda
+    }
+
+    fn on_trajectory(&mut self, t: &Trajectory) {
+        if t.outcome == Some(Outcome::Collision) && !t.is_empty() && self.buf.add_trajectory(t).is_err() {
+            self.rejected += 1;
+        }
+    }
+
+    /// Up to `n` uniform draws, never more than the buffer holds.
+    fn sample(&mut self, n: usize, rng: &mut TrainRng) -> Option<ExperienceBatch> {
+        let n = n.min(self.buf.len());
+        if n == 0 {
+            return None;
+        }
+        let b = self.buf.sample(n, rng).ok()?;
+        self.samples_drawn += b.len() as u64;
+        self.last_fractions = weight_fractions(b.weights.view());
+        Some(b.into_experience(false))
+    }
+
+    fn loss(
+        &mut self,
+        batch: &ExperienceBatch,
+        mean: ArrayView2<'_, f32>,
+        log_std: [f32; 2],
+        _values: Option<ArrayView1<'_, f32>>,
+    ) -> ModuleLoss {
+        let floor = self.buf.config().floor();
+        let (value, head) = fal_loss(mean, &log_std, batch.actions.view(), batch.coef.view(), floor)
+            .expect("trainer passed a FAL batch and means of different shapes");
+        ModuleLoss { value, head, value_loss: 0.0, d_value: None }
+    }
+
+    fn len(&self) -> usize {
+        self.buf.len()
     }
 }
 
@@ -321,22 +394,9 @@ mod tests {
 
     #[test]
     fn config_rejects_degenerate_segments() {
-        let e = FalConfig {
-            seg_len: 1,
-            ..Default::default()
-        }
-        .validate()
-        .unwrap_err()
-        .to_string();
+        let e = FalConfig { seg_len: 1, ..Default::default() }.validate().unwrap_err().to_string();
         assert!(e.contains("seg_len"), "{e}");
         assert_eq!(FalConfig::default().floor(), Some(-5.0));
-        assert_eq!(
-            FalConfig {
-                guard: false,
-                ..Default::default()
-            }
-            .floor(),
-            None
-        );
+        assert_eq!(FalConfig { guard: false, ..Default::default() }.floor(), None);
     }
 }

@@ -13,43 +13,14 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use super::buffer::{CompactStore, ReplayBatch, ReplayError};
-use super::fal::FalConfig;
+use super::config::TrainConfig;
+use super::experience::{ExperienceBatch, ExperienceModule, ModuleLoss, TrainRng};
+use super::fal::{FalConfig, FalModule};
 use super::gaussian::{log_prob, log_prob_grad, HeadGrad};
-use super::sil::SilConfig;
+use super::sil::{SilConfig, SilModule};
 use super::sum_tree::SumTree;
 use super::trajectory::Trajectory;
-
-/// Which experience modules a run uses: a section's presence switches its module on. `configs/ppo.toml` has
-/// none, `ppo_psil.toml` only `[psil]`, `ppo_fal.toml` only `[fal]`, `dfps.toml` both, `ppo_sil.toml` `[sil]`.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ExperienceConfig {
-    /// PSIL on successes.
-    #[serde(default)]
-    pub psil: Option<PsilConfig>,
-    /// FAL on collisions.
-    #[serde(default)]
-    pub fal: Option<FalConfig>,
-    /// The SIL baseline on all finished episodes.
-    #[serde(default)]
-    pub sil: Option<SilConfig>,
-}
-
-impl ExperienceConfig {
-    /// Check every present section.
-    pub fn validate(&self) -> Result<(), ReplayError> {
-        if let Some(p) = &self.psil {
-            p.validate()?;
-        }
-        if let Some(f) = &self.fal {
-            f.validate()?;
-        }
-        if let Some(s) = &self.sil {
-            s.validate()?;
-        }
-        Ok(())
-    }
-}
+use crate::sim::Outcome;
 
 /// PSIL hyperparameters; defaults are the paper's (Section IV) plus PER's α and β₀.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -103,15 +74,27 @@ impl PsilConfig {
             return bad("w_eff and w_smooth must be non-negative and not both zero".into());
         }
         if !(0.0..=1.0).contains(&self.alpha) || !(0.0..=1.0).contains(&self.beta0) {
-            return bad(format!(
-                "alpha ({}) and beta0 ({}) must lie in [0, 1]",
-                self.alpha, self.beta0
-            ));
+            return bad(format!("alpha ({}) and beta0 ({}) must lie in [0, 1]", self.alpha, self.beta0));
         }
         if !(self.lambda >= 0.0 && self.lambda.is_finite()) {
             return bad(format!("lambda must be non-negative, got {}", self.lambda));
         }
         Ok(())
+    }
+
+    /// The PSIL settings of a training config (`psil_buffer_size`, `psil_batch_size`, `lambda_psil`,
+    /// `psil_w_eff`, `psil_w_smooth`, `psil_alpha`); η and β₀ keep their defaults, `TrainConfig` has no keys
+    /// for them yet.
+    pub fn from_train(cfg: &TrainConfig) -> Self {
+        Self {
+            capacity: cfg.psil_buffer_size,
+            batch_size: cfg.psil_batch_size,
+            lambda: cfg.lambda_psil,
+            w_eff: cfg.psil_w_eff,
+            w_smooth: cfg.psil_w_smooth,
+            alpha: cfg.psil_alpha,
+            ..Self::default()
+        }
     }
 
     /// β at training progress `progress ∈ [0, 1]` (fraction of total env steps).
@@ -123,27 +106,16 @@ impl PsilConfig {
 /// PER's linear β schedule: `β₀ + (1 − β₀)·clamp(progress, 0, 1)`, reaching 1 at the end of training, when
 /// unbiased updates matter most (Schaul et al. 2016, Sec. 3.4).
 pub fn anneal_beta(beta0: f64, progress: f64) -> f64 {
-    let p = if progress.is_nan() {
-        0.0
-    } else {
-        progress.clamp(0.0, 1.0)
-    };
+    let p = if progress.is_nan() { 0.0 } else { progress.clamp(0.0, 1.0) };
     beta0 + (1.0 - beta0) * p
 }
 
 /// Eq. 7: `S(τ) = w_eff/T + w_smooth·(Σ_{t=1}^{T−1} ‖v_t − v_{t−1}‖₂ + η)⁻¹` from the trajectory's velocities.
 /// Shorter (more efficient) and smoother successes score higher. Errors on an empty trajectory.
-pub fn trajectory_score(
-    traj: &Trajectory,
-    w_eff: f64,
-    w_smooth: f64,
-    eta: f64,
-) -> Result<f64, ReplayError> {
+pub fn trajectory_score(traj: &Trajectory, w_eff: f64, w_smooth: f64, eta: f64) -> Result<f64, ReplayError> {
     let t = traj.velocities.len();
     if t == 0 {
-        return Err(ReplayError::BadTrajectory(
-            "an empty trajectory has no PSIL score".into(),
-        ));
+        return Err(ReplayError::BadTrajectory("an empty trajectory has no PSIL score".into()));
     }
     let jerk: f64 = traj
         .velocities
@@ -156,10 +128,7 @@ pub fn trajectory_score(
         .sum();
     let s = w_eff / t as f64 + w_smooth / (jerk + eta);
     if !s.is_finite() {
-        return Err(ReplayError::NonFinite {
-            what: "PSIL score (velocities)",
-            value: s as f32,
-        });
+        return Err(ReplayError::NonFinite { what: "PSIL score (velocities)", value: s as f32 });
     }
     Ok(s)
 }
@@ -169,16 +138,7 @@ pub fn trajectory_score(
 /// in common PER implementations) bounds every weight by 1, so prioritisation can only scale updates down.
 /// Rows with `P(i) = 0` (impossible under proportional sampling) get weight 0.
 pub fn importance_weights(probs: &[f64], n_live: usize, beta: f64) -> Vec<f32> {
-    let raw: Vec<f64> = probs
-        .iter()
-        .map(|&p| {
-            if p > 0.0 {
-                (n_live as f64 * p).powf(-beta)
-            } else {
-                0.0
-            }
-        })
-        .collect();
+    let raw: Vec<f64> = probs.iter().map(|&p| if p > 0.0 { (n_live as f64 * p).powf(-beta) } else { 0.0 }).collect();
     let max = raw.iter().cloned().fold(0.0f64, f64::max);
     if max <= 0.0 {
         return vec![0.0; probs.len()];
@@ -203,11 +163,7 @@ pub(crate) fn check_loss_shapes(
         )));
     }
     if actions.nrows() != n || weights.len() != n {
-        return Err(ReplayError::Shape(format!(
-            "{n} means, {} actions, {} weights",
-            actions.nrows(),
-            weights.len()
-        )));
+        return Err(ReplayError::Shape(format!("{n} means, {} actions, {} weights", actions.nrows(), weights.len())));
     }
     if n == 0 {
         return Err(ReplayError::Shape("empty batch".into()));
@@ -279,12 +235,7 @@ impl PsilBuffer {
         cfg.validate()?;
         let store = CompactStore::new(cfg.capacity, contract)?;
         let tree = SumTree::new(cfg.capacity)?;
-        Ok(Self {
-            cfg,
-            store,
-            tree,
-            trajectories: 0,
-        })
+        Ok(Self { cfg, store, tree, trajectories: 0 })
     }
 
     /// The configuration.
@@ -325,29 +276,21 @@ impl PsilBuffer {
         let score = trajectory_score(traj, self.cfg.w_eff, self.cfg.w_smooth, self.cfg.eta)?;
         let t = traj.len();
         for k in 0..t {
-            self.store
-                .validate(traj.obs_at(k), traj.action_at(k), score as f32)?;
+            self.store.validate(traj.obs_at(k), traj.action_at(k), score as f32)?;
         }
         let skip = t.saturating_sub(self.store.capacity());
         let first = self.store.head();
         for k in skip..t {
-            self.store
-                .push(traj.obs_at(k), traj.action_at(k), score as f32)?;
+            self.store.push(traj.obs_at(k), traj.action_at(k), score as f32)?;
         }
-        self.tree
-            .set_run(first, t - skip, score.powf(self.cfg.alpha))?;
+        self.tree.set_run(first, t - skip, score.powf(self.cfg.alpha))?;
         self.trajectories += 1;
         Ok(score)
     }
 
     /// Draw `n` samples proportionally to priority (stratified), with importance weights at exponent `beta`
     /// (use [`PsilConfig::beta_at`]). The batch's `weights` are the `w_PSIL` of Eq. 8.
-    pub fn sample(
-        &self,
-        n: usize,
-        beta: f64,
-        rng: &mut impl Rng,
-    ) -> Result<ReplayBatch, ReplayError> {
+    pub fn sample(&self, n: usize, beta: f64, rng: &mut impl Rng) -> Result<ReplayBatch, ReplayError> {
         if self.store.is_empty() {
             return Err(ReplayError::Empty);
         }
@@ -363,14 +306,125 @@ impl PsilBuffer {
     }
 }
 
+/// The experience modules a training config switches on, in the order the trainer applies them: PSIL when
+/// `lambda_psil > 0`, FAL when `lambda_fal > 0`, SIL when `sil_coef > 0`. `configs/ppo.toml` gets none,
+/// `configs/dfps.toml` PSIL and FAL. Pass it to `rl::train::run` as the module factory.
+pub fn experience_modules(cfg: &TrainConfig) -> Result<Vec<Box<dyn ExperienceModule>>, ReplayError> {
+    let contract = &cfg.sim.contract;
+    let mut out: Vec<Box<dyn ExperienceModule>> = Vec::new();
+    if cfg.lambda_psil > 0.0 {
+        out.push(Box::new(PsilModule::new(PsilConfig::from_train(cfg), contract, cfg.total_steps)?));
+    }
+    if cfg.lambda_fal > 0.0 {
+        out.push(Box::new(FalModule::new(FalConfig::from_train(cfg), contract)?));
+    }
+    if cfg.sil_coef > 0.0 {
+        out.push(Box::new(SilModule::new(SilConfig::from_train(cfg), contract)?));
+    }
+    Ok(out)
+}
+
+/// PSIL as a trainer [`ExperienceModule`]: keeps successes, samples with β annealed over `total_steps`.
+#[derive(Debug)]
+pub struct PsilModule {
+    buf: PsilBuffer,
+    total_steps: u64,
+    steps_seen: u64,
+    samples_drawn: u64,
+    rejected: u64,
+    last_score: f64,
+}
+
+impl PsilModule {
+    /// A module with an empty buffer; `total_steps` is the run length β is annealed over.
+    pub fn new(cfg: PsilConfig, contract: &ObservationContract, total_steps: u64) -> Result<Self, ReplayError> {
+        Ok(Self {
+            buf: PsilBuffer::new(cfg, contract)?,
+            total_steps: total_steps.max(1),
+            steps_seen: 0,
+            samples_drawn: 0,
+            rejected: 0,
+            last_score: 0.0,
+        })
+    }
+
+    /// The buffer.
+    pub fn buffer(&self) -> &PsilBuffer {
+        &self.buf
+    }
+
+    /// Current β: annealed by the env steps of all finished episodes seen, over `total_steps`.
+    pub fn beta(&self) -> f64 {
+        self.buf.config().beta_at(self.steps_seen as f64 / self.total_steps as f64)
+    }
+
+    /// Values for the metrics CSV: buffer fill, trajectories, samples drawn so far, β, last score, and
+    /// successes refused as invalid (non-finite values, wrong width).
+    pub fn metrics(&self) -> Vec<(&'static str, f64)> {
+        vec![
+            ("psil_fill", self.buf.len() as f64),
+            ("psil_trajectories", self.buf.trajectories() as f64),
+            ("psil_drawn", self.samples_drawn as f64),
+            ("psil_beta", self.beta()),
+            ("psil_last_score", self.last_score),
+            ("psil_rejected", self.rejected as f64),
+        ]
+    }
+}
+
+impl ExperienceModule for PsilModule {
+    fn name(&self) -> &'static str {
+        "psil"
+    }
+
+    fn weight(&self) -> f64 {
+        self.buf.config().lambda
+    }
+
+    fn on_trajectory(&mut self, t: &Trajectory) {
+        self.steps_seen += t.len() as u64;
+        if t.outcome == Some(Outcome::Success) && !t.is_empty() {
+            match self.buf.add_trajectory(t) {
+                Ok(s) => self.last_score = s,
+                Err(_) => self.rejected += 1,
+            }
+        }
+    }
+
+    /// Up to `n` draws: never more than the buffer holds, so early on a few successes are not replayed
+    /// thousands of times per minibatch.
+    fn sample(&mut self, n: usize, rng: &mut TrainRng) -> Option<ExperienceBatch> {
+        let n = n.min(self.buf.len());
+        if n == 0 {
+            return None;
+        }
+        let b = self.buf.sample(n, self.beta(), rng).ok()?;
+        self.samples_drawn += b.len() as u64;
+        Some(b.into_experience(false))
+    }
+
+    fn loss(
+        &mut self,
+        batch: &ExperienceBatch,
+        mean: ArrayView2<'_, f32>,
+        log_std: [f32; 2],
+        _values: Option<ArrayView1<'_, f32>>,
+    ) -> ModuleLoss {
+        let (value, head) = psil_loss(mean, &log_std, batch.actions.view(), batch.coef.view())
+            .expect("trainer passed a PSIL batch and means of different shapes");
+        ModuleLoss { value, head, value_loss: 0.0, d_value: None }
+    }
+
+    fn len(&self) -> usize {
+        self.buf.len()
+    }
+}
+
 /// Check a trajectory's columns agree and match the buffer's observation width.
 pub(crate) fn check_trajectory(traj: &Trajectory, obs_dim: usize) -> Result<(), ReplayError> {
     let t = traj.rewards.len();
     if traj.obs_dim != obs_dim {
-        return Err(ReplayError::ObsDim {
-            expected: obs_dim,
-            got: traj.obs_dim,
-        });
+        return Err(ReplayError::ObsDim { expected: obs_dim, got: traj.obs_dim });
     }
     if traj.obs.len() != t * obs_dim || traj.actions.len() != t * 2 || traj.velocities.len() != t {
         return Err(ReplayError::BadTrajectory(format!(
@@ -402,10 +456,7 @@ mod tests {
 
     #[test]
     fn config_validation_names_the_field() {
-        let c = PsilConfig {
-            eta: 0.0,
-            ..Default::default()
-        };
+        let c = PsilConfig { eta: 0.0, ..Default::default() };
         let e = c.validate().unwrap_err().to_string();
         assert!(e.contains("eta"), "{e}");
         assert!(PsilConfig::default().validate().is_ok());

@@ -25,6 +25,8 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use super::buffer::{CompactStore, ReplayBatch, ReplayError};
+use super::config::TrainConfig;
+use super::experience::{ExperienceBatch, ExperienceModule, ModuleLoss, TrainRng};
 use super::gaussian::HeadGrad;
 use super::psil::{check_loss_shapes, check_trajectory, importance_weights, log_prob_loss};
 use super::sum_tree::SumTree;
@@ -75,6 +77,19 @@ impl Default for SilConfig {
 }
 
 impl SilConfig {
+    /// The SIL settings of a training config (`sil_buffer_size`, `sil_batch_size`, `sil_coef`,
+    /// `sil_value_coef`, `gamma`); the rest keep Oh et al.'s defaults.
+    pub fn from_train(cfg: &TrainConfig) -> Self {
+        Self {
+            capacity: cfg.sil_buffer_size,
+            batch_size: cfg.sil_batch_size,
+            lambda: cfg.sil_coef,
+            value_weight: cfg.sil_value_coef,
+            gamma: cfg.gamma as f64,
+            ..Self::default()
+        }
+    }
+
     /// Reject meaningless values.
     pub fn validate(&self) -> Result<(), ReplayError> {
         let bad = |m: String| Err(ReplayError::Config(format!("[sil] {m}")));
@@ -85,10 +100,7 @@ impl SilConfig {
             return bad(format!("gamma must lie in [0, 1], got {}", self.gamma));
         }
         if !(0.0..=1.0).contains(&self.alpha) || !(0.0..=1.0).contains(&self.beta) {
-            return bad(format!(
-                "alpha ({}) and beta ({}) must lie in [0, 1]",
-                self.alpha, self.beta
-            ));
+            return bad(format!("alpha ({}) and beta ({}) must lie in [0, 1]", self.alpha, self.beta));
         }
         if !(self.value_weight >= 0.0 && self.lambda >= 0.0 && self.max_nlogp.is_finite()) {
             return bad("value_weight and lambda must be non-negative, max_nlogp finite".into());
@@ -147,11 +159,7 @@ pub fn sil_loss(
 ) -> Result<SilLoss, ReplayError> {
     let n = check_loss_shapes(&means, log_std, &actions, &is_weights)?;
     if returns.len() != n || values.len() != n {
-        return Err(ReplayError::Shape(format!(
-            "{n} rows but {} returns and {} values",
-            returns.len(),
-            values.len()
-        )));
+        return Err(ReplayError::Shape(format!("{n} rows but {} returns and {} values", returns.len(), values.len())));
     }
     let inv_n = 1.0 / n as f64;
     let mut adv = Vec::with_capacity(n);
@@ -210,12 +218,7 @@ impl SilBuffer {
         cfg.validate()?;
         let store = CompactStore::new(cfg.capacity, contract)?;
         let tree = SumTree::new(cfg.capacity)?;
-        Ok(Self {
-            cfg,
-            store,
-            tree,
-            max_priority: 1.0,
-        })
+        Ok(Self { cfg, store, tree, max_priority: 1.0 })
     }
 
     /// The configuration.
@@ -244,20 +247,14 @@ impl SilBuffer {
         check_trajectory(traj, self.store.obs_dim())?;
         let r = discounted_returns(&traj.rewards, self.cfg.gamma);
         for (t, &rt) in r.iter().enumerate() {
-            self.store
-                .validate(traj.obs_at(t), traj.action_at(t), rt as f32)?;
+            self.store.validate(traj.obs_at(t), traj.action_at(t), rt as f32)?;
         }
         let skip = r.len().saturating_sub(self.store.capacity());
         let first = self.store.head();
         for (t, &rt) in r.iter().enumerate().skip(skip) {
-            self.store
-                .push(traj.obs_at(t), traj.action_at(t), rt as f32)?;
+            self.store.push(traj.obs_at(t), traj.action_at(t), rt as f32)?;
         }
-        self.tree.set_run(
-            first,
-            r.len() - skip,
-            self.max_priority.powf(self.cfg.alpha),
-        )?;
+        self.tree.set_run(first, r.len() - skip, self.max_priority.powf(self.cfg.alpha))?;
         Ok(())
     }
 
@@ -274,34 +271,113 @@ impl SilBuffer {
 
     /// Set the priorities of sampled `slots` to `max(A, 10⁻⁶)^α` from the loss's advantages. Call it before
     /// adding new trajectories, which may overwrite the sampled slots.
-    pub fn update_priorities(
-        &mut self,
-        slots: &[usize],
-        advantages: &[f64],
-    ) -> Result<(), ReplayError> {
+    pub fn update_priorities(&mut self, slots: &[usize], advantages: &[f64]) -> Result<(), ReplayError> {
         if slots.len() != advantages.len() {
-            return Err(ReplayError::Shape(format!(
-                "{} slots but {} advantages",
-                slots.len(),
-                advantages.len()
-            )));
+            return Err(ReplayError::Shape(format!("{} slots but {} advantages", slots.len(), advantages.len())));
         }
         for (&s, &a) in slots.iter().zip(advantages) {
             if s >= self.store.len() {
-                return Err(ReplayError::Shape(format!(
-                    "slot {s} is not filled (buffer holds {})",
-                    self.store.len()
-                )));
+                return Err(ReplayError::Shape(format!("slot {s} is not filled (buffer holds {})", self.store.len())));
             }
-            let p = if a.is_nan() {
-                MIN_PRIORITY
-            } else {
-                a.max(MIN_PRIORITY)
-            };
+            let p = if a.is_nan() { MIN_PRIORITY } else { a.max(MIN_PRIORITY) };
             self.max_priority = self.max_priority.max(p);
             self.tree.set(s, p.powf(self.cfg.alpha))?;
         }
         Ok(())
+    }
+}
+
+/// SIL as a trainer [`ExperienceModule`]: stores every finished episode, needs critic values, and updates
+/// priorities from each loss.
+#[derive(Debug)]
+pub struct SilModule {
+    buf: SilBuffer,
+    samples_drawn: u64,
+    rejected: u64,
+    last_valid: f64,
+}
+
+impl SilModule {
+    /// A module with an empty buffer.
+    pub fn new(cfg: SilConfig, contract: &ObservationContract) -> Result<Self, ReplayError> {
+        Ok(Self { buf: SilBuffer::new(cfg, contract)?, samples_drawn: 0, rejected: 0, last_valid: 0.0 })
+    }
+
+    /// The buffer.
+    pub fn buffer(&self) -> &SilBuffer {
+        &self.buf
+    }
+
+    /// Values for the metrics CSV.
+    pub fn metrics(&self) -> Vec<(&'static str, f64)> {
+        vec![
+            ("sil_fill", self.buf.len() as f64),
+            ("sil_drawn", self.samples_drawn as f64),
+            ("sil_valid_frac", self.last_valid),
+            ("sil_rejected", self.rejected as f64),
+        ]
+    }
+}
+
+impl ExperienceModule for SilModule {
+    fn name(&self) -> &'static str {
+        "sil"
+    }
+
+    fn weight(&self) -> f64 {
+        self.buf.config().lambda
+    }
+
+    fn on_trajectory(&mut self, t: &Trajectory) {
+        if !t.is_empty() && self.buf.add_trajectory(t).is_err() {
+            self.rejected += 1;
+        }
+    }
+
+    fn sample(&mut self, n: usize, rng: &mut TrainRng) -> Option<ExperienceBatch> {
+        let n = n.min(self.buf.len());
+        if n == 0 {
+            return None;
+        }
+        let b = self.buf.sample(n, rng).ok()?;
+        self.samples_drawn += b.len() as u64;
+        Some(b.into_experience(true))
+    }
+
+    fn needs_values(&self) -> bool {
+        true
+    }
+
+    /// Without critic values (a trainer bug) the term is skipped: zero loss and gradient.
+    fn loss(
+        &mut self,
+        batch: &ExperienceBatch,
+        mean: ArrayView2<'_, f32>,
+        log_std: [f32; 2],
+        values: Option<ArrayView1<'_, f32>>,
+    ) -> ModuleLoss {
+        let n = batch.len();
+        let (Some(values), Some(returns)) = (values, batch.returns.as_ref()) else {
+            return ModuleLoss { value: 0.0, head: HeadGrad::zeros(n), value_loss: 0.0, d_value: None };
+        };
+        let out = sil_loss(
+            mean,
+            &log_std,
+            batch.actions.view(),
+            returns.view(),
+            values,
+            batch.coef.view(),
+            self.buf.config(),
+        )
+        .expect("trainer passed a SIL batch, means and values of different shapes");
+        self.last_valid = out.valid_fraction;
+        // The slots were sampled this minibatch and no trajectory has been added since.
+        let _ = self.buf.update_priorities(&batch.indices, &out.advantages);
+        ModuleLoss { value: out.policy_loss, head: out.head, value_loss: out.value_loss, d_value: Some(out.d_value) }
+    }
+
+    fn len(&self) -> usize {
+        self.buf.len()
     }
 }
 

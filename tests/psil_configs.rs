@@ -1,0 +1,83 @@
+//! The baseline/ablation configs parse, switch on the right experience modules, and a short training run with
+//! the flagship's modules fills B_PSIL and B_FAL and produces non-zero L_PSIL and L_FAL terms.
+
+use std::path::Path;
+
+use dfps_nav::rl::config::TrainConfig;
+use dfps_nav::rl::psil::experience_modules;
+use dfps_nav::rl::train::Trainer;
+
+/// Small buffers so building the modules does not reserve paper-size memory in a test.
+const SMALL: [&str; 3] = ["psil_buffer_size=50000", "fal_buffer_size=50000", "sil_buffer_size=50000"];
+
+fn load(name: &str, extra: &[&str]) -> TrainConfig {
+    let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("configs").join(name);
+    let sets: Vec<String> = SMALL.iter().chain(extra).map(|s| s.to_string()).collect();
+    TrainConfig::load(&path, &sets).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+fn module_names(cfg: &TrainConfig) -> Vec<&'static str> {
+    experience_modules(cfg).unwrap().iter().map(|m| m.name()).collect()
+}
+
+#[test]
+fn configs_switch_on_the_right_modules() {
+    let dfps = load("dfps.toml", &[]);
+    assert_eq!(module_names(&dfps), vec!["psil", "fal"]);
+    assert_eq!((dfps.lambda_psil, dfps.lambda_fal, dfps.fal_segment_len), (1.0, 0.1, 10));
+    assert_eq!(module_names(&load("ppo_psil.toml", &[])), vec!["psil"]);
+    assert_eq!(module_names(&load("ppo_fal.toml", &[])), vec!["fal"]);
+    let sil = load("ppo_sil.toml", &[]);
+    assert_eq!(module_names(&sil), vec!["sil"]);
+    assert_eq!((sil.sil_coef, sil.sil_value_coef), (0.1, 0.01));
+    // The weights the trainer applies are the configs' λ.
+    let w: Vec<f64> = experience_modules(&dfps).unwrap().iter().map(|m| m.weight()).collect();
+    assert_eq!(w, vec![1.0, 0.1]);
+    // The Table IV sweep is an override.
+    for seg in [5, 10, 15, 20] {
+        let c = load("ppo_fal.toml", &[&format!("fal_segment_len={seg}")]);
+        assert_eq!(c.fal_segment_len, seg);
+    }
+    // Invalid module settings are reported, not panicked on.
+    let bad = load("ppo_fal.toml", &["fal_segment_len=1"]);
+    let e = experience_modules(&bad).err().expect("seg_len 1 must be refused").to_string();
+    assert!(e.contains("seg_len"), "{e}");
+}
+
+/// End to end at toy scale: the flagship's modules receive trajectories from the real rollout and their
+/// losses enter the update.
+#[test]
+fn short_dfps_run_fills_buffers_and_trains_on_them() {
+    let cfg = load(
+        "dfps.toml",
+        &[
+            "num_envs=16",
+            "rollout_len=128",
+            "minibatch_size=1024",
+            "epochs=1",
+            "hidden=[16, 16]",
+            "total_steps=40000",
+            "psil_batch_size=256",
+            "fal_batch_size=256",
+            // Close goals so a fresh random policy reaches some (successes feed PSIL).
+            "sim.min_start_goal_distance=0.2",
+            "sim.horizon=200",
+        ],
+    );
+    let modules = experience_modules(&cfg).unwrap();
+    let mut t = Trainer::new(cfg, modules).unwrap();
+    let (mut psil_term, mut fal_term) = (0.0f64, 0.0f64);
+    for _ in 0..20 {
+        let r = t.iterate().unwrap();
+        psil_term = psil_term.max(r.update.term("psil").unwrap_or(0.0).abs());
+        fal_term = fal_term.max(r.update.term("fal").unwrap_or(0.0).abs());
+        if psil_term > 0.0 && fal_term > 0.0 {
+            break;
+        }
+    }
+    let lens: Vec<(&str, usize)> = t.modules.iter().map(|m| (m.name(), m.len())).collect();
+    eprintln!("after {} iterations: {lens:?}, L_PSIL {psil_term:.4}, L_FAL {fal_term:.4}", t.iteration);
+    assert!(lens.iter().all(|&(_, n)| n > 0), "buffers after {} iterations: {lens:?}", t.iteration);
+    assert!(psil_term > 0.0 && psil_term.is_finite(), "L_PSIL never non-zero: {psil_term}");
+    assert!(fal_term > 0.0 && fal_term.is_finite(), "L_FAL never non-zero: {fal_term}");
+}
