@@ -33,11 +33,7 @@ fn rewards_for_scores(e: &[f32]) -> Vec<f32> {
     (0..t_len)
         .map(|t| {
             let rem = (t_len - t) as f32;
-            let next = if t + 1 < t_len {
-                (rem - 1.0) * e[t + 1]
-            } else {
-                0.0
-            };
+            let next = if t + 1 < t_len { (rem - 1.0) * e[t + 1] } else { 0.0 };
             rem * e[t] - next
         })
         .collect()
@@ -59,10 +55,7 @@ fn eq3_scores_are_mean_future_reward() {
 fn eq5_rise_then_fall_marks_imitate_and_avoid() {
     let target = [0., 0., 0., 0., 1., 3., 2., 2., 1., 1., -1., -5.];
     let rewards = rewards_for_scores(&target);
-    assert_eq!(
-        rewards,
-        vec![0., 0., 0., -8., -13., 9., 2., 6., 1., 5., 3., -5.]
-    );
+    assert_eq!(rewards, vec![0., 0., 0., -8., -13., 9., 2., 6., 1., 5., 3., -5.]);
     let tr = failed(&rewards);
     let e = evaluation_scores(&tr);
     for (a, b) in e.iter().zip(target) {
@@ -98,10 +91,7 @@ fn short_tail_is_its_own_segment() {
     assert_eq!(s.len(), 3);
     assert_eq!((s[2].start, s[2].end), (8, 11));
     assert_eq!(s[2].mean, -1.0);
-    assert_eq!(
-        label_trajectory(&tr, 4),
-        vec![0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1]
-    );
+    assert_eq!(label_trajectory(&tr, 4), vec![0, 0, 0, 0, 0, 0, 0, 0, 0, 0, 1]);
     // A one-step tail can carry no weight.
     let w = label_trajectory(&failed(&rewards_for_scores(&[0., 0., 0., 0., -9.])), 4);
     assert_eq!(w, vec![0; 5]);
@@ -109,17 +99,10 @@ fn short_tail_is_its_own_segment() {
 
 #[test]
 fn buffer_keeps_only_marked_samples_with_their_weights() {
-    let cfg = FalConfig {
-        capacity: 100,
-        batch_size: 8,
-        seg_len: 4,
-        ..Default::default()
-    };
+    let cfg = FalConfig { capacity: 100, batch_size: 8, seg_len: 4, ..Default::default() };
     let mut buf = FalBuffer::new(cfg, &ObservationContract::default()).unwrap();
     let target = [0., 0., 0., 0., 1., 3., 2., 2., 1., 1., -1., -5.];
-    let stats = buf
-        .add_trajectory(&failed(&rewards_for_scores(&target)))
-        .unwrap();
+    let stats = buf.add_trajectory(&failed(&rewards_for_scores(&target))).unwrap();
     assert_eq!((stats.steps, stats.imitate, stats.avoid), (12, 1, 1));
     assert_eq!(buf.len(), 2);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
@@ -133,17 +116,11 @@ fn buffer_keeps_only_marked_samples_with_their_weights() {
         assert!(step == 5.0 || step == 11.0, "unmarked step {step} in B_FAL");
         assert_eq!(b.weights[k], expect);
         assert_eq!(b.actions[[k, 0]], step);
-        assert!(
-            (b.obs[[k, LIDAR_OFFSET]] - 0.5).abs() <= 1.0001 / 510.0,
-            "u8 bound R/510"
-        );
+        assert!((b.obs[[k, LIDAR_OFFSET]] - 0.5).abs() <= 1.0001 / 510.0, "u8 bound R/510");
     }
     let (imitate, avoid) = weight_fractions(b.weights.view());
     assert!((imitate + avoid - 1.0).abs() < 1e-12);
-    assert!(
-        imitate > 0.35 && imitate < 0.65,
-        "uniform sampling of 2 samples: {imitate}"
-    );
+    assert!(imitate > 0.35 && imitate < 0.65, "uniform sampling of 2 samples: {imitate}");
     // A trajectory of the wrong width is refused and stores nothing.
     let mut bad = Trajectory::new(10);
     bad.push(&[0.0; 10], &[0.0, 0.0], -1.0, [0.0, 0.0]);
@@ -151,13 +128,7 @@ fn buffer_keeps_only_marked_samples_with_their_weights() {
     assert_eq!(buf.len(), 2);
 }
 
-fn loss_at(
-    m: &Array2<f32>,
-    ls: &[f32],
-    a: &Array2<f32>,
-    w: &Array1<f32>,
-    floor: Option<f64>,
-) -> f64 {
+fn loss_at(m: &Array2<f32>, ls: &[f32], a: &Array2<f32>, w: &Array1<f32>, floor: Option<f64>) -> f64 {
     fal_loss(m.view(), ls, a.view(), w.view(), floor).unwrap().0
 }
 
@@ -175,26 +146,16 @@ fn fal_gradient_matches_central_differences() {
                 let (mut mp, mut mm) = (m.clone(), m.clone());
                 mp[[i, j]] += h;
                 mm[[i, j]] -= h;
-                let fd = (loss_at(&mp, &ls, &a, &w, floor) - loss_at(&mm, &ls, &a, &w, floor))
-                    / (2.0 * h as f64);
-                assert!(
-                    (fd - g.d_mean[[i, j]] as f64).abs() < 1e-4,
-                    "d_mean[{i},{j}] fd {fd} vs {}",
-                    g.d_mean[[i, j]]
-                );
+                let fd = (loss_at(&mp, &ls, &a, &w, floor) - loss_at(&mm, &ls, &a, &w, floor)) / (2.0 * h as f64);
+                assert!((fd - g.d_mean[[i, j]] as f64).abs() < 1e-4, "d_mean[{i},{j}] fd {fd} vs {}", g.d_mean[[i, j]]);
             }
         }
         for j in 0..2 {
             let (mut lp, mut lm) = (ls, ls);
             lp[j] += h;
             lm[j] -= h;
-            let fd = (loss_at(&m, &lp, &a, &w, floor) - loss_at(&m, &lm, &a, &w, floor))
-                / (2.0 * h as f64);
-            assert!(
-                (fd - g.d_log_std[j]).abs() < 1e-4,
-                "d_log_std[{j}] fd {fd} vs {}",
-                g.d_log_std[j]
-            );
+            let fd = (loss_at(&m, &lp, &a, &w, floor) - loss_at(&m, &lm, &a, &w, floor)) / (2.0 * h as f64);
+            assert!((fd - g.d_log_std[j]).abs() < 1e-4, "d_log_std[{j}] fd {fd} vs {}", g.d_log_std[j]);
         }
     }
 }
@@ -208,14 +169,8 @@ fn imitate_raises_and_avoid_lowers_log_prob() {
     for (w, rises) in [(-1.0f32, true), (1.0, false)] {
         let (_, g) = fal_loss(m.view(), &ls, a.view(), array![w].view(), Some(-5.0)).unwrap();
         let lr = 0.05;
-        let m2 = [
-            m[[0, 0]] - lr * g.d_mean[[0, 0]],
-            m[[0, 1]] - lr * g.d_mean[[0, 1]],
-        ];
-        let ls2 = [
-            ls[0] - lr * g.d_log_std[0] as f32,
-            ls[1] - lr * g.d_log_std[1] as f32,
-        ];
+        let m2 = [m[[0, 0]] - lr * g.d_mean[[0, 0]], m[[0, 1]] - lr * g.d_mean[[0, 1]]];
+        let ls2 = [ls[0] - lr * g.d_log_std[0] as f32, ls[1] - lr * g.d_log_std[1] as f32];
         let before = log_prob(&[m[[0, 0]], m[[0, 1]]], &ls, &[a[[0, 0]], a[[0, 1]]]);
         let after = log_prob(&m2, &ls2, &[a[[0, 0]], a[[0, 1]]]);
         assert_eq!(after > before, rises, "w = {w}: log π {before} → {after}");
@@ -230,32 +185,26 @@ fn guard_bounds_the_avoid_term() {
     let run = |floor: Option<f64>| {
         let (mut m, mut ls) = ([0.4f32, -0.4], [0.0f32, 0.0]);
         for _ in 0..2000 {
-            let (_, g) = fal_loss(
-                array![[m[0], m[1]]].view(),
-                &ls,
-                array![[a[0], a[1]]].view(),
-                array![1.0f32].view(),
-                floor,
-            )
-            .unwrap();
+            let (_, g) =
+                fal_loss(array![[m[0], m[1]]].view(), &ls, array![[a[0], a[1]]].view(), array![1.0f32].view(), floor)
+                    .unwrap();
             for j in 0..2 {
                 m[j] -= 0.1 * g.d_mean[[0, j]];
                 ls[j] -= 0.1 * g.d_log_std[j] as f32;
             }
         }
-        log_prob(&m, &ls, &a)
+        eprintln!("floor {floor:?}: mean {m:?}, log_std {ls:?}");
+        (log_prob(&m, &ls, &a), ls[0].max(ls[1]))
     };
-    let unguarded = run(None);
-    let guarded = run(Some(-5.0));
+    let (unguarded, ls_unguarded) = run(None);
+    let (guarded, ls_guarded) = run(Some(-5.0));
     eprintln!("after 2000 SGD steps: unguarded log π = {unguarded}, guarded = {guarded}");
-    assert!(
-        unguarded < -8.0,
-        "unguarded avoid term should keep pushing: log π = {unguarded}"
-    );
-    assert!(
-        (-5.2..=-4.8).contains(&guarded),
-        "guarded avoid term should stop at the floor: log π = {guarded}"
-    );
+    assert!(unguarded < -8.0, "unguarded avoid term should keep pushing: log π = {unguarded}");
+    // The shared log-std is what runs away: σ grows without bound unguarded, stops near
+    // log σ = (−floor − ln 2π)/2 ≈ 1.58 guarded.
+    assert!(ls_unguarded > 10.0, "unguarded log σ {ls_unguarded}");
+    assert!(ls_guarded < 1.7, "guarded log σ {ls_guarded}");
+    assert!((-5.2..=-4.8).contains(&guarded), "guarded avoid term should stop at the floor: log π = {guarded}");
     // Below the floor the guarded term is a constant: zero gradient, loss = w·floor.
     let (l, g) = fal_loss(
         array![[5.0f32, 5.0]].view(),
