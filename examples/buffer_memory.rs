@@ -5,12 +5,24 @@
 //! cargo run --release --example buffer_memory                 # paper capacity, needs ~8 GiB of RAM
 //! cargo run --release --example buffer_memory -- 1000000      # a quick smaller run
 //! ```
+//!
+//! A second mode measures what the PSIL/FAL extra passes cost the trainer: it times `Trainer::iterate` with
+//! and without the modules of `configs/dfps.toml` (pre-filled with random trajectories so every module batch
+//! is full-size), in env steps per *CPU*-second as well as per wall-second, so a shared machine's load does
+//! not masquerade as overhead:
+//!
+//! ```text
+//! cargo run --release --example buffer_memory -- overhead 3 num_envs=60 rollout_len=200 minibatch_size=6000
+//! ```
+//! (`overhead ITERATIONS KEY=VALUE...`: the rest are `--set` overrides of `configs/dfps.toml`.)
 
 use std::time::Instant;
 
 use dfps_nav::contract::{ObservationContract, LIDAR_OFFSET, OBS_DIM};
+use dfps_nav::rl::config::TrainConfig;
 use dfps_nav::rl::fal::{FalBuffer, FalConfig};
-use dfps_nav::rl::psil::{PsilBuffer, PsilConfig};
+use dfps_nav::rl::psil::{experience_modules, PsilBuffer, PsilConfig};
+use dfps_nav::rl::train::Trainer;
 use dfps_nav::rl::trajectory::Trajectory;
 use dfps_nav::sim::Outcome;
 use rand::{Rng, SeedableRng};
@@ -36,16 +48,8 @@ fn cpu_seconds() -> f64 {
     // Fields after the parenthesised command name; utime and stime are fields 14 and 15 (1-based).
     // Fields after the parenthesised command name start at field 3 (state); utime and stime are fields 14
     // and 15, in clock ticks (100 per second on Linux).
-    let rest: Vec<&str> = s
-        .rsplit_once(')')
-        .map_or("", |(_, r)| r)
-        .split_whitespace()
-        .collect();
-    let field = |i: usize| {
-        rest.get(i - 3)
-            .and_then(|v| v.parse::<u64>().ok())
-            .unwrap_or(0)
-    };
+    let rest: Vec<&str> = s.rsplit_once(')').map_or("", |(_, r)| r).split_whitespace().collect();
+    let field = |i: usize| rest.get(i - 3).and_then(|v| v.parse::<u64>().ok()).unwrap_or(0);
     let ticks = field(14) + field(15);
     ticks as f64 / 100.0
 }
@@ -74,11 +78,66 @@ fn random_trajectory(rng: &mut impl Rng, len: usize, outcome: Outcome) -> Trajec
     tr
 }
 
+/// Env steps per wall- and CPU-second of `iters` trainer iterations, with and without the dfps modules.
+fn overhead(args: &[String]) -> Result<(), Box<dyn std::error::Error>> {
+    let iters: usize = args.first().and_then(|a| a.parse().ok()).unwrap_or(3).max(1);
+    let sets: Vec<String> = args.iter().skip(1).cloned().collect();
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/dfps.toml");
+    let cfg = TrainConfig::load(&path, &sets)?;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(0);
+    let fill: Vec<Trajectory> = (0..40)
+        .map(|k| {
+            let outcome = if k % 2 == 0 { Outcome::Success } else { Outcome::Collision };
+            random_trajectory(&mut rng, 500, outcome)
+        })
+        .collect();
+    let mut base = 0.0;
+    for round in 0..2 {
+        for with in [false, true] {
+            let mut mods = if with { experience_modules(&cfg)? } else { Vec::new() };
+            for tr in &fill {
+                mods.iter_mut().for_each(|m| m.on_trajectory(tr));
+            }
+            let lens: Vec<(&str, usize)> = mods.iter().map(|m| (m.name(), m.len())).collect();
+            let mut t = Trainer::new(cfg.clone(), mods)?;
+            t.iterate()?; // warm-up
+            let (mut wall, mut n) = (0.0, 0usize);
+            let c0 = cpu_seconds();
+            for _ in 0..iters {
+                let r = t.iterate()?;
+                wall += r.rollout_s + r.update_s;
+                n += r.samples;
+            }
+            let per_cpu = n as f64 / (cpu_seconds() - c0).max(1e-9);
+            let rel =
+                if with { format!(" ({:+.1}% vs without)", 100.0 * (per_cpu / base - 1.0)) } else { String::new() };
+            if !with {
+                base = per_cpu;
+            }
+            println!(
+                "round {round} modules {lens:?}: {:.0} env steps/s wall, {per_cpu:.0} env steps per CPU-second{rel}",
+                n as f64 / wall
+            );
+        }
+    }
+    println!(
+        "psil_batch_size {} / fal_batch_size {} per minibatch step; minibatch {}, rollout {}, epochs {}",
+        cfg.psil_batch_size,
+        cfg.fal_batch_size,
+        cfg.minibatch_size,
+        cfg.batch_size(),
+        cfg.epochs
+    );
+    Ok(())
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
-    let capacity: usize = match std::env::args().nth(1) {
-        Some(a) => a
-            .parse()
-            .map_err(|_| format!("capacity must be a positive integer, got {a:?}"))?,
+    let args: Vec<String> = std::env::args().skip(1).collect();
+    if args.first().map(String::as_str) == Some("overhead") {
+        return overhead(&args[1..]);
+    }
+    let capacity: usize = match args.first() {
+        Some(a) => a.parse().map_err(|_| format!("capacity must be a positive integer, got {a:?}"))?,
         None => 20_000_000,
     };
     let batch = 60_000;
@@ -87,24 +146,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let (hwm0, _) = memory();
 
     // A pool of trajectories, cycled: content does not matter for memory, every stored byte is written.
-    let pool_s: Vec<Trajectory> = (0..16)
-        .map(|k| random_trajectory(&mut rng, 300 + 37 * k, Outcome::Success))
-        .collect();
-    let pool_f: Vec<Trajectory> = (0..16)
-        .map(|k| random_trajectory(&mut rng, 300 + 37 * k, Outcome::Collision))
-        .collect();
+    let pool_s: Vec<Trajectory> =
+        (0..16).map(|k| random_trajectory(&mut rng, 300 + 37 * k, Outcome::Success)).collect();
+    let pool_f: Vec<Trajectory> =
+        (0..16).map(|k| random_trajectory(&mut rng, 300 + 37 * k, Outcome::Collision)).collect();
     let (hwm_pool, _) = memory();
 
-    let psil_cfg = PsilConfig {
-        capacity,
-        batch_size: batch,
-        ..Default::default()
-    };
-    let fal_cfg = FalConfig {
-        capacity,
-        batch_size: batch,
-        ..Default::default()
-    };
+    let psil_cfg = PsilConfig { capacity, batch_size: batch, ..Default::default() };
+    let fal_cfg = FalConfig { capacity, batch_size: batch, ..Default::default() };
     let mut psil = PsilBuffer::new(psil_cfg, &contract)?;
     let mut fal = FalBuffer::new(fal_cfg, &contract)?;
 
@@ -164,22 +213,14 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         (psil.reserved_bytes() + fal.reserved_bytes()) as f64 / 1e9,
         gib((psil.reserved_bytes() + fal.reserved_bytes()) as u64)
     );
-    println!(
-        "peak RSS before buffers    {:.3} GiB (after trajectory pool {:.3} GiB)",
-        gib(hwm0),
-        gib(hwm_pool)
-    );
+    println!("peak RSS before buffers    {:.3} GiB (after trajectory pool {:.3} GiB)", gib(hwm0), gib(hwm_pool));
     println!(
         "peak RSS after filling     {:.3} GB = {:.3} GiB (current {:.3} GiB)",
         hwm_full as f64 / 1e9,
         gib(hwm_full),
         gib(rss_full)
     );
-    println!(
-        "peak RSS after sampling    {:.3} GB = {:.3} GiB",
-        hwm_end as f64 / 1e9,
-        gib(hwm_end)
-    );
+    println!("peak RSS after sampling    {:.3} GB = {:.3} GiB", hwm_end as f64 / 1e9, gib(hwm_end));
     println!(
         "PSIL fill  {psil_fill:.1} s wall, {psil_fill_cpu:.1} s CPU  ({:.2} M samples/s of CPU)",
         capacity as f64 / psil_fill_cpu.max(1e-9) / 1e6
