@@ -81,3 +81,35 @@ fn short_dfps_run_fills_buffers_and_trains_on_them() {
     assert!(psil_term > 0.0 && psil_term.is_finite(), "L_PSIL never non-zero: {psil_term}");
     assert!(fal_term > 0.0 && fal_term.is_finite(), "L_FAL never non-zero: {fal_term}");
 }
+
+/// Trajectories are routed by outcome: success → PSIL, collision → FAL (marked steps only), SIL takes all,
+/// timeouts feed no DFPS module.
+#[test]
+fn modules_route_trajectories_by_outcome() {
+    use dfps_nav::contract::OBS_DIM;
+    use dfps_nav::rl::fal::label_trajectory;
+    use dfps_nav::rl::trajectory::Trajectory;
+    use dfps_nav::sim::Outcome;
+
+    let cfg = load("dfps.toml", &["sil_coef=0.1", "fal_segment_len=4"]);
+    let mut mods = experience_modules(&cfg).unwrap();
+    let make = |outcome, rewards: &[f32]| {
+        let mut tr = Trajectory::new(OBS_DIM);
+        for &r in rewards {
+            tr.push(&vec![0.5; OBS_DIM], &[0.1, 0.2], r, [0.1, 0.0]);
+        }
+        tr.outcome = Some(outcome);
+        tr
+    };
+    let rewards = [0., 0., 0., -8., -13., 9., 2., 6., 1., 5., 3., -5.];
+    let success = make(Outcome::Success, &[1.0; 7]);
+    let collision = make(Outcome::Collision, &rewards);
+    let timeout = make(Outcome::Timeout, &[0.0; 5]);
+    for tr in [&success, &collision, &timeout] {
+        mods.iter_mut().for_each(|m| m.on_trajectory(tr));
+    }
+    let marked = label_trajectory(&collision, 4).iter().filter(|&&w| w != 0).count();
+    let lens: Vec<(&str, usize)> = mods.iter().map(|m| (m.name(), m.len())).collect();
+    assert_eq!(lens, vec![("psil", 7), ("fal", marked), ("sil", 7 + 12 + 5)]);
+    assert_eq!(marked, 2);
+}
