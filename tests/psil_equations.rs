@@ -35,12 +35,7 @@ fn eq7_score_on_a_known_velocity_sequence() {
 }
 
 /// Check every entry of `g` against central differences of `f(means, log_std)`.
-fn check_head_grad(
-    g: &HeadGrad,
-    m: &Array2<f32>,
-    ls: &[f32; 2],
-    f: impl Fn(&Array2<f32>, &[f32; 2]) -> f64,
-) {
+fn check_head_grad(g: &HeadGrad, m: &Array2<f32>, ls: &[f32; 2], f: impl Fn(&Array2<f32>, &[f32; 2]) -> f64) {
     let h = 1e-3f32;
     for i in 0..m.nrows() {
         for j in 0..2 {
@@ -49,10 +44,7 @@ fn check_head_grad(
             mm[[i, j]] -= h;
             let fd = (f(&mp, ls) - f(&mm, ls)) / (2.0 * h as f64);
             let an = g.d_mean[[i, j]] as f64;
-            assert!(
-                (fd - an).abs() < 1e-4 * (1.0 + an.abs()),
-                "d_mean[{i},{j}] fd {fd} vs {an}"
-            );
+            assert!((fd - an).abs() < 1e-4 * (1.0 + an.abs()), "d_mean[{i},{j}] fd {fd} vs {an}");
         }
     }
     for j in 0..2 {
@@ -61,10 +53,7 @@ fn check_head_grad(
         lm[j] -= h;
         let fd = (f(m, &lp) - f(m, &lm)) / (2.0 * h as f64);
         let an = g.d_log_std[j];
-        assert!(
-            (fd - an).abs() < 1e-4 * (1.0 + an.abs()),
-            "d_log_std[{j}] fd {fd} vs {an}"
-        );
+        assert!((fd - an).abs() < 1e-4 * (1.0 + an.abs()), "d_log_std[{j}] fd {fd} vs {an}");
     }
 }
 
@@ -75,26 +64,17 @@ fn psil_loss_value_and_gradient() {
     let w = array![1.0f32, 0.5, 0.25];
     let ls = [-0.4f32, 0.1];
     let (l, g) = psil_loss(m.view(), &ls, a.view(), w.view()).unwrap();
-    let by_hand: f64 = (0..3)
-        .map(|i| -(w[i] as f64) * log_prob(&[m[[i, 0]], m[[i, 1]]], &ls, &[a[[i, 0]], a[[i, 1]]]))
-        .sum::<f64>()
-        / 3.0;
+    let by_hand: f64 =
+        (0..3).map(|i| -(w[i] as f64) * log_prob(&[m[[i, 0]], m[[i, 1]]], &ls, &[a[[i, 0]], a[[i, 1]]])).sum::<f64>()
+            / 3.0;
     assert!((l - by_hand).abs() < 1e-12);
-    check_head_grad(&g, &m, &ls, |m, ls| {
-        psil_loss(m.view(), ls, a.view(), w.view()).unwrap().0
-    });
+    check_head_grad(&g, &m, &ls, |m, ls| psil_loss(m.view(), ls, a.view(), w.view()).unwrap().0);
 
     // Descending L_PSIL raises log π of the stored action.
     let lr = 0.05;
     let before = log_prob(&[m[[0, 0]], m[[0, 1]]], &ls, &[a[[0, 0]], a[[0, 1]]]);
-    let m2 = [
-        m[[0, 0]] - lr * g.d_mean[[0, 0]],
-        m[[0, 1]] - lr * g.d_mean[[0, 1]],
-    ];
-    let ls2 = [
-        ls[0] - lr * g.d_log_std[0] as f32,
-        ls[1] - lr * g.d_log_std[1] as f32,
-    ];
+    let m2 = [m[[0, 0]] - lr * g.d_mean[[0, 0]], m[[0, 1]] - lr * g.d_mean[[0, 1]]];
+    let ls2 = [ls[0] - lr * g.d_log_std[0] as f32, ls[1] - lr * g.d_log_std[1] as f32];
     assert!(log_prob(&m2, &ls2, &[a[[0, 0]], a[[0, 1]]]) > before);
 }
 
@@ -108,56 +88,20 @@ fn sil_loss_gradients_and_positive_part() {
     let values = array![0.5f32, 0.0, 0.2, 1.0];
     let isw = array![1.0f32, 0.8, 0.6, 0.9];
     let cfg = SilConfig::default();
-    let out = sil_loss(
-        m.view(),
-        &ls,
-        a.view(),
-        returns.view(),
-        values.view(),
-        isw.view(),
-        &cfg,
-    )
-    .unwrap();
+    let out = sil_loss(m.view(), &ls, a.view(), returns.view(), values.view(), isw.view(), &cfg).unwrap();
     let expect_adv = [1.5, 0.0, 0.7f32 as f64 - 0.2f32 as f64, 0.5];
     for (a, e) in out.advantages.iter().zip(expect_adv) {
         assert!((a - e).abs() < 1e-12, "{:?}", out.advantages);
     }
     assert_eq!(out.valid_fraction, 0.75);
     // Row 1 (R < V) contributes no gradient at all.
-    assert_eq!(
-        (
-            out.head.d_mean[[1, 0]],
-            out.head.d_mean[[1, 1]],
-            out.d_value[1]
-        ),
-        (0.0, 0.0, 0.0)
-    );
+    assert_eq!((out.head.d_mean[[1, 0]], out.head.d_mean[[1, 1]], out.d_value[1]), (0.0, 0.0, 0.0));
     let f = |m: &Array2<f32>, ls: &[f32; 2], v: &Array1<f32>| {
-        sil_loss(
-            m.view(),
-            ls,
-            a.view(),
-            returns.view(),
-            v.view(),
-            isw.view(),
-            &cfg,
-        )
-        .unwrap()
-        .loss
+        sil_loss(m.view(), ls, a.view(), returns.view(), v.view(), isw.view(), &cfg).unwrap().loss
     };
     // The policy term's advantage is a stop-gradient: differentiate the policy part w.r.t. the head…
     check_head_grad(&out.head, &m, &ls, |m, ls| {
-        sil_loss(
-            m.view(),
-            ls,
-            a.view(),
-            returns.view(),
-            values.view(),
-            isw.view(),
-            &cfg,
-        )
-        .unwrap()
-        .policy_loss
+        sil_loss(m.view(), ls, a.view(), returns.view(), values.view(), isw.view(), &cfg).unwrap().policy_loss
     });
     // …and the value term w.r.t. V (the policy term's dependence on V through A is stopped by design).
     let h = 1e-3f32;
@@ -166,24 +110,10 @@ fn sil_loss_gradients_and_positive_part() {
         vp[i] += h;
         vm[i] -= h;
         let val = |v: &Array1<f32>| {
-            sil_loss(
-                m.view(),
-                &ls,
-                a.view(),
-                returns.view(),
-                v.view(),
-                isw.view(),
-                &cfg,
-            )
-            .unwrap()
-            .value_loss
+            sil_loss(m.view(), &ls, a.view(), returns.view(), v.view(), isw.view(), &cfg).unwrap().value_loss
         };
         let fd = (val(&vp) - val(&vm)) / (2.0 * h as f64);
-        assert!(
-            (fd - out.d_value[i] as f64).abs() < 1e-6,
-            "dV[{i}] fd {fd} vs {}",
-            out.d_value[i]
-        );
+        assert!((fd - out.d_value[i] as f64).abs() < 1e-6, "dV[{i}] fd {fd} vs {}", out.d_value[i]);
         assert!(out.d_value[i] <= 0.0, "SIL only ever pulls V up");
     }
     assert!((f(&m, &ls, &values) - out.loss).abs() < 1e-12);
@@ -206,11 +136,7 @@ fn sil_loss_gradients_and_positive_part() {
 
 #[test]
 fn sil_buffer_stores_returns_and_reprioritises() {
-    let cfg = SilConfig {
-        capacity: 8,
-        gamma: 0.5,
-        ..Default::default()
-    };
+    let cfg = SilConfig { capacity: 8, gamma: 0.5, ..Default::default() };
     let mut buf = SilBuffer::new(cfg, &ObservationContract::default()).unwrap();
     let mut tr = Trajectory::new(OBS_DIM);
     for (t, r) in [1.0f32, 0.0, 2.0].into_iter().enumerate() {

@@ -44,10 +44,7 @@ fn sum_tree_frequencies_match_priorities() {
         counts[t.find(rng.random::<f64>() * t.total()).unwrap()] += 1;
     }
     let chi = chi_squared(&counts, &probs, n);
-    assert!(
-        chi < threshold,
-        "independent draws: χ² = {chi:.1} ≥ {threshold:.1} (df {df})"
-    );
+    assert!(chi < threshold, "independent draws: χ² = {chi:.1} ≥ {threshold:.1} (df {df})");
 
     // Stratified batches are marginally proportional too.
     let mut counts = vec![0u64; cap];
@@ -57,10 +54,7 @@ fn sum_tree_frequencies_match_priorities() {
         }
     }
     let chi_s = chi_squared(&counts, &probs, n);
-    assert!(
-        chi_s < threshold,
-        "stratified draws: χ² = {chi_s:.1} ≥ {threshold:.1}"
-    );
+    assert!(chi_s < threshold, "stratified draws: χ² = {chi_s:.1} ≥ {threshold:.1}");
 
     // Negative control: uniform sampling over the positive leaves is rejected by the same statistic.
     let positive: Vec<usize> = (0..cap).filter(|&i| probs[i] > 0.0).collect();
@@ -69,10 +63,7 @@ fn sum_tree_frequencies_match_priorities() {
         counts[positive[rng.random_range(0..positive.len())]] += 1;
     }
     let chi_u = chi_squared(&counts, &probs, n);
-    assert!(
-        chi_u > 10.0 * threshold,
-        "uniform sampling should fail: χ² = {chi_u:.1}"
-    );
+    assert!(chi_u > 10.0 * threshold, "uniform sampling should fail: χ² = {chi_u:.1}");
 }
 
 #[test]
@@ -105,32 +96,14 @@ fn success(id: f32, len: usize, dv: f32) -> Trajectory {
 #[test]
 fn psil_priorities_follow_scores_through_fifo_eviction() {
     let alpha = 0.6;
-    let cfg = PsilConfig {
-        capacity: 50,
-        batch_size: 64,
-        alpha,
-        ..Default::default()
-    };
+    let cfg = PsilConfig { capacity: 50, batch_size: 64, alpha, ..Default::default() };
     let mut buf = PsilBuffer::new(cfg.clone(), &ObservationContract::default()).unwrap();
-    let trajs = [
-        success(0.0, 20, 0.2),
-        success(1.0, 20, 0.05),
-        success(2.0, 20, 0.01),
-    ];
-    let scores: Vec<f64> = trajs
-        .iter()
-        .map(|t| buf.add_trajectory(t).unwrap())
-        .collect();
+    let trajs = [success(0.0, 20, 0.2), success(1.0, 20, 0.05), success(2.0, 20, 0.01)];
+    let scores: Vec<f64> = trajs.iter().map(|t| buf.add_trajectory(t).unwrap()).collect();
     for (t, s) in trajs.iter().zip(&scores) {
-        assert_eq!(
-            *s,
-            trajectory_score(t, cfg.w_eff, cfg.w_smooth, cfg.eta).unwrap()
-        );
+        assert_eq!(*s, trajectory_score(t, cfg.w_eff, cfg.w_smooth, cfg.eta).unwrap());
     }
-    assert!(
-        scores[0] < scores[1] && scores[1] < scores[2],
-        "smoother successes score higher: {scores:?}"
-    );
+    assert!(scores[0] < scores[1] && scores[1] < scores[2], "smoother successes score higher: {scores:?}");
     assert_eq!(buf.len(), 50);
     // The third trajectory overwrote slots 40..50 and 0..10: trajectory 0 keeps 10 samples, 1 and 2 have 20.
     let live = [10.0, 20.0, 20.0];
@@ -143,10 +116,7 @@ fn psil_priorities_follow_scores_through_fifo_eviction() {
             _ => 1,
         };
         let expect = scores[owner].powf(alpha) / total;
-        assert!(
-            (buf.probability(slot) - expect).abs() < 1e-6 * expect,
-            "slot {slot}"
-        );
+        assert!((buf.probability(slot) - expect).abs() < 1e-6 * expect, "slot {slot}");
     }
 
     // Sampled composition matches the priority mass, and the IS weights match (N·P)^−β / max.
@@ -157,11 +127,7 @@ fn psil_priorities_follow_scores_through_fifo_eviction() {
     for _ in 0..rounds {
         let b = buf.sample(64, beta, &mut rng).unwrap();
         assert_eq!(b.obs.dim(), (64, OBS_DIM));
-        let raw: Vec<f64> = b
-            .slots
-            .iter()
-            .map(|&s| (50.0 * buf.probability(s)).powf(-beta))
-            .collect();
+        let raw: Vec<f64> = b.slots.iter().map(|&s| (50.0 * buf.probability(s)).powf(-beta)).collect();
         let max = raw.iter().cloned().fold(0.0, f64::max);
         for (k, &s) in b.slots.iter().enumerate() {
             assert!((b.weights[k] as f64 - raw[k] / max).abs() < 1e-6);
@@ -174,18 +140,12 @@ fn psil_priorities_follow_scores_through_fifo_eviction() {
     }
     let probs: Vec<f64> = mass.iter().map(|m| m / total).collect();
     let chi = chi_squared(&counts, &probs, rounds * 64);
-    assert!(
-        chi < 2.0 + 6.0 * 2.0,
-        "trajectory composition χ² = {chi:.2}, counts {counts:?}"
-    );
+    assert!(chi < 2.0 + 6.0 * 2.0, "trajectory composition χ² = {chi:.2}, counts {counts:?}");
 }
 
 #[test]
 fn sampling_an_empty_buffer_is_an_error_not_a_panic() {
-    let cfg = PsilConfig {
-        capacity: 10,
-        ..Default::default()
-    };
+    let cfg = PsilConfig { capacity: 10, ..Default::default() };
     let buf = PsilBuffer::new(cfg, &ObservationContract::default()).unwrap();
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(0);
     let e = buf.sample(4, 0.4, &mut rng).unwrap_err().to_string();

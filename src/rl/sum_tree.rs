@@ -58,11 +58,7 @@ impl SumTree {
             return Err(SumTreeError::ZeroCapacity);
         }
         let n_blocks = capacity.div_ceil(BLOCK);
-        Ok(Self {
-            leaves: vec![0.0; capacity],
-            tree: vec![0.0; 2 * n_blocks],
-            n_blocks,
-        })
+        Ok(Self { leaves: vec![0.0; capacity], tree: vec![0.0; 2 * n_blocks], n_blocks })
     }
 
     /// Number of leaves.
@@ -92,16 +88,12 @@ impl SumTree {
 
     /// Bytes held by the leaves and the block tree.
     pub fn allocated_bytes(&self) -> usize {
-        self.leaves.capacity() * std::mem::size_of::<f32>()
-            + self.tree.capacity() * std::mem::size_of::<f64>()
+        self.leaves.capacity() * std::mem::size_of::<f32>() + self.tree.capacity() * std::mem::size_of::<f64>()
     }
 
     fn check(&self, index: usize, priority: f64) -> Result<(), SumTreeError> {
         if index >= self.leaves.len() {
-            return Err(SumTreeError::OutOfRange {
-                index,
-                capacity: self.leaves.len(),
-            });
+            return Err(SumTreeError::OutOfRange { index, capacity: self.leaves.len() });
         }
         if !priority.is_finite() || priority < 0.0 || priority > f32::MAX as f64 {
             return Err(SumTreeError::BadPriority(priority));
@@ -191,19 +183,13 @@ impl SumTree {
     /// `n` proportional draws, stratified as in PER: `[0, total)` is cut into `n` equal ranges and one value
     /// is drawn uniformly from each, which keeps the batch's composition close to the priorities while each
     /// draw is still marginally proportional. Returns leaf indices (with repetition).
-    pub fn sample_stratified(
-        &self,
-        n: usize,
-        rng: &mut impl Rng,
-    ) -> Result<Vec<usize>, SumTreeError> {
+    pub fn sample_stratified(&self, n: usize, rng: &mut impl Rng) -> Result<Vec<usize>, SumTreeError> {
         let total = self.total();
         if total <= 0.0 {
             return Err(SumTreeError::Empty);
         }
         let seg = total / n.max(1) as f64;
-        (0..n)
-            .map(|k| self.find((k as f64 + rng.random::<f64>()) * seg))
-            .collect()
+        (0..n).map(|k| self.find((k as f64 + rng.random::<f64>()) * seg)).collect()
     }
 }
 
@@ -221,14 +207,8 @@ mod tests {
     fn rejects_bad_input() {
         assert_eq!(SumTree::new(0).unwrap_err(), SumTreeError::ZeroCapacity);
         let mut t = SumTree::new(10).unwrap();
-        assert!(matches!(
-            t.set(10, 1.0),
-            Err(SumTreeError::OutOfRange { .. })
-        ));
-        assert!(matches!(
-            t.set(0, f64::NAN),
-            Err(SumTreeError::BadPriority(_))
-        ));
+        assert!(matches!(t.set(10, 1.0), Err(SumTreeError::OutOfRange { .. })));
+        assert!(matches!(t.set(0, f64::NAN), Err(SumTreeError::BadPriority(_))));
         assert!(matches!(t.set(0, -1.0), Err(SumTreeError::BadPriority(_))));
         assert_eq!(t.find(0.0).unwrap_err(), SumTreeError::Empty);
     }
@@ -245,8 +225,7 @@ mod tests {
             t.set_run(head, len, p).unwrap();
             head = (head + len) % 1000;
             if rng.random_bool(0.3) {
-                t.set(rng.random_range(0..1000), rng.random_range(0.0..5.0))
-                    .unwrap();
+                t.set(rng.random_range(0..1000), rng.random_range(0.0..5.0)).unwrap();
             }
         }
         let bt = brute_total(&t);
