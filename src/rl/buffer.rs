@@ -63,6 +63,16 @@ pub enum ReplayError {
     /// A configuration value out of range.
     #[error("invalid replay config: {0}")]
     Config(String),
+    /// The machine cannot reserve a buffer this large.
+    #[error(
+        "cannot reserve {gb:.1} GB for a replay buffer of {capacity} samples; lower the buffer capacity in the config"
+    )]
+    Alloc {
+        /// Requested capacity in samples.
+        capacity: usize,
+        /// Bytes it needs, in GB.
+        gb: f64,
+    },
     /// From the sum tree.
     #[error(transparent)]
     Tree(#[from] SumTreeError),
@@ -142,6 +152,13 @@ impl ReplayBatch {
     }
 }
 
+/// An empty vector with room for exactly `n` items, or `None` if the allocator refuses (instead of aborting).
+fn reserve<T>(n: usize) -> Option<Vec<T>> {
+    let mut v = Vec::new();
+    v.try_reserve_exact(n).ok()?;
+    Some(v)
+}
+
 /// FIFO ring of compactly stored `(s, a, scalar)` samples (see the module docs for the layout).
 #[derive(Debug, Clone)]
 pub struct CompactStore {
@@ -166,14 +183,16 @@ impl CompactStore {
         }
         let quant = LidarQuantizer::new(contract.lidar_range)?;
         let n_beams = contract.n_beams;
+        let per_sample = (DENSE_DIM + ACT_DIM + 1) * 4 + n_beams;
+        let alloc_err = || ReplayError::Alloc { capacity, gb: capacity as f64 * per_sample as f64 / 1e9 };
         Ok(Self {
             capacity,
             n_beams,
             quant,
-            dense: Vec::with_capacity(capacity * DENSE_DIM),
-            lidar: Vec::with_capacity(capacity * n_beams),
-            actions: Vec::with_capacity(capacity * ACT_DIM),
-            scalars: Vec::with_capacity(capacity),
+            dense: reserve(capacity.checked_mul(DENSE_DIM).ok_or_else(alloc_err)?).ok_or_else(alloc_err)?,
+            lidar: reserve(capacity.checked_mul(n_beams).ok_or_else(alloc_err)?).ok_or_else(alloc_err)?,
+            actions: reserve(capacity.checked_mul(ACT_DIM).ok_or_else(alloc_err)?).ok_or_else(alloc_err)?,
+            scalars: reserve(capacity).ok_or_else(alloc_err)?,
             head: 0,
             len: 0,
             pushed: 0,
@@ -388,5 +407,9 @@ mod tests {
         assert!(matches!(s.push(&obs_with(1.0, 0.5), &[f32::INFINITY, 0.0], 0.0), Err(ReplayError::NonFinite { .. })));
         assert!(s.is_empty());
         assert_eq!(CompactStore::new(0, &c).unwrap_err(), ReplayError::ZeroCapacity);
+        // A typo'd capacity is an error naming the size, not an allocation abort.
+        let e = CompactStore::new(1 << 50, &c).unwrap_err();
+        assert!(matches!(e, ReplayError::Alloc { .. }), "{e}");
+        assert!(matches!(CompactStore::new(usize::MAX / 2, &c), Err(ReplayError::Alloc { .. })));
     }
 }

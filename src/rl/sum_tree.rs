@@ -36,6 +36,12 @@ pub enum SumTreeError {
     /// Priorities must be finite and non-negative.
     #[error("priority {0} is not a finite non-negative number; check the score that produced it")]
     BadPriority(f64),
+    /// The machine cannot hold a tree this large.
+    #[error("cannot allocate a sum tree for {capacity} samples; lower the buffer capacity")]
+    Alloc {
+        /// Requested capacity.
+        capacity: usize,
+    },
     /// Sampling needs some positive priority.
     #[error("cannot sample: every priority is zero (is the buffer empty?)")]
     Empty,
@@ -44,6 +50,9 @@ pub enum SumTreeError {
 /// Proportional-sampling sum tree over `capacity` f32 priorities (see the module docs).
 #[derive(Debug, Clone)]
 pub struct SumTree {
+    capacity: usize,
+    /// Leaf priorities of slots `0..leaves.len()`; slots past the end are zero. The vector is reserved at full
+    /// capacity and grows as slots are first written, so memory becomes resident as a FIFO buffer fills.
     leaves: Vec<f32>,
     /// Binary tree over block sums: `tree[nb + b]` is block `b`'s sum, `tree[1]` the total (`tree[0]` unused).
     tree: Vec<f64>,
@@ -51,19 +60,31 @@ pub struct SumTree {
 }
 
 impl SumTree {
-    /// A tree of `capacity` zero priorities. The leaves are allocated zeroed, so untouched pages of a huge
-    /// tree cost no resident memory until written.
+    /// A tree of `capacity` zero priorities. Leaves are reserved, not written, so untouched pages of a huge
+    /// tree cost no resident memory; an impossible size is an error, not an abort.
     pub fn new(capacity: usize) -> Result<Self, SumTreeError> {
         if capacity == 0 {
             return Err(SumTreeError::ZeroCapacity);
         }
         let n_blocks = capacity.div_ceil(BLOCK);
-        Ok(Self { leaves: vec![0.0; capacity], tree: vec![0.0; 2 * n_blocks], n_blocks })
+        let mut leaves = Vec::new();
+        leaves.try_reserve_exact(capacity).map_err(|_| SumTreeError::Alloc { capacity })?;
+        let mut tree = Vec::new();
+        tree.try_reserve_exact(2 * n_blocks).map_err(|_| SumTreeError::Alloc { capacity })?;
+        tree.resize(2 * n_blocks, 0.0);
+        Ok(Self { capacity, leaves, tree, n_blocks })
+    }
+
+    /// Make slots `0..n` addressable (new ones zero), within the reserved capacity.
+    fn ensure_len(&mut self, n: usize) {
+        if self.leaves.len() < n {
+            self.leaves.resize(n, 0.0);
+        }
     }
 
     /// Number of leaves.
     pub fn capacity(&self) -> usize {
-        self.leaves.len()
+        self.capacity
     }
 
     /// Sum of all priorities.
@@ -73,14 +94,14 @@ impl SumTree {
 
     /// Priority of leaf `i`.
     pub fn get(&self, i: usize) -> f32 {
-        self.leaves[i]
+        self.leaves.get(i).copied().unwrap_or(0.0)
     }
 
     /// Probability that a single proportional draw returns leaf `i`: `p_i / Σ p`.
     pub fn probability(&self, i: usize) -> f64 {
         let t = self.total();
         if t > 0.0 {
-            self.leaves[i] as f64 / t
+            self.get(i) as f64 / t
         } else {
             0.0
         }
@@ -92,8 +113,8 @@ impl SumTree {
     }
 
     fn check(&self, index: usize, priority: f64) -> Result<(), SumTreeError> {
-        if index >= self.leaves.len() {
-            return Err(SumTreeError::OutOfRange { index, capacity: self.leaves.len() });
+        if index >= self.capacity {
+            return Err(SumTreeError::OutOfRange { index, capacity: self.capacity });
         }
         if !priority.is_finite() || priority < 0.0 || priority > f32::MAX as f64 {
             return Err(SumTreeError::BadPriority(priority));
@@ -104,6 +125,7 @@ impl SumTree {
     /// Set leaf `i` to `priority`, keeping every sum consistent.
     pub fn set(&mut self, i: usize, priority: f64) -> Result<(), SumTreeError> {
         self.check(i, priority)?;
+        self.ensure_len(i + 1);
         self.leaves[i] = priority as f32;
         self.refresh_block(i / BLOCK);
         Ok(())
@@ -116,13 +138,14 @@ impl SumTree {
             return Ok(());
         }
         self.check(start, priority)?;
-        let cap = self.leaves.len();
+        let cap = self.capacity;
         let len = len.min(cap);
         let p = priority as f32;
         let mut remaining = len;
         let mut i = start;
         while remaining > 0 {
             let run = remaining.min(cap - i);
+            self.ensure_len(i + run);
             self.leaves[i..i + run].fill(p);
             let (b0, b1) = (i / BLOCK, (i + run - 1) / BLOCK);
             for b in b0..=b1 {
@@ -211,6 +234,11 @@ mod tests {
         assert!(matches!(t.set(0, f64::NAN), Err(SumTreeError::BadPriority(_))));
         assert!(matches!(t.set(0, -1.0), Err(SumTreeError::BadPriority(_))));
         assert_eq!(t.find(0.0).unwrap_err(), SumTreeError::Empty);
+        assert!(matches!(SumTree::new(1 << 50), Err(SumTreeError::Alloc { .. })));
+        // Leaves past the highest slot written read as zero and are never sampled.
+        t.set(3, 2.0).unwrap();
+        assert_eq!((t.get(9), t.probability(3)), (0.0, 1.0));
+        assert_eq!(t.find(1.99).unwrap(), 3);
     }
 
     #[test]
