@@ -4,6 +4,7 @@
 
 pub mod model;
 pub mod nn;
+pub mod planner;
 pub mod sim;
 
 #[cfg(feature = "train")]

@@ -1,0 +1,459 @@
+//! The planner core: sensors → observation → policy → velocity command, as one pure, synchronous object.
+//!
+//! Shaped like a Nav2 controller — [`Planner::set_plan`] is `setPlan`, [`Planner::step`] is
+//! `computeVelocityCommands` — and shared verbatim by the ROS 2 node, the rosbag replay harness and the
+//! sim-in-the-loop, so what a bag test or the demo shows is what the robot does. No DDS, files (beyond loading
+//! the model), threads or clocks in here: callers pass each message with the time it arrived and ask for a
+//! decision at a time of their choosing (wall clock, `/clock`, or bag time).
+//!
+//! Every input fault stops the robot with a [`StopReason`] instead of guessing: stale or missing sensors, no
+//! plan, a TF gap, NaN anywhere, a model that does not fit the contract.
+
+use crate::model::{ActScratch, ModelError, PolicyModel};
+use msg_bridge::command::{next_velocity, SpeedLimit};
+use msg_bridge::contract::ObservationContract;
+use msg_bridge::msgs::{LaserScan, Odometry, Path, SpeedLimit as SpeedLimitMsg, TFMessage, Time};
+use msg_bridge::odom::velocity_in_base_tf;
+use msg_bridge::path::{local_goal_from_path, LocalGoalConfig, PathError};
+use msg_bridge::scan::{downsample_scan, LaserMount, ScanConfig};
+use msg_bridge::tf::TfBuffer;
+use serde::{Deserialize, Serialize};
+use std::fmt;
+
+/// The planner's parameters (the node declares each as a ROS parameter of the same name).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct PlannerConfig {
+    /// Distance walked along the global path from its closest point to pick the local goal, m.
+    pub lookahead_distance: f64,
+    /// Distance to the path's final pose under which the goal counts as reached, m.
+    pub xy_goal_tolerance: f64,
+    /// A scan older than this (by arrival time) stops the robot, s.
+    pub scan_timeout: f64,
+    /// An odometry message older than this stops the robot, s.
+    pub odom_timeout: f64,
+    /// Every dynamic TF link used (map→odom→base_link) must be at most this old, s.
+    pub tf_timeout: f64,
+    /// Speed limit, m/s (≤ the model's v_max, 0.5).
+    pub max_speed: f32,
+    /// The real robot's radius, m (used with `footprint_inflation`).
+    pub robot_radius: f32,
+    /// Subtract `robot_radius − 0.05 m` from every range so a robot larger than the simulated disc keeps the
+    /// clearance the policy learned.
+    pub footprint_inflation: bool,
+    /// Robot body frame.
+    pub base_frame: String,
+    /// Odometry frame.
+    pub odom_frame: String,
+    /// Frame of the global plan, normally `map`.
+    pub global_frame: String,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        Self {
+            lookahead_distance: 0.8,
+            xy_goal_tolerance: 0.1,
+            scan_timeout: 0.3,
+            odom_timeout: 0.3,
+            tf_timeout: 0.3,
+            max_speed: 0.5,
+            robot_radius: 0.05,
+            footprint_inflation: false,
+            base_frame: "base_link".into(),
+            odom_frame: "odom".into(),
+            global_frame: "map".into(),
+        }
+    }
+}
+
+impl PlannerConfig {
+    /// Check every parameter against `contract`; the message names the parameter and what to do.
+    pub fn validate(&self, contract: &ObservationContract) -> Result<(), PlannerError> {
+        let bad = |name: &'static str, why: String| Err(PlannerError::Param { name, why });
+        if !(self.lookahead_distance.is_finite() && self.lookahead_distance > 0.0) {
+            return bad("lookahead_distance", format!("must be > 0, got {}", self.lookahead_distance));
+        }
+        if self.lookahead_distance > contract.lidar_range as f64 {
+            return bad(
+                "lookahead_distance",
+                format!(
+                    "{} exceeds the model's LiDAR range {} m: the policy never saw goals it could not see past",
+                    self.lookahead_distance, contract.lidar_range
+                ),
+            );
+        }
+        if !(self.xy_goal_tolerance.is_finite() && self.xy_goal_tolerance > 0.0) {
+            return bad("xy_goal_tolerance", format!("must be > 0, got {}", self.xy_goal_tolerance));
+        }
+        for (name, v) in
+            [("scan_timeout", self.scan_timeout), ("odom_timeout", self.odom_timeout), ("tf_timeout", self.tf_timeout)]
+        {
+            if !(v.is_finite() && v > 0.0) {
+                return bad(name, format!("must be > 0 s, got {v}"));
+            }
+        }
+        if !(self.max_speed.is_finite() && self.max_speed > 0.0 && self.max_speed <= contract.v_max) {
+            return bad(
+                "max_speed",
+                format!("must be in (0, {}] m/s (the model's v_max), got {}", contract.v_max, self.max_speed),
+            );
+        }
+        if !(self.robot_radius.is_finite() && self.robot_radius > 0.0) {
+            return bad("robot_radius", format!("must be > 0 m, got {}", self.robot_radius));
+        }
+        for (name, v) in
+            [("base_frame", &self.base_frame), ("odom_frame", &self.odom_frame), ("global_frame", &self.global_frame)]
+        {
+            if v.trim().is_empty() {
+                return bad(name, "must not be empty".into());
+            }
+        }
+        Ok(())
+    }
+}
+
+/// Why a planner could not be built or a plan not accepted.
+#[derive(Debug, thiserror::Error)]
+pub enum PlannerError {
+    /// A parameter is out of range.
+    #[error("parameter '{name}' is invalid: {why}")]
+    Param {
+        /// Parameter name.
+        name: &'static str,
+        /// What is wrong.
+        why: String,
+    },
+    /// The model file could not be used.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// The plan cannot be followed.
+    #[error("plan rejected: {0}")]
+    Plan(#[from] PathError),
+}
+
+/// Why the planner commands zero velocity.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StopReason {
+    /// No global plan has been set.
+    NoPlan,
+    /// The robot is within `xy_goal_tolerance` of the plan's end.
+    GoalReached,
+    /// No scan yet, or the last one arrived too long ago (age in s; infinite when none ever came).
+    StaleScan(f64),
+    /// No odometry yet, or too old (age in s).
+    StaleOdom(f64),
+    /// A transform needed for the path, the laser or the odometry is missing or stale.
+    Tf(String),
+    /// The plan cannot be followed (empty, degenerate, non-finite).
+    InvalidPlan(String),
+    /// A sensor message or the policy output is unusable (NaN, blind laser, bad scan geometry).
+    InvalidInput(String),
+}
+
+impl StopReason {
+    /// A short machine-readable label (CSV columns, logs).
+    pub fn label(&self) -> &'static str {
+        match self {
+            StopReason::NoPlan => "no_plan",
+            StopReason::GoalReached => "goal_reached",
+            StopReason::StaleScan(_) => "stale_scan",
+            StopReason::StaleOdom(_) => "stale_odom",
+            StopReason::Tf(_) => "tf_error",
+            StopReason::InvalidPlan(_) => "invalid_plan",
+            StopReason::InvalidInput(_) => "invalid_input",
+        }
+    }
+}
+
+impl fmt::Display for StopReason {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        match self {
+            StopReason::NoPlan => write!(f, "no global plan: waiting for a path on `plan` or a follow_path goal"),
+            StopReason::GoalReached => write!(f, "goal reached"),
+            StopReason::StaleScan(a) if a.is_infinite() => write!(f, "no scan received yet: check the `scan` topic"),
+            StopReason::StaleScan(a) => write!(f, "last scan is {a:.2} s old: is the LiDAR driver running?"),
+            StopReason::StaleOdom(a) if a.is_infinite() => write!(f, "no odometry received yet: check `odom`"),
+            StopReason::StaleOdom(a) => write!(f, "last odometry is {a:.2} s old"),
+            StopReason::Tf(e) => write!(f, "TF: {e}"),
+            StopReason::InvalidPlan(e) => write!(f, "invalid plan: {e}"),
+            StopReason::InvalidInput(e) => write!(f, "invalid input: {e}"),
+        }
+    }
+}
+
+/// A velocity command and what it was computed from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Command {
+    /// Planar velocity in the base frame, m/s (norm ≤ max_speed and any Nav2 speed limit).
+    pub velocity: [f32; 2],
+    /// The policy's action (body-frame acceleration, m/s²).
+    pub action: [f32; 2],
+    /// The local goal in the base frame (the observation's goal).
+    pub local_goal: [f64; 2],
+    /// Remaining path length to the goal, m (FollowPath feedback).
+    pub distance_to_goal: f64,
+    /// Commanded speed, m/s.
+    pub speed: f32,
+    /// Smallest range in the downsampled scan, m.
+    pub min_clearance: f32,
+}
+
+/// The outcome of one control tick.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Decision {
+    /// Drive with this command.
+    Drive(Command),
+    /// Command zero velocity, for this reason.
+    Stop(StopReason),
+}
+
+impl Decision {
+    /// The velocity to publish: the command's, or zero on a stop.
+    pub fn velocity(&self) -> [f32; 2] {
+        match self {
+            Decision::Drive(c) => c.velocity,
+            Decision::Stop(_) => [0.0, 0.0],
+        }
+    }
+}
+
+/// The DFPS-Nav local planner.
+#[derive(Debug)]
+pub struct Planner {
+    model: PolicyModel,
+    act_scratch: ActScratch,
+    cfg: PlannerConfig,
+    scan_cfg: ScanConfig,
+    goal_cfg: LocalGoalConfig,
+    tf: TfBuffer,
+    scan: Option<(LaserScan, Time)>,
+    odom: Option<(Odometry, Time)>,
+    plan: Option<Path>,
+    speed_limit: SpeedLimit,
+    v_cmd: Option<[f32; 2]>,
+    ranges: Vec<f32>,
+    obs: Vec<f32>,
+    path_scratch: Vec<[f64; 2]>,
+    tf_errors: Vec<String>,
+}
+
+impl Planner {
+    /// A planner running `model` with `cfg` (validated against the model's contract).
+    pub fn new(model: PolicyModel, cfg: PlannerConfig) -> Result<Self, PlannerError> {
+        let contract = model.contract;
+        cfg.validate(&contract)?;
+        if model.actor.inputs() != contract.obs_dim() {
+            return Err(ModelError::ObsLen { got: model.actor.inputs(), expected: contract.obs_dim() }.into());
+        }
+        let mut scan_cfg = ScanConfig::from_contract(&contract);
+        if cfg.footprint_inflation {
+            scan_cfg = scan_cfg.with_robot_radius(cfg.robot_radius);
+        }
+        let goal_cfg =
+            LocalGoalConfig { lookahead_distance: cfg.lookahead_distance, xy_goal_tolerance: cfg.xy_goal_tolerance };
+        Ok(Self {
+            act_scratch: model.scratch(),
+            ranges: vec![0.0; contract.n_beams],
+            obs: vec![0.0; contract.obs_dim()],
+            model,
+            cfg,
+            scan_cfg,
+            goal_cfg,
+            tf: TfBuffer::new(),
+            scan: None,
+            odom: None,
+            plan: None,
+            speed_limit: SpeedLimit::None,
+            v_cmd: None,
+            path_scratch: Vec::new(),
+            tf_errors: Vec::new(),
+        })
+    }
+
+    /// Load the model file at `path` and build a planner.
+    pub fn load(path: &std::path::Path, cfg: PlannerConfig) -> Result<Self, PlannerError> {
+        Self::new(PolicyModel::load(path)?, cfg)
+    }
+
+    /// The model's observation contract.
+    pub fn contract(&self) -> &ObservationContract {
+        &self.model.contract
+    }
+
+    /// The parameters.
+    pub fn config(&self) -> &PlannerConfig {
+        &self.cfg
+    }
+
+    /// The TF buffer (for callers that need other lookups, e.g. the robot pose for logging).
+    pub fn tf(&self) -> &TfBuffer {
+        &self.tf
+    }
+
+    /// Nav2 `setPlan`: follow `path` from now on. An empty or degenerate path is rejected and the previous plan
+    /// is dropped (the robot stops rather than following a stale plan).
+    pub fn set_plan(&mut self, path: Path) -> Result<(), PlannerError> {
+        self.plan = None;
+        if path.poses.is_empty() {
+            return Err(PathError::Empty.into());
+        }
+        if path.poses.iter().any(|p| !(p.pose.position.x.is_finite() && p.pose.position.y.is_finite())) {
+            return Err(PlannerError::Plan(PathError::NonFinite(0)));
+        }
+        let first = path.poses[0].pose.position;
+        if path.poses.iter().all(|p| {
+            let q = p.pose.position;
+            (q.x - first.x).abs() < 1e-9 && (q.y - first.y).abs() < 1e-9
+        }) && path.poses.len() > 1
+        {
+            return Err(PathError::Degenerate(path.poses.len()).into());
+        }
+        self.plan = Some(path);
+        Ok(())
+    }
+
+    /// Forget the plan (the robot stops with [`StopReason::NoPlan`]).
+    pub fn clear_plan(&mut self) {
+        self.plan = None;
+    }
+
+    /// Whether a plan is set.
+    pub fn has_plan(&self) -> bool {
+        self.plan.is_some()
+    }
+
+    /// A scan arrived at `now`.
+    pub fn on_scan(&mut self, scan: &LaserScan, now: Time) {
+        match &mut self.scan {
+            Some((s, t)) => {
+                s.clone_from(scan);
+                *t = now;
+            }
+            None => self.scan = Some((scan.clone(), now)),
+        }
+    }
+
+    /// An odometry message arrived at `now`.
+    pub fn on_odom(&mut self, odom: &Odometry, now: Time) {
+        self.odom = Some((odom.clone(), now));
+    }
+
+    /// A `/tf` (`is_static = false`) or `/tf_static` message arrived. Malformed transforms are skipped and
+    /// remembered (see [`Planner::take_tf_errors`]); the rest of the message is kept.
+    pub fn on_tf(&mut self, tf: &TFMessage, is_static: bool) {
+        for t in &tf.transforms {
+            if let Err(e) = self.tf.set_transform(t, is_static) {
+                if self.tf_errors.len() < 16 {
+                    self.tf_errors.push(e.to_string());
+                }
+            }
+        }
+    }
+
+    /// Transform errors seen since the last call (for throttled logging by the caller).
+    pub fn take_tf_errors(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.tf_errors)
+    }
+
+    /// A Nav2 `speed_limit` message. An invalid one is ignored (the previous limit stays) and reported.
+    pub fn on_speed_limit(&mut self, lim: &SpeedLimitMsg) -> Result<(), String> {
+        let l = SpeedLimit::from_msg(lim).map_err(|e| e.to_string())?;
+        self.speed_limit = l;
+        Ok(())
+    }
+
+    /// Nav2 `computeVelocityCommands`: decide the command for time `now` from the freshest inputs.
+    pub fn step(&mut self, now: Time) -> Decision {
+        let d = self.decide(now);
+        match &d {
+            Decision::Drive(c) => self.v_cmd = Some(c.velocity),
+            // After any stop the next command integrates from the measured velocity again.
+            Decision::Stop(_) => self.v_cmd = None,
+        }
+        d
+    }
+
+    fn decide(&mut self, now: Time) -> Decision {
+        let Some(plan) = &self.plan else { return Decision::Stop(StopReason::NoPlan) };
+        let scan_age = self.scan.as_ref().map_or(f64::INFINITY, |(_, t)| now.seconds_since(*t));
+        if scan_age > self.cfg.scan_timeout {
+            return Decision::Stop(StopReason::StaleScan(scan_age));
+        }
+        let odom_age = self.odom.as_ref().map_or(f64::INFINITY, |(_, t)| now.seconds_since(*t));
+        if odom_age > self.cfg.odom_timeout {
+            return Decision::Stop(StopReason::StaleOdom(odom_age));
+        }
+        let (scan, _) = self.scan.as_ref().expect("checked above");
+        let (odom, _) = self.odom.as_ref().expect("checked above");
+        let base = self.cfg.base_frame.as_str();
+
+        let goal = match local_goal_from_path(
+            plan,
+            &self.tf,
+            base,
+            now,
+            self.cfg.tf_timeout,
+            &self.goal_cfg,
+            &mut self.path_scratch,
+        ) {
+            Ok(g) => g,
+            Err(PathError::Tf(e)) => return Decision::Stop(StopReason::Tf(format!("plan frame: {e}"))),
+            Err(e) => return Decision::Stop(StopReason::InvalidPlan(e.to_string())),
+        };
+        if goal.goal_reached {
+            return Decision::Stop(StopReason::GoalReached);
+        }
+
+        let mount = match LaserMount::lookup(&self.tf, base, scan, now, self.cfg.tf_timeout) {
+            Ok(m) => m,
+            Err(e) => return Decision::Stop(StopReason::Tf(format!("laser frame: {e}"))),
+        };
+        let used = match downsample_scan(scan, &mount, &self.scan_cfg, &mut self.ranges) {
+            Ok(u) => u,
+            Err(e) => return Decision::Stop(StopReason::InvalidInput(e.to_string())),
+        };
+        // +inf readings mean "nothing within range" and are not counted as used; a scan with neither hits nor
+        // +inf readings is blind (all NaN or all below range_min).
+        if used == 0 && !scan.ranges.iter().any(|r| *r == f32::INFINITY) {
+            return Decision::Stop(StopReason::InvalidInput(
+                "the LiDAR is blind: no valid reading in the last scan (all NaN or below range_min)".into(),
+            ));
+        }
+        let vel = match velocity_in_base_tf(odom, base, &self.tf, now, self.cfg.tf_timeout) {
+            Ok(v) => [v[0] as f32, v[1] as f32],
+            Err(e) => return Decision::Stop(StopReason::InvalidInput(format!("odometry: {e}"))),
+        };
+        let goal_rel = [goal.goal[0] as f32, goal.goal[1] as f32];
+        if !goal_rel.iter().all(|g| g.is_finite()) {
+            return Decision::Stop(StopReason::InvalidPlan("local goal is not finite".into()));
+        }
+        let contract = self.model.contract;
+        contract.write_observation(goal_rel, vel, &self.ranges, &mut self.obs);
+        let action = match self.model.act(&self.obs, &mut self.act_scratch) {
+            Ok(a) => a,
+            Err(e) => return Decision::Stop(StopReason::InvalidInput(format!("policy: {e}"))),
+        };
+        let limit = SpeedLimit::Absolute(self.speed_limit.effective(contract.v_max).min(self.cfg.max_speed));
+        let v_prev = self.v_cmd.unwrap_or(vel);
+        let velocity = match next_velocity(&contract, v_prev, action, limit) {
+            Ok(v) => v,
+            Err(e) => return Decision::Stop(StopReason::InvalidInput(e.to_string())),
+        };
+        let speed = (velocity[0] * velocity[0] + velocity[1] * velocity[1]).sqrt();
+        let min_clearance = self.ranges.iter().copied().fold(f32::INFINITY, f32::min);
+        Decision::Drive(Command {
+            velocity,
+            action,
+            local_goal: goal.goal,
+            distance_to_goal: goal.remaining_length,
+            speed,
+            min_clearance,
+        })
+    }
+
+    /// The last observation fed to the policy (for logging and replay reports).
+    pub fn last_observation(&self) -> &[f32] {
+        &self.obs
+    }
+}

@@ -1,0 +1,156 @@
+//! The planner core: every stop reason, the speed bound, and driving toward the goal.
+
+mod common;
+
+use common::*;
+use dfps_nav::planner::{Decision, Planner, PlannerConfig, StopReason};
+use msg_bridge::msgs::{Path, SpeedLimit};
+
+fn ready_planner(model: dfps_nav::model::PolicyModel) -> Planner {
+    let mut p = Planner::new(model, PlannerConfig::default()).unwrap();
+    p.on_tf(&tf_static(std::f64::consts::PI), true);
+    p.on_tf(&tf_dynamic(t(10.0), 0.0, 0.0, 0.0), false);
+    p.on_scan(&open_scan(t(10.0)), t(10.0));
+    p.on_odom(&odom(t(10.0), 0.0, 0.0, 0.0, 0.0), t(10.0));
+    p.set_plan(straight_path(t(10.0), [0.0, 0.0], [2.0, 0.0])).unwrap();
+    p
+}
+
+fn stop_reason(d: Decision) -> StopReason {
+    match d {
+        Decision::Stop(r) => r,
+        Decision::Drive(c) => panic!("expected a stop, got {c:?}"),
+    }
+}
+
+#[test]
+fn drives_toward_the_goal_in_free_space() {
+    let mut p = ready_planner(goal_seeking_model(2.0, 1.0));
+    let Decision::Drive(c) = p.step(t(10.05)) else { panic!("should drive") };
+    assert!(c.velocity[0] > 0.0 && c.velocity[1].abs() < 1e-6, "{c:?}");
+    assert!((c.local_goal[0] - 0.8).abs() < 1e-6, "lookahead 0.8 m along +x: {:?}", c.local_goal);
+    // The robot is yawed +90°: the goal (+x in map) is at −y in base_link, so the policy accelerates to −y.
+    p.on_tf(&tf_dynamic(t(10.1), 0.0, 0.0, std::f64::consts::FRAC_PI_2), false);
+    let Decision::Drive(c) = p.step(t(10.1)) else { panic!("should drive") };
+    assert!((c.local_goal[1] + 0.8).abs() < 1e-6 && c.local_goal[0].abs() < 1e-6, "{c:?}");
+    assert!(c.action[1] < 0.0 && c.action[0].abs() < 1e-3, "{c:?}");
+    assert!(c.velocity[1] < 0.0, "{c:?}");
+}
+
+#[test]
+fn each_stop_reason_is_produced() {
+    // No plan.
+    let mut p = Planner::new(goal_seeking_model(2.0, 1.0), PlannerConfig::default()).unwrap();
+    assert_eq!(stop_reason(p.step(t(0.0))), StopReason::NoPlan);
+
+    // Stale / missing scan, then stale odometry.
+    let mut p = ready_planner(goal_seeking_model(2.0, 1.0));
+    assert!(matches!(stop_reason(p.step(t(10.31))), StopReason::StaleScan(a) if a > 0.3));
+    p.on_scan(&open_scan(t(10.5)), t(10.5));
+    assert!(matches!(stop_reason(p.step(t(10.5))), StopReason::StaleOdom(_)));
+
+    // TF: the dynamic link goes stale.
+    let mut p = ready_planner(goal_seeking_model(2.0, 1.0));
+    p.on_scan(&open_scan(t(11.0)), t(11.0));
+    p.on_odom(&odom(t(11.0), 0.0, 0.0, 0.0, 0.0), t(11.0));
+    assert!(matches!(stop_reason(p.step(t(11.0))), StopReason::Tf(_)));
+
+    // TF: the laser frame is unknown.
+    let mut p = ready_planner(goal_seeking_model(2.0, 1.0));
+    let mut s = open_scan(t(10.0));
+    s.header.frame_id = "laser_nowhere".into();
+    p.on_scan(&s, t(10.0));
+    assert!(matches!(stop_reason(p.step(t(10.0))), StopReason::Tf(e) if e.contains("laser")));
+
+    // A blind laser (all NaN).
+    let mut p = ready_planner(goal_seeking_model(2.0, 1.0));
+    let s = scan(t(10.0), "laser", 360, -3.14159, 0.017453, |_| f32::NAN);
+    p.on_scan(&s, t(10.0));
+    assert!(matches!(stop_reason(p.step(t(10.0))), StopReason::InvalidInput(e) if e.contains("blind")));
+
+    // NaN odometry.
+    let mut p = ready_planner(goal_seeking_model(2.0, 1.0));
+    p.on_odom(&odom(t(10.0), 0.0, 0.0, f64::NAN, 0.0), t(10.0));
+    assert!(matches!(stop_reason(p.step(t(10.0))), StopReason::InvalidInput(_)));
+
+    // Goal reached.
+    let mut p = ready_planner(goal_seeking_model(2.0, 1.0));
+    p.on_tf(&tf_dynamic(t(10.0), 1.95, 0.0, 0.0), false);
+    assert_eq!(stop_reason(p.step(t(10.0))), StopReason::GoalReached);
+
+    // Empty and degenerate plans are rejected and leave no plan behind.
+    let mut p = ready_planner(goal_seeking_model(2.0, 1.0));
+    assert!(p.set_plan(Path::default()).is_err());
+    assert_eq!(stop_reason(p.step(t(10.0))), StopReason::NoPlan);
+    assert!(p.set_plan(straight_path(t(10.0), [1.0, 1.0], [1.0, 1.0])).is_err());
+
+    // A plan in a frame TF does not know.
+    let mut p = ready_planner(goal_seeking_model(2.0, 1.0));
+    let mut path = straight_path(t(10.0), [0.0, 0.0], [2.0, 0.0]);
+    path.header.frame_id = "elsewhere".into();
+    p.set_plan(path).unwrap();
+    assert!(matches!(stop_reason(p.step(t(10.0))), StopReason::Tf(e) if e.contains("plan")));
+}
+
+#[test]
+fn invalid_parameters_are_rejected_by_name() {
+    let bad = |f: fn(&mut PlannerConfig), name: &str| {
+        let mut c = PlannerConfig::default();
+        f(&mut c);
+        let e = Planner::new(goal_seeking_model(1.0, 1.0), c).unwrap_err().to_string();
+        assert!(e.contains(name), "{e}");
+    };
+    bad(|c| c.max_speed = 0.7, "max_speed");
+    bad(|c| c.lookahead_distance = 1.5, "lookahead_distance");
+    bad(|c| c.scan_timeout = -1.0, "scan_timeout");
+    bad(|c| c.base_frame = String::new(), "base_frame");
+}
+
+#[test]
+fn command_never_exceeds_the_speed_limits() {
+    // Random actors give arbitrary actions; the command must stay within v_max, max_speed and speed_limit.
+    for seed in 0..20 {
+        let mut cfg = PlannerConfig::default();
+        cfg.max_speed = if seed % 2 == 0 { 0.5 } else { 0.3 };
+        let mut p = Planner::new(random_model(seed), cfg.clone()).unwrap();
+        p.on_tf(&tf_static(0.0), true);
+        p.set_plan(straight_path(t(0.0), [0.0, 0.0], [0.0, -3.0])).unwrap();
+        if seed % 3 == 0 {
+            p.on_speed_limit(&SpeedLimit { percentage: true, speed_limit: 40.0, ..Default::default() }).unwrap();
+        }
+        let limit = if seed % 3 == 0 { cfg.max_speed.min(0.2) } else { cfg.max_speed };
+        for k in 0..50 {
+            let now = t(k as f64 * 0.1);
+            p.on_tf(&tf_dynamic(now, 0.0, 0.0, k as f64 * 0.3), false);
+            p.on_scan(&scan(now, "laser", 360, 0.0, 0.017453, |a| 0.3 + a.sin().abs()), now);
+            p.on_odom(&odom(now, 0.0, 0.0, 0.4 * (k as f64).cos(), 0.4 * (k as f64).sin()), now);
+            let v = p.step(now).velocity();
+            let n = (v[0] * v[0] + v[1] * v[1]).sqrt();
+            assert!(n <= limit + 1e-6, "seed {seed} tick {k}: |v| = {n} > {limit}");
+        }
+    }
+}
+
+#[test]
+fn a_stop_restarts_integration_from_the_measured_velocity() {
+    let mut p = ready_planner(goal_seeking_model(2.0, 0.0));
+    // Drive a few ticks: the command accelerates from rest by at most a_max·dt per tick.
+    let mut last = 0.0;
+    for k in 1..=3 {
+        let now = t(10.0 + 0.1 * k as f64);
+        p.on_scan(&open_scan(now), now);
+        p.on_odom(&odom(now, 0.0, 0.0, 0.0, 0.0), now);
+        p.on_tf(&tf_dynamic(now, 0.0, 0.0, 0.0), false);
+        let v = p.step(now).velocity()[0];
+        assert!(v > last && v - last <= 0.1 + 1e-6, "tick {k}: {last} -> {v}");
+        last = v;
+    }
+    // After a stop, the next command starts from odometry (here 0.05 m/s), not from the old command.
+    let now = t(11.0);
+    assert!(matches!(p.step(now), Decision::Stop(_)));
+    p.on_scan(&open_scan(now), now);
+    p.on_odom(&odom(now, 0.0, 0.0, 0.05, 0.0), now);
+    p.on_tf(&tf_dynamic(now, 0.0, 0.0, 0.0), false);
+    let v = p.step(now).velocity()[0];
+    assert!(v <= 0.05 + 0.1 + 1e-6, "restarted from the measured 0.05 m/s: {v}");
+}
