@@ -80,22 +80,12 @@ pub fn next_velocity(
 
 /// `Twist` for a planar body-frame velocity; z and all angular components are 0.
 pub fn twist(v: [f32; 2]) -> Twist {
-    Twist {
-        linear: Vector3 {
-            x: v[0] as f64,
-            y: v[1] as f64,
-            z: 0.0,
-        },
-        angular: Vector3::default(),
-    }
+    Twist { linear: Vector3 { x: v[0] as f64, y: v[1] as f64, z: 0.0 }, angular: Vector3::default() }
 }
 
 /// `TwistStamped` for a planar velocity (Nav2 Jazzy's `enable_stamped_cmd_vel`).
 pub fn twist_stamped(v: [f32; 2], header: Header) -> TwistStamped {
-    TwistStamped {
-        header,
-        twist: twist(v),
-    }
+    TwistStamped { header, twist: twist(v) }
 }
 
 #[cfg(test)]
@@ -105,21 +95,11 @@ mod tests {
 
     #[test]
     fn speed_limit_from_msg() {
-        let m = |percentage, speed_limit| msgs::SpeedLimit {
-            header: Header::default(),
-            percentage,
-            speed_limit,
-        };
+        let m = |percentage, speed_limit| msgs::SpeedLimit { header: Header::default(), percentage, speed_limit };
         assert_eq!(SpeedLimit::from_msg(&m(true, 0.0)), Ok(SpeedLimit::None));
         assert_eq!(SpeedLimit::from_msg(&m(false, 0.0)), Ok(SpeedLimit::None));
-        assert_eq!(
-            SpeedLimit::from_msg(&m(true, 50.0)),
-            Ok(SpeedLimit::Percentage(50.0))
-        );
-        assert_eq!(
-            SpeedLimit::from_msg(&m(false, 0.2)),
-            Ok(SpeedLimit::Absolute(0.2))
-        );
+        assert_eq!(SpeedLimit::from_msg(&m(true, 50.0)), Ok(SpeedLimit::Percentage(50.0)));
+        assert_eq!(SpeedLimit::from_msg(&m(false, 0.2)), Ok(SpeedLimit::Absolute(0.2)));
         assert!(SpeedLimit::from_msg(&m(false, -1.0)).is_err());
         assert!(SpeedLimit::from_msg(&m(true, f64::NAN)).is_err());
         assert_eq!(SpeedLimit::Percentage(50.0).effective(0.5), 0.25);
@@ -158,15 +138,9 @@ mod tests {
     #[test]
     fn twist_is_planar() {
         let t = twist([0.3, -0.2]);
-        assert_eq!(
-            (t.linear.x as f32, t.linear.y as f32, t.linear.z),
-            (0.3, -0.2, 0.0)
-        );
+        assert_eq!((t.linear.x as f32, t.linear.y as f32, t.linear.z), (0.3, -0.2, 0.0));
         assert_eq!(t.angular, Vector3::default());
-        let s = twist_stamped(
-            [0.1, 0.0],
-            Header::new(Time { sec: 3, nanosec: 0 }, "base_link"),
-        );
+        let s = twist_stamped([0.1, 0.0], Header::new(Time { sec: 3, nanosec: 0 }, "base_link"));
         assert_eq!(s.header.frame_id, "base_link");
         assert_eq!(s.twist.angular.z, 0.0);
     }

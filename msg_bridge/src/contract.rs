@@ -54,13 +54,7 @@ pub struct ObservationContract {
 
 impl Default for ObservationContract {
     fn default() -> Self {
-        Self {
-            n_beams: N_BEAMS,
-            lidar_range: 1.0,
-            v_max: 0.5,
-            a_max: 1.0,
-            dt: 0.1,
-        }
+        Self { n_beams: N_BEAMS, lidar_range: 1.0, v_max: 0.5, a_max: 1.0, dt: 0.1 }
     }
 }
 
@@ -83,27 +77,13 @@ impl ObservationContract {
     /// Assemble an observation in place. `ranges` must hold `n_beams` values; each is clipped to
     /// `[0, lidar_range]` (NaN reads as `lidar_range`, the conservative "nothing seen" is *not* used for NaN by
     /// the ROS bridge, which handles invalid readings before calling this).
-    pub fn write_observation(
-        &self,
-        goal_rel: [f32; 2],
-        vel: [f32; 2],
-        ranges: &[f32],
-        out: &mut [f32],
-    ) {
-        assert_eq!(
-            ranges.len(),
-            self.n_beams,
-            "ranges must have n_beams entries"
-        );
+    pub fn write_observation(&self, goal_rel: [f32; 2], vel: [f32; 2], ranges: &[f32], out: &mut [f32]) {
+        assert_eq!(ranges.len(), self.n_beams, "ranges must have n_beams entries");
         assert_eq!(out.len(), self.obs_dim(), "out must have obs_dim entries");
         out[GOAL_OFFSET..GOAL_OFFSET + GOAL_DIM].copy_from_slice(&goal_rel);
         out[VEL_OFFSET..VEL_OFFSET + VEL_DIM].copy_from_slice(&vel);
         for (o, &r) in out[LIDAR_OFFSET..].iter_mut().zip(ranges) {
-            *o = if r.is_nan() {
-                self.lidar_range
-            } else {
-                r.clamp(0.0, self.lidar_range)
-            };
+            *o = if r.is_nan() { self.lidar_range } else { r.clamp(0.0, self.lidar_range) };
         }
     }
 

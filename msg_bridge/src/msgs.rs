@@ -69,9 +69,7 @@ pub enum DecodeError {
         kind: u16,
     },
     /// The body does not parse as the requested type.
-    #[error(
-        "{type_name}: malformed CDR body ({source}); check that the topic really has this type"
-    )]
+    #[error("{type_name}: malformed CDR body ({source}); check that the topic really has this type")]
     Malformed {
         /// Requested type.
         type_name: &'static str,
@@ -122,10 +120,7 @@ pub fn encode_into<T: RosMessage>(msg: &T, out: &mut Vec<u8>) {
 pub fn decode<T: RosMessage>(bytes: &[u8]) -> Result<T, DecodeError> {
     let type_name = T::TYPE_NAME;
     if bytes.len() < 4 {
-        return Err(DecodeError::TooShort {
-            type_name,
-            len: bytes.len(),
-        });
+        return Err(DecodeError::TooShort { type_name, len: bytes.len() });
     }
     let (head, body) = bytes.split_at(4);
     let result = match [head[0], head[1]] {
@@ -141,10 +136,7 @@ pub fn decode<T: RosMessage>(bytes: &[u8]) -> Result<T, DecodeError> {
     let (msg, used) = result.map_err(|source| DecodeError::Malformed { type_name, source })?;
     let trailing = body.len() - used;
     if trailing > 3 {
-        return Err(DecodeError::TrailingBytes {
-            type_name,
-            trailing,
-        });
+        return Err(DecodeError::TrailingBytes { type_name, trailing });
     }
     Ok(msg)
 }
@@ -154,9 +146,7 @@ pub fn decode<T: RosMessage>(bytes: &[u8]) -> Result<T, DecodeError> {
 // ---------------------------------------------------------------------------------------------------------
 
 /// `builtin_interfaces/msg/Time`: seconds and nanoseconds since the epoch (or since sim start).
-#[derive(
-    Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default, Serialize, Deserialize,
-)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Default, Serialize, Deserialize)]
 pub struct Time {
     /// Whole seconds.
     pub sec: i32,
@@ -168,14 +158,9 @@ ros_type!(Time, "builtin_interfaces/msg/Time");
 impl Time {
     /// Build from nanoseconds; saturates outside the `i32` seconds range.
     pub fn from_nanos(ns: i64) -> Self {
-        let sec = ns
-            .div_euclid(1_000_000_000)
-            .clamp(i32::MIN as i64, i32::MAX as i64);
+        let sec = ns.div_euclid(1_000_000_000).clamp(i32::MIN as i64, i32::MAX as i64);
         let nanosec = ns.rem_euclid(1_000_000_000) as u32;
-        Self {
-            sec: sec as i32,
-            nanosec,
-        }
+        Self { sec: sec as i32, nanosec }
     }
 
     /// Total nanoseconds.
@@ -208,10 +193,7 @@ ros_type!(Header, "std_msgs/msg/Header");
 impl Header {
     /// Header with the given stamp and frame.
     pub fn new(stamp: Time, frame_id: impl Into<String>) -> Self {
-        Self {
-            stamp,
-            frame_id: frame_id.into(),
-        }
+        Self { stamp, frame_id: frame_id.into() }
     }
 }
 
@@ -274,22 +256,12 @@ impl Default for Quaternion {
 
 impl Quaternion {
     /// No rotation.
-    pub const IDENTITY: Quaternion = Quaternion {
-        x: 0.0,
-        y: 0.0,
-        z: 0.0,
-        w: 1.0,
-    };
+    pub const IDENTITY: Quaternion = Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 };
 
     /// Rotation by `yaw` radians about +z.
     pub fn from_yaw(yaw: f64) -> Self {
         let (s, c) = (yaw * 0.5).sin_cos();
-        Self {
-            x: 0.0,
-            y: 0.0,
-            z: s,
-            w: c,
-        }
+        Self { x: 0.0, y: 0.0, z: s, w: c }
     }
 
     /// Yaw (rotation about +z) of this rotation, in `(−π, π]`, ZYX convention as tf2's `getYaw`.
@@ -374,10 +346,7 @@ ros_type!(PoseWithCovariance, "geometry_msgs/msg/PoseWithCovariance");
 
 impl Default for PoseWithCovariance {
     fn default() -> Self {
-        Self {
-            pose: Pose::default(),
-            covariance: [0.0; 36],
-        }
+        Self { pose: Pose::default(), covariance: [0.0; 36] }
     }
 }
 
@@ -394,10 +363,7 @@ ros_type!(TwistWithCovariance, "geometry_msgs/msg/TwistWithCovariance");
 
 impl Default for TwistWithCovariance {
     fn default() -> Self {
-        Self {
-            twist: Twist::default(),
-            covariance: [0.0; 36],
-        }
+        Self { twist: Twist::default(), covariance: [0.0; 36] }
     }
 }
 
@@ -570,31 +536,12 @@ mod tests {
     #[test]
     fn time_nanos_round_trip_and_negative() {
         let t = Time::from_nanos(1_718_000_000_100_000_000);
-        assert_eq!(
-            t,
-            Time {
-                sec: 1_718_000_000,
-                nanosec: 100_000_000
-            }
-        );
+        assert_eq!(t, Time { sec: 1_718_000_000, nanosec: 100_000_000 });
         assert_eq!(t.to_nanos(), 1_718_000_000_100_000_000);
         let n = Time::from_nanos(-1);
-        assert_eq!(
-            n,
-            Time {
-                sec: -1,
-                nanosec: 999_999_999
-            }
-        );
+        assert_eq!(n, Time { sec: -1, nanosec: 999_999_999 });
         assert_eq!(n.to_nanos(), -1);
-        assert!(
-            (Time { sec: 2, nanosec: 0 }.seconds_since(Time {
-                sec: 1,
-                nanosec: 500_000_000
-            }) - 0.5)
-                .abs()
-                < 1e-12
-        );
+        assert!((Time { sec: 2, nanosec: 0 }.seconds_since(Time { sec: 1, nanosec: 500_000_000 }) - 0.5).abs() < 1e-12);
     }
 
     #[test]
@@ -610,30 +557,18 @@ mod tests {
         // Time (8 bytes) + string length 5 ("base" + NUL) + bytes.
         let h = Header::new(Time { sec: 1, nanosec: 2 }, "base");
         let b = encode(&h);
-        assert_eq!(
-            b,
-            [0, 1, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 5, 0, 0, 0, b'b', b'a', b's', b'e', 0]
-        );
+        assert_eq!(b, [0, 1, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 5, 0, 0, 0, b'b', b'a', b's', b'e', 0]);
     }
 
     #[test]
     fn rejects_short_foreign_and_trailing() {
-        assert!(matches!(
-            decode::<Twist>(&[0, 1]),
-            Err(DecodeError::TooShort { len: 2, .. })
-        ));
+        assert!(matches!(decode::<Twist>(&[0, 1]), Err(DecodeError::TooShort { len: 2, .. })));
         let mut b = encode(&Twist::default());
         b[1] = 0x07; // PL_CDR2_LE
-        assert!(matches!(
-            decode::<Twist>(&b),
-            Err(DecodeError::UnsupportedEncapsulation { kind: 7, .. })
-        ));
+        assert!(matches!(decode::<Twist>(&b), Err(DecodeError::UnsupportedEncapsulation { kind: 7, .. })));
         let mut b = encode(&Twist::default());
         b.extend_from_slice(&[0; 8]);
-        assert!(matches!(
-            decode::<Twist>(&b),
-            Err(DecodeError::TrailingBytes { trailing: 8, .. })
-        ));
+        assert!(matches!(decode::<Twist>(&b), Err(DecodeError::TrailingBytes { trailing: 8, .. })));
         // Up to 3 bytes of end padding are what some RMWs add; accepted.
         let mut b = encode(&Header::new(Time::default(), "ab"));
         b.extend_from_slice(&[0; 3]);
@@ -646,28 +581,16 @@ mod tests {
         b.extend_from_slice(&1.5f32.to_be_bytes());
         b.extend_from_slice(&(-2.0f32).to_be_bytes());
         let f: FollowPathFeedback = decode(&b).unwrap();
-        assert_eq!(
-            f,
-            FollowPathFeedback {
-                distance_to_goal: 1.5,
-                speed: -2.0
-            }
-        );
+        assert_eq!(f, FollowPathFeedback { distance_to_goal: 1.5, speed: -2.0 });
     }
 
     #[test]
     fn huge_length_prefix_fails_without_allocating() {
         // A LaserScan whose `ranges` claims u32::MAX elements in a 100-byte buffer.
-        let mut b = encode(&LaserScan {
-            header: Header::new(Time::default(), "l"),
-            ..Default::default()
-        });
+        let mut b = encode(&LaserScan { header: Header::new(Time::default(), "l"), ..Default::default() });
         let n = b.len();
         // The last 8 bytes are the two empty sequence lengths; corrupt the first.
         b[n - 8..n - 4].copy_from_slice(&u32::MAX.to_le_bytes());
-        assert!(matches!(
-            decode::<LaserScan>(&b),
-            Err(DecodeError::Malformed { .. })
-        ));
+        assert!(matches!(decode::<LaserScan>(&b), Err(DecodeError::Malformed { .. })));
     }
 }

@@ -54,10 +54,7 @@ pub fn velocity_in_base(
         return Ok([v.x, v.y]);
     }
     let Some(t) = t_base_child else {
-        return Err(OdomError::FrameMismatch {
-            child: child.to_owned(),
-            base: base.to_owned(),
-        });
+        return Err(OdomError::FrameMismatch { child: child.to_owned(), base: base.to_owned() });
     };
     let w_b = t.rotation * w;
     let v_b = t.rotation * v + w_b.cross(&(-t.translation.vector));
@@ -87,39 +84,23 @@ mod tests {
     use nalgebra::{Translation3, UnitQuaternion};
 
     fn odom(child: &str, vx: f64, vy: f64, wz: f64) -> Odometry {
-        let mut o = Odometry {
-            child_frame_id: child.into(),
-            ..Default::default()
-        };
-        o.twist.twist.linear = V3 {
-            x: vx,
-            y: vy,
-            z: 0.0,
-        };
-        o.twist.twist.angular = V3 {
-            x: 0.0,
-            y: 0.0,
-            z: wz,
-        };
+        let mut o = Odometry { child_frame_id: child.into(), ..Default::default() };
+        o.twist.twist.linear = V3 { x: vx, y: vy, z: 0.0 };
+        o.twist.twist.angular = V3 { x: 0.0, y: 0.0, z: wz };
         o
     }
 
     #[test]
     fn same_frame_passes_through() {
-        assert_eq!(
-            velocity_in_base(&odom("base_link", 0.3, -0.1, 0.5), "base_link", None),
-            Ok([0.3, -0.1])
-        );
+        assert_eq!(velocity_in_base(&odom("base_link", 0.3, -0.1, 0.5), "base_link", None), Ok([0.3, -0.1]));
     }
 
     #[test]
     fn mismatch_without_transform_is_an_error() {
-        let e = velocity_in_base(&odom("base_footprint", 0.3, 0.0, 0.0), "base_link", None)
-            .unwrap_err();
+        let e = velocity_in_base(&odom("base_footprint", 0.3, 0.0, 0.0), "base_link", None).unwrap_err();
         assert!(matches!(e, OdomError::FrameMismatch { .. }));
         assert!(e.to_string().contains("base_footprint"));
-        let e = velocity_in_base(&odom("base_link", f64::NAN, 0.0, 0.0), "base_link", None)
-            .unwrap_err();
+        let e = velocity_in_base(&odom("base_link", f64::NAN, 0.0, 0.0), "base_link", None).unwrap_err();
         assert_eq!(e, OdomError::NonFinite);
     }
 
@@ -145,28 +126,13 @@ mod tests {
         let t = TransformStamped {
             header: Header::new(Time::default(), "base_link"),
             child_frame_id: "base_footprint".into(),
-            transform: Transform {
-                translation: V3::default(),
-                rotation: Quaternion::from_yaw(std::f64::consts::PI),
-            },
+            transform: Transform { translation: V3::default(), rotation: Quaternion::from_yaw(std::f64::consts::PI) },
         };
         tf.set_transform(&t, true).unwrap();
-        let v = velocity_in_base_tf(
-            &odom("base_footprint", 0.2, 0.1, 0.0),
-            "base_link",
-            &tf,
-            Time::default(),
-            0.1,
-        )
-        .unwrap();
+        let v = velocity_in_base_tf(&odom("base_footprint", 0.2, 0.1, 0.0), "base_link", &tf, Time::default(), 0.1)
+            .unwrap();
         assert!((v[0] + 0.2).abs() < 1e-12 && (v[1] + 0.1).abs() < 1e-12);
-        let e = velocity_in_base_tf(
-            &odom("wheel", 0.2, 0.1, 0.0),
-            "base_link",
-            &tf,
-            Time::default(),
-            0.1,
-        );
+        let e = velocity_in_base_tf(&odom("wheel", 0.2, 0.1, 0.0), "base_link", &tf, Time::default(), 0.1);
         assert!(matches!(e, Err(OdomError::Tf(TfError::UnknownFrame(_)))));
     }
 }

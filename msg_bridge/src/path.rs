@@ -25,10 +25,7 @@ pub struct LocalGoalConfig {
 
 impl Default for LocalGoalConfig {
     fn default() -> Self {
-        Self {
-            lookahead_distance: 0.8,
-            xy_goal_tolerance: 0.1,
-        }
+        Self { lookahead_distance: 0.8, xy_goal_tolerance: 0.1 }
     }
 }
 
@@ -51,9 +48,7 @@ pub struct LocalGoal {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PathError {
     /// The path has no poses.
-    #[error(
-        "the global path is empty; the planner produced no plan, so there is nothing to follow"
-    )]
+    #[error("the global path is empty; the planner produced no plan, so there is nothing to follow")]
     Empty,
     /// The path's poses do not span any distance.
     #[error("the global path has zero length (all {0} poses coincide); send a path with at least two distinct poses")]
@@ -74,11 +69,7 @@ pub enum PathError {
 
 /// Transform `path` into the robot frame with `t_base_path` (`T_base_pathframe`), writing the planar points
 /// into `out` (cleared first; reuse it between calls to avoid allocating).
-pub fn path_in_base(
-    path: &Path,
-    t_base_path: &Isometry3<f64>,
-    out: &mut Vec<[f64; 2]>,
-) -> Result<(), PathError> {
+pub fn path_in_base(path: &Path, t_base_path: &Isometry3<f64>, out: &mut Vec<[f64; 2]>) -> Result<(), PathError> {
     out.clear();
     for (i, p) in path.poses.iter().enumerate() {
         let q = p.pose.position;
@@ -94,22 +85,15 @@ pub fn path_in_base(
 /// Local goal for a path already in the robot frame (robot at the origin).
 pub fn local_goal(points: &[[f64; 2]], cfg: &LocalGoalConfig) -> Result<LocalGoal, PathError> {
     if !(cfg.lookahead_distance.is_finite() && cfg.lookahead_distance >= 0.0) {
-        return Err(PathError::Config(
-            "lookahead_distance must be finite and non-negative",
-        ));
+        return Err(PathError::Config("lookahead_distance must be finite and non-negative"));
     }
     if !(cfg.xy_goal_tolerance.is_finite() && cfg.xy_goal_tolerance >= 0.0) {
-        return Err(PathError::Config(
-            "xy_goal_tolerance must be finite and non-negative",
-        ));
+        return Err(PathError::Config("xy_goal_tolerance must be finite and non-negative"));
     }
     if points.is_empty() {
         return Err(PathError::Empty);
     }
-    if let Some(i) = points
-        .iter()
-        .position(|p| !(p[0].is_finite() && p[1].is_finite()))
-    {
+    if let Some(i) = points.iter().position(|p| !(p[0].is_finite() && p[1].is_finite())) {
         return Err(PathError::NonFinite(i));
     }
     let last = points[points.len() - 1];
@@ -192,20 +176,14 @@ mod tests {
     use super::*;
 
     fn close(a: [f64; 2], b: [f64; 2], tol: f64) {
-        assert!(
-            (a[0] - b[0]).abs() < tol && (a[1] - b[1]).abs() < tol,
-            "{a:?} vs {b:?}"
-        );
+        assert!((a[0] - b[0]).abs() < tol && (a[1] - b[1]).abs() < tol, "{a:?} vs {b:?}");
     }
 
     fn line(from: [f64; 2], to: [f64; 2], n: usize) -> Vec<[f64; 2]> {
         (0..=n)
             .map(|i| {
                 let f = i as f64 / n as f64;
-                [
-                    from[0] + f * (to[0] - from[0]),
-                    from[1] + f * (to[1] - from[1]),
-                ]
+                [from[0] + f * (to[0] - from[0]), from[1] + f * (to[1] - from[1])]
             })
             .collect()
     }
@@ -266,26 +244,11 @@ mod tests {
     fn empty_degenerate_and_nan_are_errors() {
         let cfg = LocalGoalConfig::default();
         assert_eq!(local_goal(&[], &cfg), Err(PathError::Empty));
-        assert_eq!(
-            local_goal(&[[1.0, 1.0]], &cfg),
-            Err(PathError::Degenerate(1))
-        );
-        assert_eq!(
-            local_goal(&[[1.0, 1.0]; 4], &cfg),
-            Err(PathError::Degenerate(4))
-        );
-        assert_eq!(
-            local_goal(&[[0.0, 0.0], [f64::NAN, 1.0]], &cfg),
-            Err(PathError::NonFinite(1))
-        );
-        let bad = LocalGoalConfig {
-            lookahead_distance: -1.0,
-            ..cfg
-        };
-        assert!(matches!(
-            local_goal(&[[0.0, 0.0], [1.0, 0.0]], &bad),
-            Err(PathError::Config(_))
-        ));
+        assert_eq!(local_goal(&[[1.0, 1.0]], &cfg), Err(PathError::Degenerate(1)));
+        assert_eq!(local_goal(&[[1.0, 1.0]; 4], &cfg), Err(PathError::Degenerate(4)));
+        assert_eq!(local_goal(&[[0.0, 0.0], [f64::NAN, 1.0]], &cfg), Err(PathError::NonFinite(1)));
+        let bad = LocalGoalConfig { lookahead_distance: -1.0, ..cfg };
+        assert!(matches!(local_goal(&[[0.0, 0.0], [1.0, 0.0]], &bad), Err(PathError::Config(_))));
         // Duplicate poses inside a path are skipped, not fatal.
         let g = local_goal(&[[0.0, 0.0], [0.0, 0.0], [2.0, 0.0]], &cfg).unwrap();
         close(g.goal, [0.8, 0.0], 1e-12);

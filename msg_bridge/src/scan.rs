@@ -90,11 +90,7 @@ impl LaserMount {
     /// Laser at `(x, y)` in `base_link`, rotated `yaw` about +z.
     pub fn planar(x: f64, y: f64, yaw: f64) -> Self {
         let (s, c) = yaw.sin_cos();
-        Self {
-            x,
-            y,
-            m: [[c, -s], [s, c]],
-        }
+        Self { x, y, m: [[c, -s], [s, c]] }
     }
 
     /// From the full 3-D pose of the laser in `base_link` (e.g. a TF lookup `base_link ← laser`). The
@@ -103,11 +99,7 @@ impl LaserMount {
         let r = t_base_laser.rotation.to_rotation_matrix();
         let r = r.matrix();
         let tr = t_base_laser.translation.vector;
-        Self {
-            x: tr.x,
-            y: tr.y,
-            m: [[r[(0, 0)], r[(0, 1)]], [r[(1, 0)], r[(1, 1)]]],
-        }
+        Self { x: tr.x, y: tr.y, m: [[r[(0, 0)], r[(0, 1)]], [r[(1, 0)], r[(1, 1)]]] }
     }
 
     /// The mount of the laser that produced `scan`: looks up `base_frame ← scan.header.frame_id` in `tf`
@@ -119,12 +111,7 @@ impl LaserMount {
         now: Time,
         max_age_s: f64,
     ) -> Result<Self, TfError> {
-        Ok(Self::from_isometry(&tf.lookup(
-            base_frame,
-            &scan.header.frame_id,
-            now,
-            max_age_s,
-        )?))
+        Ok(Self::from_isometry(&tf.lookup(base_frame, &scan.header.frame_id, now, max_age_s)?))
     }
 
     fn is_finite(&self) -> bool {
@@ -146,11 +133,7 @@ pub struct ScanConfig {
 impl ScanConfig {
     /// The grid of `contract` with no footprint inflation.
     pub fn from_contract(contract: &ObservationContract) -> Self {
-        Self {
-            n_beams: contract.n_beams,
-            lidar_range: contract.lidar_range,
-            footprint_inflation: 0.0,
-        }
+        Self { n_beams: contract.n_beams, lidar_range: contract.lidar_range, footprint_inflation: 0.0 }
     }
 
     /// Inflate by `robot_radius − SIM_ROBOT_RADIUS` (never negative): ranges then measure the gap between
@@ -170,9 +153,7 @@ impl ScanConfig {
             return Err(ScanError::Config("lidar_range must be finite and positive"));
         }
         if !(self.footprint_inflation.is_finite() && self.footprint_inflation >= 0.0) {
-            return Err(ScanError::Config(
-                "footprint_inflation must be finite and non-negative",
-            ));
+            return Err(ScanError::Config("footprint_inflation must be finite and non-negative"));
         }
         Ok(())
     }
@@ -191,26 +172,14 @@ pub fn downsample_scan(
 ) -> Result<usize, ScanError> {
     cfg.validate()?;
     if out.len() != cfg.n_beams {
-        return Err(ScanError::OutputLength {
-            expected: cfg.n_beams,
-            got: out.len(),
-        });
+        return Err(ScanError::OutputLength { expected: cfg.n_beams, got: out.len() });
     }
-    if !(scan.angle_min.is_finite()
-        && scan.angle_increment.is_finite()
-        && scan.angle_increment != 0.0)
-    {
-        return Err(ScanError::BadAngles {
-            angle_min: scan.angle_min,
-            angle_increment: scan.angle_increment,
-        });
+    if !(scan.angle_min.is_finite() && scan.angle_increment.is_finite() && scan.angle_increment != 0.0) {
+        return Err(ScanError::BadAngles { angle_min: scan.angle_min, angle_increment: scan.angle_increment });
     }
     let (rmin, rmax) = (scan.range_min, scan.range_max);
     if !(rmin.is_finite() && rmax.is_finite() && rmin >= 0.0 && rmin < rmax) {
-        return Err(ScanError::BadRangeLimits {
-            range_min: rmin,
-            range_max: rmax,
-        });
+        return Err(ScanError::BadRangeLimits { range_min: rmin, range_max: rmax });
     }
     if scan.ranges.is_empty() {
         return Err(ScanError::Empty);
@@ -269,11 +238,7 @@ mod tests {
     use crate::msgs::Header;
 
     fn cfg(range: f32) -> ScanConfig {
-        ScanConfig {
-            n_beams: 180,
-            lidar_range: range,
-            footprint_inflation: 0.0,
-        }
+        ScanConfig { n_beams: 180, lidar_range: range, footprint_inflation: 0.0 }
     }
 
     fn scan(ranges: Vec<f32>, angle_min: f32, inc: f32) -> LaserScan {
@@ -293,17 +258,10 @@ mod tests {
     fn rep117_special_values() {
         let inc = std::f32::consts::TAU / 4.0;
         // readings at 0, 90, 180, 270 degrees
-        let s = scan(
-            vec![f32::INFINITY, f32::NAN, f32::NEG_INFINITY, 0.05],
-            0.0,
-            inc,
-        );
+        let s = scan(vec![f32::INFINITY, f32::NAN, f32::NEG_INFINITY, 0.05], 0.0, inc);
         let mut out = vec![0.0; 180];
         let used = downsample_scan(&s, &LaserMount::default(), &cfg(2.0), &mut out).unwrap();
-        assert_eq!(
-            used, 1,
-            "+inf, NaN and below-range_min carry no reading; -inf does"
-        );
+        assert_eq!(used, 1, "+inf, NaN and below-range_min carry no reading; -inf does");
         assert_eq!(out[0], 2.0); // +inf: nothing within range
         assert_eq!(out[45], 2.0); // NaN: ignored, bin empty
         assert!((out[90] - 0.1).abs() < 1e-6); // -inf: obstacle at range_min
@@ -336,13 +294,7 @@ mod tests {
         // (θ = 0) at 1 m lands 0.7 m *behind* base_link.
         let s = scan(vec![1.0], 0.0, 0.1);
         let mut out = vec![0.0; 180];
-        downsample_scan(
-            &s,
-            &LaserMount::planar(0.3, 0.0, std::f64::consts::PI),
-            &cfg(2.0),
-            &mut out,
-        )
-        .unwrap();
+        downsample_scan(&s, &LaserMount::planar(0.3, 0.0, std::f64::consts::PI), &cfg(2.0), &mut out).unwrap();
         assert!((out[90] - 0.7).abs() < 1e-5, "{}", out[90]);
         assert_eq!(out.iter().filter(|&&v| v < 2.0).count(), 1);
     }
@@ -368,41 +320,20 @@ mod tests {
         let ok = scan(vec![1.0; 10], 0.0, 0.1);
         assert!(matches!(
             downsample_scan(&ok, &m, &cfg(1.0), &mut out[..10]),
-            Err(ScanError::OutputLength {
-                expected: 180,
-                got: 10
-            })
+            Err(ScanError::OutputLength { expected: 180, got: 10 })
         ));
         for inc in [0.0, f32::NAN, f32::INFINITY] {
             let s = scan(vec![1.0; 10], 0.0, inc);
-            assert!(matches!(
-                downsample_scan(&s, &m, &cfg(1.0), &mut out),
-                Err(ScanError::BadAngles { .. })
-            ));
+            assert!(matches!(downsample_scan(&s, &m, &cfg(1.0), &mut out), Err(ScanError::BadAngles { .. })));
         }
         let mut s = ok.clone();
         s.range_max = f32::NAN;
-        assert!(matches!(
-            downsample_scan(&s, &m, &cfg(1.0), &mut out),
-            Err(ScanError::BadRangeLimits { .. })
-        ));
+        assert!(matches!(downsample_scan(&s, &m, &cfg(1.0), &mut out), Err(ScanError::BadRangeLimits { .. })));
         let s = scan(vec![], 0.0, 0.1);
-        assert_eq!(
-            downsample_scan(&s, &m, &cfg(1.0), &mut out),
-            Err(ScanError::Empty)
-        );
-        let bad = ScanConfig {
-            n_beams: 0,
-            ..cfg(1.0)
-        };
-        assert!(matches!(
-            downsample_scan(&ok, &m, &bad, &mut out[..0]),
-            Err(ScanError::Config(_))
-        ));
+        assert_eq!(downsample_scan(&s, &m, &cfg(1.0), &mut out), Err(ScanError::Empty));
+        let bad = ScanConfig { n_beams: 0, ..cfg(1.0) };
+        assert!(matches!(downsample_scan(&ok, &m, &bad, &mut out[..0]), Err(ScanError::Config(_))));
         let nan_mount = LaserMount::planar(f64::NAN, 0.0, 0.0);
-        assert!(matches!(
-            downsample_scan(&ok, &nan_mount, &cfg(1.0), &mut out),
-            Err(ScanError::Config(_))
-        ));
+        assert!(matches!(downsample_scan(&ok, &nan_mount, &cfg(1.0), &mut out), Err(ScanError::Config(_))));
     }
 }

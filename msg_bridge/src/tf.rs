@@ -96,10 +96,7 @@ pub fn isometry_from_msg(t: &Transform) -> Option<Isometry3<f64>> {
     if n < 1e-6 {
         return None;
     }
-    Some(Isometry3::from_parts(
-        Translation3::new(v.x, v.y, v.z),
-        UnitQuaternion::new_unchecked(q / n),
-    ))
+    Some(Isometry3::from_parts(Translation3::new(v.x, v.y, v.z), UnitQuaternion::new_unchecked(q / n)))
 }
 
 /// Convert an isometry back to a message transform.
@@ -107,17 +104,8 @@ pub fn isometry_to_msg(iso: &Isometry3<f64>) -> Transform {
     let t = iso.translation.vector;
     let q = iso.rotation.quaternion();
     Transform {
-        translation: crate::msgs::Vector3 {
-            x: t.x,
-            y: t.y,
-            z: t.z,
-        },
-        rotation: Quaternion {
-            x: q.i,
-            y: q.j,
-            z: q.k,
-            w: q.w,
-        },
+        translation: crate::msgs::Vector3 { x: t.x, y: t.y, z: t.z },
+        rotation: Quaternion { x: q.i, y: q.j, z: q.k, w: q.w },
     }
 }
 
@@ -139,26 +127,19 @@ impl TfBuffer {
     pub fn set_transform(&mut self, t: &TransformStamped, is_static: bool) -> Result<(), TfError> {
         let parent = norm(&t.header.frame_id);
         let child = norm(&t.child_frame_id);
-        let invalid = |reason| TfError::Invalid {
-            parent: parent.to_owned(),
-            child: child.to_owned(),
-            reason,
-        };
+        let invalid = |reason| TfError::Invalid { parent: parent.to_owned(), child: child.to_owned(), reason };
         if parent.is_empty() || child.is_empty() {
             return Err(invalid("empty frame id"));
         }
         if parent == child {
             return Err(invalid("a frame cannot be its own parent"));
         }
-        let iso = isometry_from_msg(&t.transform)
-            .ok_or_else(|| invalid("non-finite values or zero quaternion"))?;
+        let iso = isometry_from_msg(&t.transform).ok_or_else(|| invalid("non-finite values or zero quaternion"))?;
         // Would `child` become an ancestor of itself? Walk up from `parent`.
         let mut f = parent;
         for _ in 0..MAX_DEPTH {
             match self.links.get(f) {
-                Some(l) if l.parent == child => {
-                    return Err(invalid("it would close a cycle in the frame tree"))
-                }
+                Some(l) if l.parent == child => return Err(invalid("it would close a cycle in the frame tree")),
                 Some(l) => f = &l.parent,
                 None => break,
             }
@@ -170,12 +151,7 @@ impl TfBuffer {
         }
         self.links.insert(
             child.to_owned(),
-            Link {
-                parent: parent.to_owned(),
-                t_parent_child: iso,
-                stamp: t.header.stamp,
-                is_static,
-            },
+            Link { parent: parent.to_owned(), t_parent_child: iso, stamp: t.header.stamp, is_static },
         );
         Ok(())
     }
@@ -213,13 +189,7 @@ impl TfBuffer {
     }
 
     /// `T_ancestor_frame` by composing the links from `frame` up to `chain[upto]`, checking their age.
-    fn compose_up(
-        &self,
-        chain: &[&str],
-        upto: usize,
-        now: Time,
-        max_age_s: f64,
-    ) -> Result<Isometry3<f64>, TfError> {
+    fn compose_up(&self, chain: &[&str], upto: usize, now: Time, max_age_s: f64) -> Result<Isometry3<f64>, TfError> {
         let mut t = Isometry3::identity();
         for &child in &chain[..upto] {
             let l = &self.links[child];
@@ -243,13 +213,7 @@ impl TfBuffer {
 
     /// `T_target_source` from the latest transforms, requiring every dynamic link on the route to be stamped
     /// within `max_age_s` seconds of `now` (before or after it).
-    pub fn lookup(
-        &self,
-        target: &str,
-        source: &str,
-        now: Time,
-        max_age_s: f64,
-    ) -> Result<Isometry3<f64>, TfError> {
+    pub fn lookup(&self, target: &str, source: &str, now: Time, max_age_s: f64) -> Result<Isometry3<f64>, TfError> {
         let (target, source) = (norm(target), norm(source));
         for f in [target, source] {
             if !self.knows(f) {
@@ -261,10 +225,7 @@ impl TfBuffer {
         }
         let ct = self.chain(target);
         let cs = self.chain(source);
-        let Some((is, it)) = cs
-            .iter()
-            .enumerate()
-            .find_map(|(i, f)| ct.iter().position(|g| g == f).map(|j| (i, j)))
+        let Some((is, it)) = cs.iter().enumerate().find_map(|(i, f)| ct.iter().position(|g| g == f).map(|j| (i, j)))
         else {
             return Err(TfError::MissingLink {
                 target_frame: target.to_owned(),
@@ -289,10 +250,7 @@ mod tests {
         TransformStamped {
             header: Header::new(Time { sec, nanosec: 0 }, parent),
             child_frame_id: child.into(),
-            transform: Transform {
-                translation: Vector3 { x, y, z: 0.0 },
-                rotation: Quaternion::from_yaw(yaw),
-            },
+            transform: Transform { translation: Vector3 { x, y, z: 0.0 }, rotation: Quaternion::from_yaw(yaw) },
         }
     }
 
@@ -312,12 +270,9 @@ mod tests {
     /// map→odom (1, 0, 90°), odom→base_link (2, 0, 0), base_link→laser (0.1, 0, 180°) static.
     fn tree() -> TfBuffer {
         let mut b = TfBuffer::new();
-        b.set_transform(&ts("map", "odom", 1.0, 0.0, FRAC_PI_2, 10), false)
-            .unwrap();
-        b.set_transform(&ts("odom", "base_link", 2.0, 0.0, 0.0, 10), false)
-            .unwrap();
-        b.set_transform(&ts("base_link", "laser", 0.1, 0.0, PI, 0), true)
-            .unwrap();
+        b.set_transform(&ts("map", "odom", 1.0, 0.0, FRAC_PI_2, 10), false).unwrap();
+        b.set_transform(&ts("odom", "base_link", 2.0, 0.0, 0.0, 10), false).unwrap();
+        b.set_transform(&ts("base_link", "laser", 0.1, 0.0, PI, 0), true).unwrap();
         b
     }
 
@@ -325,69 +280,27 @@ mod tests {
     fn chain_composition_matches_hand_computation() {
         let b = tree();
         // base_link in map: rotate (2,0) by 90° → (0,2), plus (1,0) → (1,2), yaw 90°.
-        close(
-            &b.lookup("map", "base_link", now(10), 0.5).unwrap(),
-            1.0,
-            2.0,
-            FRAC_PI_2,
-        );
+        close(&b.lookup("map", "base_link", now(10), 0.5).unwrap(), 1.0, 2.0, FRAC_PI_2);
         // laser in map: (0.1,0) in base → rotated 90° → (0,0.1) → (1, 2.1), yaw 270° = −90°.
-        close(
-            &b.lookup("map", "laser", now(10), 0.5).unwrap(),
-            1.0,
-            2.1,
-            -FRAC_PI_2,
-        );
+        close(&b.lookup("map", "laser", now(10), 0.5).unwrap(), 1.0, 2.1, -FRAC_PI_2);
         // Inverse direction: map origin seen from base_link: R(−90°)·(−1,−2) = (−2, 1), yaw −90°.
-        close(
-            &b.lookup("base_link", "map", now(10), 0.5).unwrap(),
-            -2.0,
-            1.0,
-            -FRAC_PI_2,
-        );
+        close(&b.lookup("base_link", "map", now(10), 0.5).unwrap(), -2.0, 1.0, -FRAC_PI_2);
         // Sideways through the common ancestor: laser in odom = (2.1, 0, π).
-        close(
-            &b.lookup("odom", "laser", now(10), 0.5).unwrap(),
-            2.1,
-            0.0,
-            PI,
-        );
-        close(
-            &b.lookup("laser", "laser", now(99), 0.5).unwrap(),
-            0.0,
-            0.0,
-            0.0,
-        );
+        close(&b.lookup("odom", "laser", now(10), 0.5).unwrap(), 2.1, 0.0, PI);
+        close(&b.lookup("laser", "laser", now(99), 0.5).unwrap(), 0.0, 0.0, 0.0);
         // Leading '/' is tolerated like tf2.
-        close(
-            &b.lookup("/map", "base_link", now(10), 0.5).unwrap(),
-            1.0,
-            2.0,
-            FRAC_PI_2,
-        );
+        close(&b.lookup("/map", "base_link", now(10), 0.5).unwrap(), 1.0, 2.0, FRAC_PI_2);
     }
 
     #[test]
     fn unknown_disconnected_and_stale() {
         let mut b = tree();
-        assert_eq!(
-            b.lookup("map", "camera", now(10), 0.5),
-            Err(TfError::UnknownFrame("camera".into()))
-        );
-        b.set_transform(&ts("world", "gps", 0.0, 0.0, 0.0, 10), false)
-            .unwrap();
-        assert!(matches!(
-            b.lookup("map", "gps", now(10), 0.5),
-            Err(TfError::MissingLink { .. })
-        ));
+        assert_eq!(b.lookup("map", "camera", now(10), 0.5), Err(TfError::UnknownFrame("camera".into())));
+        b.set_transform(&ts("world", "gps", 0.0, 0.0, 0.0, 10), false).unwrap();
+        assert!(matches!(b.lookup("map", "gps", now(10), 0.5), Err(TfError::MissingLink { .. })));
         // 2 s later without updates: the dynamic links are stale, the static laser link is not.
         match b.lookup("map", "base_link", now(12), 0.5) {
-            Err(TfError::Stale {
-                parent,
-                child,
-                age_s,
-                ..
-            }) => {
+            Err(TfError::Stale { parent, child, age_s, .. }) => {
                 assert_eq!((parent.as_str(), child.as_str()), ("odom", "base_link"));
                 assert!((age_s - 2.0).abs() < 1e-9);
             }
@@ -395,52 +308,27 @@ mod tests {
         }
         assert!(b.lookup("base_link", "laser", now(1000), 0.5).is_ok());
         // Stamped 3 s in the future (clock mismatch) is refused too.
-        assert!(
-            matches!(b.lookup("map", "odom", now(7), 0.5), Err(TfError::Stale { age_s, .. }) if age_s < -2.9)
-        );
+        assert!(matches!(b.lookup("map", "odom", now(7), 0.5), Err(TfError::Stale { age_s, .. }) if age_s < -2.9));
         assert!(b.lookup("map", "odom", now(10), 0.5).is_ok());
     }
 
     #[test]
     fn newest_wins_and_invalid_rejected() {
         let mut b = tree();
-        b.set_transform(&ts("odom", "base_link", 5.0, 0.0, 0.0, 11), false)
-            .unwrap();
-        b.set_transform(&ts("odom", "base_link", 9.0, 0.0, 0.0, 9), false)
-            .unwrap(); // late arrival, ignored
-        close(
-            &b.lookup("odom", "base_link", now(11), 0.5).unwrap(),
-            5.0,
-            0.0,
-            0.0,
-        );
+        b.set_transform(&ts("odom", "base_link", 5.0, 0.0, 0.0, 11), false).unwrap();
+        b.set_transform(&ts("odom", "base_link", 9.0, 0.0, 0.0, 9), false).unwrap(); // late arrival, ignored
+        close(&b.lookup("odom", "base_link", now(11), 0.5).unwrap(), 5.0, 0.0, 0.0);
         assert!(matches!(
             b.set_transform(&ts("base_link", "map", 0.0, 0.0, 0.0, 11), false),
             Err(TfError::Invalid { .. })
         ));
-        assert!(matches!(
-            b.set_transform(&ts("a", "a", 0.0, 0.0, 0.0, 11), false),
-            Err(TfError::Invalid { .. })
-        ));
+        assert!(matches!(b.set_transform(&ts("a", "a", 0.0, 0.0, 0.0, 11), false), Err(TfError::Invalid { .. })));
         let mut bad = ts("odom", "x", f64::NAN, 0.0, 0.0, 11);
         assert!(b.set_transform(&bad, false).is_err());
-        bad.transform = Transform {
-            rotation: Quaternion {
-                x: 0.0,
-                y: 0.0,
-                z: 0.0,
-                w: 0.0,
-            },
-            ..Default::default()
-        };
+        bad.transform = Transform { rotation: Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 0.0 }, ..Default::default() };
         assert!(b.set_transform(&bad, false).is_err());
         // add_message keeps the good ones.
-        let msg = TFMessage {
-            transforms: vec![
-                ts("", "y", 0.0, 0.0, 0.0, 1),
-                ts("odom", "z", 1.0, 0.0, 0.0, 11),
-            ],
-        };
+        let msg = TFMessage { transforms: vec![ts("", "y", 0.0, 0.0, 0.0, 1), ts("odom", "z", 1.0, 0.0, 0.0, 11)] };
         assert!(b.add_message(&msg, false).is_err());
         close(&b.lookup("odom", "z", now(11), 0.5).unwrap(), 1.0, 0.0, 0.0);
     }
@@ -449,8 +337,6 @@ mod tests {
     fn msg_round_trip() {
         let t = ts("a", "b", 1.0, -2.0, 0.7, 0).transform;
         let back = isometry_to_msg(&isometry_from_msg(&t).unwrap());
-        assert!(
-            (back.translation.y + 2.0).abs() < 1e-12 && (back.rotation.yaw() - 0.7).abs() < 1e-12
-        );
+        assert!((back.translation.y + 2.0).abs() < 1e-12 && (back.rotation.yaw() - 0.7).abs() < 1e-12);
     }
 }

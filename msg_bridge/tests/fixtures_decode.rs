@@ -7,9 +7,7 @@ use msg_bridge::msgs::*;
 const BAG_START_NS: i64 = 1_718_000_000_000_000_000; // corridor_truth.json: bag_start_time_ns
 
 fn fixture(name: &str) -> Vec<u8> {
-    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("tests/fixtures")
-        .join(name);
+    let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures").join(name);
     std::fs::read(&p).unwrap_or_else(|e| panic!("reading {}: {e}", p.display()))
 }
 
@@ -17,11 +15,7 @@ fn fixture(name: &str) -> Vec<u8> {
 fn decode_exact<T: RosMessage + std::fmt::Debug>(name: &str) -> T {
     let bytes = fixture(name);
     let msg: T = decode(&bytes).unwrap_or_else(|e| panic!("{name}: {e}"));
-    assert_eq!(
-        encode(&msg),
-        bytes,
-        "{name}: re-encoding differs from the bag's bytes"
-    );
+    assert_eq!(encode(&msg), bytes, "{name}: re-encoding differs from the bag's bytes");
     msg
 }
 
@@ -46,11 +40,7 @@ fn corridor_scan_matches_truth() {
     assert_eq!(s.ranges[0], f32::INFINITY);
     assert_eq!(s.ranges[180], f32::INFINITY);
     for i in [90, 270] {
-        assert!(
-            (s.ranges[i] - 1.0).abs() < 0.05,
-            "reading {i} = {}",
-            s.ranges[i]
-        );
+        assert!((s.ranges[i] - 1.0).abs() < 0.05, "reading {i} = {}", s.ranges[i]);
         assert_eq!(s.intensities[i], 47.0);
     }
     let s5: LaserScan = decode_exact("corridor_scan_t5.cdr");
@@ -75,30 +65,21 @@ fn corridor_tf_static_is_laser_mount_yaw_pi() {
 fn corridor_tf_map_odom_offset_and_odom_base() {
     let m: TFMessage = decode_exact("corridor_tf_map_odom_t5.cdr");
     let t = &m.transforms[0];
-    assert_eq!(
-        (t.header.frame_id.as_str(), t.child_frame_id.as_str()),
-        ("map", "odom")
-    );
+    assert_eq!((t.header.frame_id.as_str(), t.child_frame_id.as_str()), ("map", "odom"));
     let tr = t.transform.translation;
     assert!((tr.x - 0.3).abs() < 1e-12 && (tr.y + 0.2).abs() < 1e-12 && tr.z == 0.0);
     assert!((t.transform.rotation.yaw() - 0.05).abs() < 1e-12);
 
     let m: TFMessage = decode_exact("corridor_tf_odom_base_t5.cdr");
     let t = &m.transforms[0];
-    assert_eq!(
-        (t.header.frame_id.as_str(), t.child_frame_id.as_str()),
-        ("odom", "base_link")
-    );
+    assert_eq!((t.header.frame_id.as_str(), t.child_frame_id.as_str()), ("odom", "base_link"));
     assert_eq!(t.header.stamp, stamp_at(5.0));
     // trajectory_10hz row t=5.0: map pose (2.100072, -0.161128, yaw 0.001572); T_odom_base = T_map_odom⁻¹ T_map_base.
     let (c, s) = (0.05f64.cos(), 0.05f64.sin());
     let (dx, dy) = (2.100072 - 0.3, -0.161128 + 0.2);
     let (ox, oy) = (c * dx + s * dy, -s * dx + c * dy);
     let tr = t.transform.translation;
-    assert!(
-        (tr.x - ox).abs() < 1e-5 && (tr.y - oy).abs() < 1e-5,
-        "{tr:?} vs ({ox}, {oy})"
-    );
+    assert!((tr.x - ox).abs() < 1e-5 && (tr.y - oy).abs() < 1e-5, "{tr:?} vs ({ox}, {oy})");
     assert!((t.transform.rotation.yaw() - (0.001572 - 0.05)).abs() < 1e-5);
 }
 
@@ -162,32 +143,16 @@ fn real_humble_scan_decodes() {
 fn corridor_tf_chain_gives_truth_pose() {
     use msg_bridge::tf::{planar, TfBuffer};
     let mut tf = TfBuffer::new();
-    tf.add_message(&decode_exact::<TFMessage>("corridor_tf_static.cdr"), true)
-        .unwrap();
-    tf.add_message(
-        &decode_exact::<TFMessage>("corridor_tf_map_odom_t5.cdr"),
-        false,
-    )
-    .unwrap();
-    tf.add_message(
-        &decode_exact::<TFMessage>("corridor_tf_odom_base_t5.cdr"),
-        false,
-    )
-    .unwrap();
+    tf.add_message(&decode_exact::<TFMessage>("corridor_tf_static.cdr"), true).unwrap();
+    tf.add_message(&decode_exact::<TFMessage>("corridor_tf_map_odom_t5.cdr"), false).unwrap();
+    tf.add_message(&decode_exact::<TFMessage>("corridor_tf_odom_base_t5.cdr"), false).unwrap();
     // trajectory_10hz row t = 5.0: (2.100072, -0.161128, yaw 0.001572) in map.
     let (x, y, yaw) = planar(&tf.lookup("map", "base_link", stamp_at(5.05), 0.1).unwrap());
-    assert!(
-        (x - 2.100072).abs() < 1e-5 && (y + 0.161128).abs() < 1e-5 && (yaw - 0.001572).abs() < 1e-5
-    );
+    assert!((x - 2.100072).abs() < 1e-5 && (y + 0.161128).abs() < 1e-5 && (yaw - 0.001572).abs() < 1e-5);
     // The laser is 0.05 m ahead of base_link, looking backwards.
     let (lx, ly, lyaw) = planar(&tf.lookup("map", "laser", stamp_at(5.05), 0.1).unwrap());
-    assert!(
-        (lx - (x + 0.05 * yaw.cos())).abs() < 1e-6 && (ly - (y + 0.05 * yaw.sin())).abs() < 1e-6
-    );
+    assert!((lx - (x + 0.05 * yaw.cos())).abs() < 1e-6 && (ly - (y + 0.05 * yaw.sin())).abs() < 1e-6);
     assert!(((lyaw - yaw).abs() - std::f64::consts::PI).abs() < 1e-6);
     // 0.5 s later nothing new arrived: the odometry link is stale.
-    assert!(matches!(
-        tf.lookup("map", "base_link", stamp_at(5.5), 0.1),
-        Err(msg_bridge::tf::TfError::Stale { .. })
-    ));
+    assert!(matches!(tf.lookup("map", "base_link", stamp_at(5.5), 0.1), Err(msg_bridge::tf::TfError::Stale { .. })));
 }

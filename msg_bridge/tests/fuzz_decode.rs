@@ -23,33 +23,16 @@ const FIXTURES: &[&str] = &[
 
 fn fixtures() -> Vec<Vec<u8>> {
     let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures");
-    FIXTURES
-        .iter()
-        .map(|f| std::fs::read(dir.join(f)).unwrap())
-        .collect()
+    FIXTURES.iter().map(|f| std::fs::read(dir.join(f)).unwrap()).collect()
 }
 
 /// Decode as every fuzzed type; push decoded scans through the bridge too.
 fn exercise(bytes: &[u8]) {
     if let Ok(scan) = decode::<LaserScan>(bytes) {
         let mut out = [0.0f32; 180];
-        let cfg = ScanConfig {
-            n_beams: 180,
-            lidar_range: 1.0,
-            footprint_inflation: 0.1,
-        };
-        if downsample_scan(
-            &scan,
-            &LaserMount::planar(0.05, 0.0, std::f64::consts::PI),
-            &cfg,
-            &mut out,
-        )
-        .is_ok()
-        {
-            assert!(
-                out.iter().all(|r| (0.0..=1.0).contains(r)),
-                "scan bridge produced {out:?}"
-            );
+        let cfg = ScanConfig { n_beams: 180, lidar_range: 1.0, footprint_inflation: 0.1 };
+        if downsample_scan(&scan, &LaserMount::planar(0.05, 0.0, std::f64::consts::PI), &cfg, &mut out).is_ok() {
+            assert!(out.iter().all(|r| (0.0..=1.0).contains(r)), "scan bridge produced {out:?}");
         }
     }
     let _ = decode::<Path>(bytes);
@@ -69,15 +52,7 @@ enum Mutation {
 fn mutation() -> impl Strategy<Value = Mutation> {
     prop_oneof![
         (any::<usize>(), any::<u8>()).prop_map(|(i, b)| Mutation::Set(i, b)),
-        (
-            any::<usize>(),
-            prop_oneof![
-                Just(u32::MAX),
-                Just(0x8000_0000),
-                Just(0x0100_0000),
-                any::<u32>()
-            ]
-        )
+        (any::<usize>(), prop_oneof![Just(u32::MAX), Just(0x8000_0000), Just(0x0100_0000), any::<u32>()])
             .prop_map(|(i, v)| Mutation::Len(i, v)),
         any::<usize>().prop_map(Mutation::Truncate),
     ]
@@ -112,10 +87,7 @@ fn apply(mut b: Vec<u8>, muts: &[Mutation]) -> Vec<u8> {
 }
 
 fn budget() -> (u32, Option<Duration>) {
-    match std::env::var("MSG_BRIDGE_FUZZ_SECS")
-        .ok()
-        .and_then(|s| s.parse::<u64>().ok())
-    {
+    match std::env::var("MSG_BRIDGE_FUZZ_SECS").ok().and_then(|s| s.parse::<u64>().ok()) {
         Some(s) => (10_000, Some(Duration::from_secs(s))),
         None => (300, None),
     }
@@ -130,11 +102,7 @@ where
     let deadline = dur.map(|d| Instant::now() + d);
     let mut total = 0u64;
     loop {
-        let mut runner = TestRunner::new(Config {
-            cases,
-            failure_persistence: None,
-            ..Config::default()
-        });
+        let mut runner = TestRunner::new(Config { cases, failure_persistence: None, ..Config::default() });
         let t = test.clone();
         if let Err(e) = runner.run(&strategy, move |v| {
             t(v);
@@ -154,16 +122,12 @@ where
 #[test]
 fn arbitrary_bytes_never_panic() {
     // Mostly a valid CDR_LE header so the body parser gets exercised, sometimes anything.
-    let strat = (
-        any::<bool>(),
-        proptest::collection::vec(any::<u8>(), 0..512),
-    )
-        .prop_map(|(hdr, mut b)| {
-            if hdr && b.len() >= 4 {
-                b[..4].copy_from_slice(&[0, 1, 0, 0]);
-            }
-            b
-        });
+    let strat = (any::<bool>(), proptest::collection::vec(any::<u8>(), 0..512)).prop_map(|(hdr, mut b)| {
+        if hdr && b.len() >= 4 {
+            b[..4].copy_from_slice(&[0, 1, 0, 0]);
+        }
+        b
+    });
     let n = run(strat, |b| exercise(&b));
     eprintln!("arbitrary_bytes_never_panic: {n} cases");
 }
@@ -172,9 +136,7 @@ fn arbitrary_bytes_never_panic() {
 fn mutated_fixtures_never_panic() {
     let fx = fixtures();
     let strat = (0..fx.len(), proptest::collection::vec(mutation(), 1..6));
-    let n = run(strat, move |(i, muts)| {
-        exercise(&apply(fx[i].clone(), &muts))
-    });
+    let n = run(strat, move |(i, muts)| exercise(&apply(fx[i].clone(), &muts)));
     eprintln!("mutated_fixtures_never_panic: {n} cases");
 }
 

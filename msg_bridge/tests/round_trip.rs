@@ -11,24 +11,11 @@ fn rt<T: RosMessage + PartialEq + std::fmt::Debug>(v: &T) {
 }
 
 fn hdr(frame: &str) -> Header {
-    Header::new(
-        Time {
-            sec: -3,
-            nanosec: 999_999_999,
-        },
-        frame,
-    )
+    Header::new(Time { sec: -3, nanosec: 999_999_999 }, frame)
 }
 
 fn pose(k: f64) -> Pose {
-    Pose {
-        position: Point {
-            x: k,
-            y: -k,
-            z: 0.5 * k,
-        },
-        orientation: Quaternion::from_yaw(k),
-    }
+    Pose { position: Point { x: k, y: -k, z: 0.5 * k }, orientation: Quaternion::from_yaw(k) }
 }
 
 fn cov(k: f64) -> [f64; 36] {
@@ -36,28 +23,14 @@ fn cov(k: f64) -> [f64; 36] {
 }
 
 fn twist(k: f64) -> Twist {
-    Twist {
-        linear: Vector3 {
-            x: k,
-            y: 2.0 * k,
-            z: 3.0 * k,
-        },
-        angular: Vector3 {
-            x: -k,
-            y: -2.0 * k,
-            z: -3.0 * k,
-        },
-    }
+    Twist { linear: Vector3 { x: k, y: 2.0 * k, z: 3.0 * k }, angular: Vector3 { x: -k, y: -2.0 * k, z: -3.0 * k } }
 }
 
 fn tfs(parent: &str, child: &str, k: f64) -> TransformStamped {
     TransformStamped {
         header: hdr(parent),
         child_frame_id: child.into(),
-        transform: Transform {
-            translation: Vector3 { x: k, y: k, z: k },
-            rotation: Quaternion::from_yaw(k),
-        },
+        transform: Transform { translation: Vector3 { x: k, y: k, z: k }, rotation: Quaternion::from_yaw(k) },
     }
 }
 
@@ -65,54 +38,28 @@ fn path(n: usize) -> Path {
     Path {
         header: hdr("map"),
         poses: (0..n)
-            .map(|i| PoseStamped {
-                header: hdr(if i % 2 == 0 { "map" } else { "m" }),
-                pose: pose(i as f64),
-            })
+            .map(|i| PoseStamped { header: hdr(if i % 2 == 0 { "map" } else { "m" }), pose: pose(i as f64) })
             .collect(),
     }
 }
 
 #[test]
 fn all_types_round_trip() {
-    rt(&Time {
-        sec: i32::MIN,
-        nanosec: 7,
-    });
+    rt(&Time { sec: i32::MIN, nanosec: 7 });
     rt(&hdr("base_link"));
     rt(&hdr(""));
     rt(&Empty::default());
-    rt(&Vector3 {
-        x: 1.0,
-        y: -2.0,
-        z: f64::MAX,
-    });
-    rt(&Point {
-        x: 0.1,
-        y: 0.2,
-        z: 0.3,
-    });
+    rt(&Vector3 { x: 1.0, y: -2.0, z: f64::MAX });
+    rt(&Point { x: 0.1, y: 0.2, z: 0.3 });
     rt(&Quaternion::from_yaw(1.0));
     rt(&pose(1.5));
-    rt(&PoseStamped {
-        header: hdr("a"),
-        pose: pose(2.0),
-    });
+    rt(&PoseStamped { header: hdr("a"), pose: pose(2.0) });
     rt(&twist(0.25));
-    rt(&TwistStamped {
-        header: hdr("ab"),
-        twist: twist(1.0),
-    });
+    rt(&TwistStamped { header: hdr("ab"), twist: twist(1.0) });
     rt(&tfs("odom", "base_link", 0.3).transform);
     rt(&tfs("odom", "base_link", 0.3));
-    rt(&PoseWithCovariance {
-        pose: pose(3.0),
-        covariance: cov(0.5),
-    });
-    rt(&TwistWithCovariance {
-        twist: twist(3.0),
-        covariance: cov(-0.5),
-    });
+    rt(&PoseWithCovariance { pose: pose(3.0), covariance: cov(0.5) });
+    rt(&TwistWithCovariance { twist: twist(3.0), covariance: cov(-0.5) });
     rt(&LaserScan {
         header: hdr("laser"),
         angle_min: -3.0,
@@ -128,47 +75,28 @@ fn all_types_round_trip() {
     rt(&Odometry {
         header: hdr("odom"),
         child_frame_id: "base_link".into(),
-        pose: PoseWithCovariance {
-            pose: pose(1.0),
-            covariance: cov(1.0),
-        },
-        twist: TwistWithCovariance {
-            twist: twist(1.0),
-            covariance: cov(2.0),
-        },
+        pose: PoseWithCovariance { pose: pose(1.0), covariance: cov(1.0) },
+        twist: TwistWithCovariance { twist: twist(1.0), covariance: cov(2.0) },
     });
     rt(&path(0));
     rt(&path(7));
     rt(&TFMessage { transforms: vec![] });
-    rt(&TFMessage {
-        transforms: vec![tfs("map", "odom", 1.0), tfs("odom", "b", 2.0)],
-    });
-    rt(&SpeedLimit {
-        header: hdr("map"),
-        percentage: true,
-        speed_limit: 55.5,
-    });
+    rt(&TFMessage { transforms: vec![tfs("map", "odom", 1.0), tfs("odom", "b", 2.0)] });
+    rt(&SpeedLimit { header: hdr("map"), percentage: true, speed_limit: 55.5 });
     rt(&FollowPathGoal {
         path: path(3),
         controller_id: "FollowPath".into(),
         goal_checker_id: "general_goal_checker".into(),
         progress_checker_id: "progress_checker".into(),
     });
-    rt(&FollowPathGoalHumble {
-        path: path(2),
-        controller_id: "c".into(),
-        goal_checker_id: "".into(),
-    });
+    rt(&FollowPathGoalHumble { path: path(2), controller_id: "c".into(), goal_checker_id: "".into() });
     rt(&FollowPathResult {
         result: Empty::default(),
         error_code: FollowPathResult::TF_ERROR,
         error_msg: "no transform".into(),
     });
     rt(&FollowPathResultHumble::default());
-    rt(&FollowPathFeedback {
-        distance_to_goal: 2.5,
-        speed: 0.3,
-    });
+    rt(&FollowPathFeedback { distance_to_goal: 2.5, speed: 0.3 });
 }
 
 #[test]
@@ -180,23 +108,13 @@ fn type_names_are_fully_qualified() {
     assert_eq!(PoseStamped::TYPE_NAME, "geometry_msgs/msg/PoseStamped");
     assert_eq!(Twist::TYPE_NAME, "geometry_msgs/msg/Twist");
     assert_eq!(SpeedLimit::TYPE_NAME, "nav2_msgs/msg/SpeedLimit");
-    assert_eq!(
-        FollowPathGoal::TYPE_NAME,
-        "nav2_msgs/action/FollowPath_Goal"
-    );
-    assert_eq!(
-        FollowPathResult::TYPE_NAME,
-        "nav2_msgs/action/FollowPath_Result"
-    );
+    assert_eq!(FollowPathGoal::TYPE_NAME, "nav2_msgs/action/FollowPath_Goal");
+    assert_eq!(FollowPathResult::TYPE_NAME, "nav2_msgs/action/FollowPath_Result");
 }
 
 #[test]
 fn speed_limit_layout_pads_bool_to_eight() {
-    let m = SpeedLimit {
-        header: Header::new(Time { sec: 1, nanosec: 2 }, "m"),
-        percentage: true,
-        speed_limit: 0.5,
-    };
+    let m = SpeedLimit { header: Header::new(Time { sec: 1, nanosec: 2 }, "m"), percentage: true, speed_limit: 0.5 };
     let mut want = vec![0, 1, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 2, 0, 0, 0, b'm', 0];
     want.push(1); // bool at body offset 14
     want.push(0); // pad to body offset 16 (8-aligned)
@@ -207,11 +125,7 @@ fn speed_limit_layout_pads_bool_to_eight() {
 #[test]
 fn follow_path_result_layout() {
     // Jazzy: Empty (1 byte), pad 1, uint16 error_code, string error_msg (4-aligned length + bytes + NUL).
-    let r = FollowPathResult {
-        result: Empty::default(),
-        error_code: 103,
-        error_msg: "x".into(),
-    };
+    let r = FollowPathResult { result: Empty::default(), error_code: 103, error_msg: "x".into() };
     assert_eq!(encode(&r), [0, 1, 0, 0, 0, 0, 103, 0, 2, 0, 0, 0, b'x', 0]);
     // Humble: only the Empty placeholder byte.
     assert_eq!(encode(&FollowPathResultHumble::default()), [0, 1, 0, 0, 0]);

@@ -53,11 +53,7 @@ fn check_wall(out: &[f32], r: f32) {
         if a.abs() < PI / 3.0 {
             let lo = WALL_X / (a.abs() - half_bin).max(0.0).cos() - 1e-4;
             let hi = WALL_X / (a.abs() + half_bin).cos() + 1e-4;
-            assert!(
-                (lo..=hi).contains(&(v as f64)),
-                "beam {i} ({:.1}°) = {v}, want [{lo}, {hi}]",
-                a.to_degrees()
-            );
+            assert!((lo..=hi).contains(&(v as f64)), "beam {i} ({:.1}°) = {v}, want [{lo}, {hi}]", a.to_degrees());
         } else if a.abs() > PI / 2.0 + 0.2 {
             assert_eq!(v, r, "beam {i} looks away from the wall");
         }
@@ -65,11 +61,7 @@ fn check_wall(out: &[f32], r: f32) {
 }
 
 fn run(scan: &LaserScan, mount: &LaserMount) -> Vec<f32> {
-    let cfg = ScanConfig {
-        n_beams: 180,
-        lidar_range: 2.5,
-        footprint_inflation: 0.0,
-    };
+    let cfg = ScanConfig { n_beams: 180, lidar_range: 2.5, footprint_inflation: 0.0 };
     let mut out = vec![0.0; 180];
     let used = downsample_scan(scan, mount, &cfg, &mut out).unwrap();
     assert!(used > 0);
@@ -90,34 +82,22 @@ fn wall_ahead_360_720_1147_beams() {
 fn wall_ahead_reversed_increment() {
     let m = LaserMount::default();
     let inc = -(2.0 * PI / 360.0) as f32;
-    check_wall(
-        &run(&wall_scan(360, std::f32::consts::PI, inc, &m), &m),
-        2.5,
-    );
+    check_wall(&run(&wall_scan(360, std::f32::consts::PI, inc, &m), &m), 2.5);
 }
 
 #[test]
 fn wall_ahead_laser_yaw_pi_and_offset() {
-    for m in [
-        LaserMount::planar(0.0, 0.0, PI),
-        LaserMount::planar(0.05, 0.0, PI),
-        LaserMount::planar(-0.2, 0.15, 2.0),
-    ] {
+    for m in [LaserMount::planar(0.0, 0.0, PI), LaserMount::planar(0.05, 0.0, PI), LaserMount::planar(-0.2, 0.15, 2.0)]
+    {
         let inc = (2.0 * PI / 360.0) as f32;
-        check_wall(
-            &run(&wall_scan(360, -std::f32::consts::PI, inc, &m), &m),
-            2.5,
-        );
+        check_wall(&run(&wall_scan(360, -std::f32::consts::PI, inc, &m), &m), 2.5);
     }
 }
 
 #[test]
 fn upside_down_laser_from_tf() {
     // Roll π: the laser's +y points to base_link −y, so its CCW scan turns clockwise in base_link.
-    let iso = Isometry3::from_parts(
-        Translation3::new(0.1, 0.0, 0.3),
-        UnitQuaternion::from_euler_angles(PI, 0.0, 0.0),
-    );
+    let iso = Isometry3::from_parts(Translation3::new(0.1, 0.0, 0.3), UnitQuaternion::from_euler_angles(PI, 0.0, 0.0));
     let m = LaserMount::from_isometry(&iso);
     assert!((m.m[1][1] + 1.0).abs() < 1e-12);
     let inc = (2.0 * PI / 720.0) as f32;
@@ -142,12 +122,7 @@ proptest! {
 }
 
 fn fixture(name: &str) -> Vec<u8> {
-    std::fs::read(
-        std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
-            .join("tests/fixtures")
-            .join(name),
-    )
-    .unwrap()
+    std::fs::read(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures").join(name)).unwrap()
 }
 
 #[test]
@@ -159,29 +134,17 @@ fn corridor_scan_through_tf_static_mount() {
     let scan: LaserScan = decode(&fixture("corridor_scan_t0.cdr")).unwrap();
     let mount = LaserMount::lookup(&tf, "base_link", &scan, scan.header.stamp, 0.1).unwrap();
     assert!((mount.x - 0.05).abs() < 1e-12 && (mount.m[0][0] + 1.0).abs() < 1e-12);
-    let cfg = ScanConfig {
-        n_beams: 180,
-        lidar_range: 3.0,
-        footprint_inflation: 0.0,
-    };
+    let cfg = ScanConfig { n_beams: 180, lidar_range: 3.0, footprint_inflation: 0.0 };
     let mut out = vec![0.0; 180];
     downsample_scan(&scan, &mount, &cfg, &mut out).unwrap();
     assert_eq!(out[0], 3.0, "open corridor straight ahead");
     assert_eq!(out[90], 3.0, "open end 0.5 m behind");
     for i in [45, 135] {
-        assert!(
-            (out[i] - 1.0).abs() < 0.04,
-            "side wall beam {i} = {}",
-            out[i]
-        );
+        assert!((out[i] - 1.0).abs() < 0.04, "side wall beam {i} = {}", out[i]);
     }
     // The pillar ahead-left: bearing atan2(0.45, 1.1) = 22.2°, surface ≈ 0.988 m from base_link. Had the
     // yaw-π mount been ignored it would appear behind-right (beam 101), which is open.
     let expect = (1.1f32).hypot(0.45) - 0.2;
-    assert!(
-        (out[11] - expect).abs() < 0.05,
-        "pillar beam 11 = {} want {expect}",
-        out[11]
-    );
+    assert!((out[11] - expect).abs() < 0.05, "pillar beam 11 = {} want {expect}", out[11]);
     assert_eq!(out[101], 3.0);
 }

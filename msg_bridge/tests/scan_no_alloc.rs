@@ -24,18 +24,10 @@ static A: Counting = Counting;
 
 #[test]
 fn downsample_does_not_allocate() {
-    let bytes = std::fs::read(concat!(
-        env!("CARGO_MANIFEST_DIR"),
-        "/tests/fixtures/corridor_scan_t0.cdr"
-    ))
-    .unwrap();
+    let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/corridor_scan_t0.cdr")).unwrap();
     let scan: LaserScan = decode(&bytes).unwrap();
     let mount = LaserMount::planar(0.05, 0.0, std::f64::consts::PI);
-    let cfg = ScanConfig {
-        n_beams: 180,
-        lidar_range: 1.0,
-        footprint_inflation: 0.15,
-    };
+    let cfg = ScanConfig { n_beams: 180, lidar_range: 1.0, footprint_inflation: 0.15 };
     let mut out = [0.0f32; 180];
     let before = ALLOCS.load(Ordering::SeqCst);
     for _ in 0..100 {

@@ -415,7 +415,7 @@ impl Planner {
         };
         // +inf readings mean "nothing within range" and are not counted as used; a scan with neither hits nor
         // +inf readings is blind (all NaN or all below range_min).
-        if used == 0 && !scan.ranges.iter().any(|r| *r == f32::INFINITY) {
+        if used == 0 && !scan.ranges.contains(&f32::INFINITY) {
             return Decision::Stop(StopReason::InvalidInput(
                 "the LiDAR is blind: no valid reading in the last scan (all NaN or below range_min)".into(),
             ));

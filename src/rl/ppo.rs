@@ -392,17 +392,19 @@ mod tests {
         let act = Array2::from_shape_vec((4, 2), vec![0.5, -0.25, 1.0, 0.0, -1.0, 0.5, 0.0, 0.0]).unwrap();
         let ls0 = [-0.25f32, 0.125];
         let lp0: Vec<f64> = (0..4)
-            .map(|i| {
-                gaussian::log_prob(&[mean[[i, 0]], mean[[i, 1]]], &ls0, &[act[[i, 0]], act[[i, 1]]])
-            })
+            .map(|i| gaussian::log_prob(&[mean[[i, 0]], mean[[i, 1]]], &ls0, &[act[[i, 0]], act[[i, 1]]]))
             .collect();
         let shifts = [0.05, 0.6, -0.6, -0.05];
         let old: Vec<f32> = lp0.iter().zip(shifts).map(|(l, s)| (l - s) as f32).collect();
         let adv = [1.5f32, -0.7, 0.9, -2.0];
-        fd_check_head(|m, ls| {
-            let (l, g, _) = ppo_clip_term(m.view(), ls, act.view(), &old, &adv, 0.2);
-            (l, g)
-        }, mean, ls0);
+        fd_check_head(
+            |m, ls| {
+                let (l, g, _) = ppo_clip_term(m.view(), ls, act.view(), &old, &adv, 0.2);
+                (l, g)
+            },
+            mean,
+            ls0,
+        );
     }
 
     #[test]

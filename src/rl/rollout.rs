@@ -185,11 +185,15 @@ pub struct Collector {
 
 impl Collector {
     /// `num_envs` environments of `scenario`, env `i`'s episode `k` seeded from `(seed, i, k)`.
-    pub fn new(cfg: &SimConfig, scenario: Scenario, num_envs: usize, seed: u64, stats_window: usize) -> Result<Self, SimError> {
-        let envs = (0..num_envs)
-            .into_par_iter()
-            .map(|i| Env::new(cfg, scenario, seed, i))
-            .collect::<Result<Vec<_>, _>>()?;
+    pub fn new(
+        cfg: &SimConfig,
+        scenario: Scenario,
+        num_envs: usize,
+        seed: u64,
+        stats_window: usize,
+    ) -> Result<Self, SimError> {
+        let envs =
+            (0..num_envs).into_par_iter().map(|i| Env::new(cfg, scenario, seed, i)).collect::<Result<Vec<_>, _>>()?;
         let d = cfg.contract.obs_dim();
         let mut c = Self {
             trajs: (0..num_envs).map(|_| Trajectory::new(d)).collect(),
