@@ -14,7 +14,7 @@
 //! - NaN, or a finite value below `range_min`: invalid → ignored.
 //!
 //! [`downsample_scan`] writes into a caller-provided slice and does not allocate; the per-reading sines and
-//! cosines come from a rotation recurrence, so the cost is one `atan2` and one `hypot` per reading
+//! cosines come from a rotation recurrence, so the cost is one `atan2` and one `sqrt` per reading
 //! (see `docs/msg_bridge.md` for measured timings).
 
 use crate::contract::ObservationContract;
@@ -244,10 +244,13 @@ pub fn downsample_scan(
             let (lx, ly) = (range * c, range * s);
             let px = mount.x + m00 * lx + m01 * ly;
             let py = mount.y + m10 * lx + m11 * ly;
-            let dist = (px.hypot(py) as f32 - cfg.footprint_inflation).max(0.0);
-            let bearing = py.atan2(px); // (-π, π]
-            let bin = (bearing / bin_width).round() as i64;
-            let bin = bin.rem_euclid(n as i64) as usize;
+            // Plain sqrt, not hypot: coordinates are metres, far from overflow, and hypot's extra care
+            // costs ~2x. The bearing only picks a 2° bin, so f32 atan2 (~1e-7 rad error) is plenty.
+            let dist = ((px * px + py * py).sqrt() as f32 - cfg.footprint_inflation).max(0.0);
+            let bearing = (py as f32).atan2(px as f32) as f64; // [-π, π]
+            // Nearest beam: shift by n so the value is positive, then truncation is floor(x + 0.5). This
+            // avoids f64::round and rem_euclid, which are library calls on baseline x86-64.
+            let bin = ((bearing / bin_width + n as f64 + 0.5) as usize) % n;
             if dist < out[bin] {
                 out[bin] = dist;
             }
