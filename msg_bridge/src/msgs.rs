@@ -18,7 +18,9 @@
 //!   string error_msg` with the error-code constants in [`FollowPathResult`].
 //!
 //! The default types ([`FollowPathGoal`], [`FollowPathResult`]) are Jazzy's; [`FollowPathGoalHumble`] and
-//! [`FollowPathResultHumble`] are Humble's. The feedback is the same in both.
+//! [`FollowPathResultHumble`] are Humble's. The feedback is the same in both. The action protocol wrappers
+//! ([`FollowPathSendGoalRequest`], [`FollowPathGetResultResponse`], [`FollowPathFeedbackMessage`], …) are
+//! generic over the goal / result layout where it differs.
 
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
@@ -562,6 +564,110 @@ pub struct FollowPathFeedback {
     pub speed: f32,
 }
 ros_type!(FollowPathFeedback, "nav2_msgs/action/FollowPath_Feedback");
+
+// ---------------------------------------------------------------------------------------------------------
+// Action protocol wrappers (what an action server actually sends and receives on the wire)
+// ---------------------------------------------------------------------------------------------------------
+
+/// `unique_identifier_msgs/msg/UUID`: the goal id of an action (16 raw bytes, no length prefix).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Default, Serialize, Deserialize)]
+pub struct Uuid {
+    /// The bytes.
+    pub uuid: [u8; 16],
+}
+ros_type!(Uuid, "unique_identifier_msgs/msg/UUID");
+
+/// `action_msgs/msg/GoalStatus` status codes, as carried by `GetResult` responses.
+pub mod goal_status {
+    /// Unknown.
+    pub const STATUS_UNKNOWN: i8 = 0;
+    /// Accepted, not yet executing.
+    pub const STATUS_ACCEPTED: i8 = 1;
+    /// Executing.
+    pub const STATUS_EXECUTING: i8 = 2;
+    /// Cancel requested.
+    pub const STATUS_CANCELING: i8 = 3;
+    /// Finished successfully.
+    pub const STATUS_SUCCEEDED: i8 = 4;
+    /// Cancelled.
+    pub const STATUS_CANCELED: i8 = 5;
+    /// Aborted by the server.
+    pub const STATUS_ABORTED: i8 = 6;
+}
+
+/// `FollowPath_SendGoal_Request`: goal id + goal. `G` is [`FollowPathGoal`] (Jazzy) or
+/// [`FollowPathGoalHumble`].
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct FollowPathSendGoalRequest<G = FollowPathGoal> {
+    /// Client-chosen goal id.
+    pub goal_id: Uuid,
+    /// The goal.
+    pub goal: G,
+}
+
+/// `FollowPath_SendGoal_Response`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct FollowPathSendGoalResponse {
+    /// Whether the server accepted the goal.
+    pub accepted: bool,
+    /// When it was accepted.
+    pub stamp: Time,
+}
+ros_type!(
+    FollowPathSendGoalResponse,
+    "nav2_msgs/action/FollowPath_SendGoal_Response"
+);
+
+/// `FollowPath_GetResult_Request`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct FollowPathGetResultRequest {
+    /// Goal whose result is wanted.
+    pub goal_id: Uuid,
+}
+ros_type!(
+    FollowPathGetResultRequest,
+    "nav2_msgs/action/FollowPath_GetResult_Request"
+);
+
+/// `FollowPath_GetResult_Response`: a [`goal_status`] code + the result. `R` is [`FollowPathResult`]
+/// (Jazzy) or [`FollowPathResultHumble`].
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct FollowPathGetResultResponse<R = FollowPathResult> {
+    /// Final status, one of [`goal_status`].
+    pub status: i8,
+    /// The result.
+    pub result: R,
+}
+
+/// `FollowPath_FeedbackMessage`: goal id + feedback, published on the action's feedback topic.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct FollowPathFeedbackMessage {
+    /// Goal the feedback belongs to.
+    pub goal_id: Uuid,
+    /// The feedback.
+    pub feedback: FollowPathFeedback,
+}
+ros_type!(
+    FollowPathFeedbackMessage,
+    "nav2_msgs/action/FollowPath_FeedbackMessage"
+);
+
+ros_type!(
+    FollowPathSendGoalRequest<FollowPathGoal>,
+    "nav2_msgs/action/FollowPath_SendGoal_Request"
+);
+ros_type!(
+    FollowPathSendGoalRequest<FollowPathGoalHumble>,
+    "nav2_msgs/action/FollowPath_SendGoal_Request"
+);
+ros_type!(
+    FollowPathGetResultResponse<FollowPathResult>,
+    "nav2_msgs/action/FollowPath_GetResult_Response"
+);
+ros_type!(
+    FollowPathGetResultResponse<FollowPathResultHumble>,
+    "nav2_msgs/action/FollowPath_GetResult_Response"
+);
 
 #[cfg(test)]
 mod tests {
