@@ -244,12 +244,12 @@ pub fn downsample_scan(
             let (lx, ly) = (range * c, range * s);
             let px = mount.x + m00 * lx + m01 * ly;
             let py = mount.y + m10 * lx + m11 * ly;
-            // Plain sqrt, not hypot: coordinates are metres, far from overflow, and hypot's extra care
-            // costs ~2x. The bearing only picks a 2° bin, so f32 atan2 (~1e-7 rad error) is plenty.
+            // Plain sqrt, not hypot: coordinates are metres, far from overflow. The bearing only picks a
+            // 2° bin, so f32 atan2 (~1e-7 rad error) is plenty.
             let dist = ((px * px + py * py).sqrt() as f32 - cfg.footprint_inflation).max(0.0);
-            let bearing = (py as f32).atan2(px as f32) as f64; // [-π, π]
-                                                               // Nearest beam: shift by n so the value is positive, then truncation is floor(x + 0.5). This
-                                                               // avoids f64::round and rem_euclid, which are library calls on baseline x86-64.
+            // Bearing in [-π, π]. Nearest beam: shift by n so the value is positive, then truncation is
+            // floor(x + 0.5); this avoids f64::round and rem_euclid, library calls on baseline x86-64.
+            let bearing = (py as f32).atan2(px as f32) as f64;
             let bin = ((bearing / bin_width + n as f64 + 0.5) as usize) % n;
             if dist < out[bin] {
                 out[bin] = dist;
