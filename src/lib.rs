@@ -8,6 +8,8 @@ pub mod planner;
 pub mod sim;
 
 #[cfg(feature = "train")]
+pub mod eval;
+#[cfg(feature = "train")]
 pub mod rl;
 
 pub use msg_bridge::contract;

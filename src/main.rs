@@ -25,6 +25,33 @@ enum Command {
     Bench(BenchCommand),
     /// Draw a generated scene (obstacles, traps, start, goal, LiDAR rays) as SVG.
     Render(RenderArgs),
+    /// Evaluate a policy file on fixed-seed episodes: SR, CR, SPL, SCT with 95% intervals.
+    Eval(EvalArgs),
+}
+
+#[derive(clap::Args)]
+struct EvalArgs {
+    /// Policy file (safetensors) exported by `dfps-nav train`.
+    #[arg(long, default_value = "models/dfps_nav.safetensors")]
+    model: PathBuf,
+    /// Scenario family: static, dynamic, static-noh, dynamic-noh.
+    #[arg(long, default_value = "static")]
+    scenario: Scenario,
+    /// Number of episodes (the paper uses 200).
+    #[arg(long, default_value_t = 200)]
+    episodes: usize,
+    /// Seed of the episode set (evaluation worlds never coincide with training worlds).
+    #[arg(long, default_value_t = 777)]
+    seed: u64,
+    /// Simulator config TOML (defaults: the paper's Table I).
+    #[arg(long)]
+    sim_config: Option<PathBuf>,
+    /// Draw successful and failed episodes' trajectories (SVG) into this directory.
+    #[arg(long)]
+    render: Option<PathBuf>,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Subcommand)]
@@ -111,6 +138,34 @@ fn run(cli: Cli) -> Result<(), String> {
                 render::SceneDrawing { rays: Some((&lidar, env.position(), env.last_scan())), traces: vec![] };
             render::render_svg(&a.out, env.world(), &drawing)?;
             eprintln!("wrote {}", a.out.display());
+        }
+        Command::Eval(a) => {
+            let opts = dfps_nav::eval::EvalOptions {
+                scenario: a.scenario,
+                episodes: a.episodes,
+                seed: a.seed,
+                sim: load_sim_config(a.sim_config.as_ref())?,
+                render_dir: a.render.clone(),
+                progress: !a.json,
+                ..Default::default()
+            };
+            let r =
+                dfps_nav::eval::evaluate_file(&a.model, &opts).map_err(|e| format!("{}: {e}", a.model.display()))?;
+            if a.json {
+                println!("{}", serde_json::to_string(&r).map_err(|e| e.to_string())?);
+            } else {
+                let m = &r.metrics;
+                let pct = |x: f64| 100.0 * x;
+                println!("{} on {} ({} episodes, seed {})", a.model.display(), r.scenario, m.episodes, r.seed);
+                println!("  SR  {:5.1}%  (95% CI {:.1}–{:.1})", pct(m.sr), pct(m.sr_ci[0]), pct(m.sr_ci[1]));
+                println!("  CR  {:5.1}%  (95% CI {:.1}–{:.1})", pct(m.cr), pct(m.cr_ci[0]), pct(m.cr_ci[1]));
+                println!("  timeout {:5.1}%", pct(m.timeout));
+                println!("  SPL {:.3}   SCT {:.3}", m.spl, m.sct);
+                println!("  mean path {:.2} m, mean time {:.1} s", m.mean_path_length, m.mean_time_s);
+                if let Some(d) = &a.render {
+                    println!("  trajectories drawn in {}", d.display());
+                }
+            }
         }
     }
     Ok(())

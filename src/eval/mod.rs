@@ -1,0 +1,174 @@
+//! Evaluation: run a policy file deterministically (the Gaussian mean) on fixed-seed episodes and report the
+//! paper's metrics; optionally draw the trajectories (the paper's Fig. 5).
+//!
+//! The policy is always loaded from its file and run through [`crate::model::PolicyModel::act`] — the same
+//! inference the robot node uses — never through the trainer's in-memory networks.
+
+pub mod metrics;
+
+use crate::model::{ModelError, PolicyModel};
+use crate::sim::render::{render_svg, SceneDrawing, Trace};
+use crate::sim::{Env, EpisodeRecord, Outcome, Scenario, SimConfig, SimError, World};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use serde::Serialize;
+use std::path::{Path, PathBuf};
+
+pub use metrics::{compute, wilson_interval, Metrics};
+
+/// Evaluation episodes use this environment index, far above any `VecEnv`'s, so `(seed, env, episode)`
+/// never coincides with a training episode and evaluation worlds are never training worlds.
+pub const EVAL_ENV_INDEX: usize = 1 << 40;
+
+/// What to evaluate.
+#[derive(Debug, Clone)]
+pub struct EvalOptions {
+    /// Scenario family.
+    pub scenario: Scenario,
+    /// Number of episodes (paper: 200).
+    pub episodes: usize,
+    /// Seed of the episode set.
+    pub seed: u64,
+    /// Simulator configuration (must match the model's observation contract).
+    pub sim: SimConfig,
+    /// Write trajectory drawings here.
+    pub render_dir: Option<PathBuf>,
+    /// How many successes and how many failures to draw.
+    pub render_per_outcome: usize,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+}
+
+impl Default for EvalOptions {
+    fn default() -> Self {
+        Self {
+            scenario: Scenario::Static,
+            episodes: 200,
+            seed: 777,
+            sim: SimConfig::default(),
+            render_dir: None,
+            render_per_outcome: 4,
+            progress: false,
+        }
+    }
+}
+
+/// Why an evaluation could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// The model file is unusable or does not fit the simulator.
+    #[error(transparent)]
+    Model(#[from] ModelError),
+    /// The simulator could not generate an episode.
+    #[error(transparent)]
+    Sim(#[from] SimError),
+    /// A drawing could not be written.
+    #[error("rendering failed: {0}")]
+    Render(String),
+}
+
+/// The result printed by `dfps-nav eval --json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct EvalReport {
+    /// The metrics (flattened: `sr, cr, timeout, spl, sct, sr_ci, cr_ci, episodes, …`).
+    #[serde(flatten)]
+    pub metrics: Metrics,
+    /// Scenario family.
+    pub scenario: String,
+    /// Episode-set seed.
+    pub seed: u64,
+    /// Per-episode records, in episode order.
+    #[serde(skip)]
+    pub records: Vec<EpisodeRecord>,
+}
+
+/// One evaluated episode with what is needed to draw it.
+struct Rollout {
+    record: EpisodeRecord,
+    world: World,
+    agent: Vec<[f32; 2]>,
+    dynamic: Vec<Vec<[f32; 2]>>,
+}
+
+/// Run episode `i` of the set to its end with the deterministic policy.
+fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: bool) -> Result<Rollout, EvalError> {
+    let mut env = Env::new(&opts.sim, opts.scenario, opts.seed, EVAL_ENV_INDEX)?;
+    env.reset_to(i as u64)?;
+    let world = env.world().clone();
+    let mut scratch = model.scratch();
+    let mut obs = vec![0.0; opts.sim.contract.obs_dim()];
+    let mut agent = vec![env.position()];
+    let mut dynamic: Vec<Vec<[f32; 2]>> = world.dynamic.iter().map(|d| vec![[d.disc.x, d.disc.y]]).collect();
+    loop {
+        env.observe(&mut obs);
+        let a = model.act(&obs, &mut scratch)?;
+        let r = env.step(a);
+        if keep_path {
+            agent.push(env.position());
+            for (trail, d) in dynamic.iter_mut().zip(&env.world().dynamic) {
+                trail.push([d.disc.x, d.disc.y]);
+            }
+        }
+        if let Some(mut record) = r.record {
+            record.episode = i as u64;
+            return Ok(Rollout { record, world, agent, dynamic });
+        }
+    }
+}
+
+/// Evaluate `model` on `opts.episodes` episodes.
+pub fn evaluate(model: &PolicyModel, opts: &EvalOptions) -> Result<EvalReport, EvalError> {
+    model.check_contract(&opts.sim.contract)?;
+    let bar = if opts.progress { ProgressBar::new(opts.episodes as u64) } else { ProgressBar::hidden() };
+    bar.set_style(
+        ProgressStyle::with_template("eval {msg} [{bar:30}] {pos}/{len} episodes ({eta})")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    bar.set_message(opts.scenario.to_string());
+    let keep = opts.render_dir.is_some();
+    let rollouts: Vec<Rollout> = (0..opts.episodes)
+        .into_par_iter()
+        .map(|i| {
+            let r = run_episode(model, opts, i, keep);
+            bar.inc(1);
+            r
+        })
+        .collect::<Result<_, _>>()?;
+    bar.finish_and_clear();
+    let records: Vec<EpisodeRecord> = rollouts.iter().map(|r| r.record).collect();
+    if let Some(dir) = &opts.render_dir {
+        render_rollouts(dir, opts, &rollouts)?;
+    }
+    Ok(EvalReport {
+        metrics: compute(&records, opts.sim.contract.v_max),
+        scenario: opts.scenario.to_string(),
+        seed: opts.seed,
+        records,
+    })
+}
+
+/// Load the model file at `path` and evaluate it.
+pub fn evaluate_file(path: &Path, opts: &EvalOptions) -> Result<EvalReport, EvalError> {
+    evaluate(&PolicyModel::load(path)?, opts)
+}
+
+fn render_rollouts(dir: &Path, opts: &EvalOptions, rollouts: &[Rollout]) -> Result<(), EvalError> {
+    std::fs::create_dir_all(dir).map_err(|e| EvalError::Render(format!("{}: {e}", dir.display())))?;
+    let pick = |ok: bool| {
+        rollouts.iter().filter(move |r| (r.record.outcome == Outcome::Success) == ok).take(opts.render_per_outcome)
+    };
+    for r in pick(true).chain(pick(false)) {
+        let mut traces: Vec<Trace> =
+            r.dynamic.iter().map(|p| Trace { points: p.clone(), outcome: None, dashed: true }).collect();
+        traces.push(Trace { points: r.agent.clone(), outcome: Some(r.record.outcome), dashed: false });
+        let name = format!(
+            "{}_ep{:03}_{}.svg",
+            opts.scenario,
+            r.record.episode,
+            serde_json::to_value(r.record.outcome).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default()
+        );
+        render_svg(&dir.join(name), &r.world, &SceneDrawing { rays: None, traces }).map_err(EvalError::Render)?;
+    }
+    Ok(())
+}

@@ -1,0 +1,64 @@
+//! Evaluation: loads the policy from its file, is deterministic, and draws trajectories.
+
+mod common;
+
+use dfps_nav::eval::{evaluate_file, EvalOptions};
+use dfps_nav::sim::Scenario;
+
+fn opts(seed: u64, episodes: usize) -> EvalOptions {
+    EvalOptions { scenario: Scenario::StaticNoH, episodes, seed, ..Default::default() }
+}
+
+#[test]
+fn same_seed_same_result_and_a_real_policy_scores() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("pd.safetensors");
+    common::goal_seeking_model(2.0, 1.5).save(&path).unwrap();
+    let a = evaluate_file(&path, &opts(777, 40)).unwrap();
+    let b = evaluate_file(&path, &opts(777, 40)).unwrap();
+    assert_eq!(serde_json::to_string(&a).unwrap(), serde_json::to_string(&b).unwrap());
+    assert_eq!(a.records, b.records);
+    let c = evaluate_file(&path, &opts(778, 40)).unwrap();
+    assert_ne!(a.records, c.records, "another seed is another episode set");
+    // The PD controller ignores obstacles: it reaches some goals and hits obstacles on others.
+    let m = &a.metrics;
+    assert_eq!(m.episodes, 40);
+    assert!(m.sr > 0.05 && m.cr > 0.05, "sr {} cr {}", m.sr, m.cr);
+    assert!((m.sr + m.cr + m.timeout - 1.0).abs() < 1e-12);
+    assert!(m.sr_ci[0] <= m.sr && m.sr <= m.sr_ci[1]);
+    assert!(m.spl > 0.0 && m.spl <= m.sr && m.sct > 0.0 && m.sct <= m.sr);
+    let json: serde_json::Value = serde_json::to_value(&a).unwrap();
+    for key in ["sr", "cr", "timeout", "spl", "sct", "sr_ci", "cr_ci", "episodes"] {
+        assert!(json.get(key).is_some(), "--json must carry `{key}`");
+    }
+}
+
+#[test]
+fn render_writes_success_and_failure_drawings() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("pd.safetensors");
+    common::goal_seeking_model(2.0, 1.5).save(&path).unwrap();
+    let out = dir.path().join("fig5");
+    let mut o = opts(5, 20);
+    o.scenario = Scenario::Dynamic;
+    o.render_dir = Some(out.clone());
+    o.render_per_outcome = 2;
+    evaluate_file(&path, &o).unwrap();
+    let names: Vec<String> =
+        std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name().to_string_lossy().into_owned()).collect();
+    assert!(names.iter().any(|n| n.contains("success")), "{names:?}");
+    assert!(names.iter().any(|n| n.contains("collision") || n.contains("timeout")), "{names:?}");
+    let svg = std::fs::read_to_string(out.join(&names[0])).unwrap();
+    assert!(svg.contains("<svg") && svg.contains("<polyline"), "an SVG drawing with trajectories");
+}
+
+#[test]
+fn a_wrong_model_file_is_a_clear_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("garbage.safetensors");
+    std::fs::write(&path, b"not a model").unwrap();
+    let e = evaluate_file(&path, &opts(1, 2)).unwrap_err().to_string();
+    assert!(e.contains("garbage.safetensors") || e.to_lowercase().contains("safetensors"), "{e}");
+    let missing = evaluate_file(&dir.path().join("nope.safetensors"), &opts(1, 2)).unwrap_err().to_string();
+    assert!(missing.contains("nope.safetensors"), "{missing}");
+}
