@@ -9,6 +9,8 @@
 //! Every input fault stops the robot with a [`StopReason`] instead of guessing: stale or missing sensors, no
 //! plan, a TF gap, NaN anywhere, a model that does not fit the contract.
 
+pub mod bench;
+
 use crate::model::{ActScratch, ModelError, PolicyModel};
 use msg_bridge::command::{next_velocity, SpeedLimit};
 use msg_bridge::contract::ObservationContract;

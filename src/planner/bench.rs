@@ -1,0 +1,106 @@
+//! `dfps-nav bench infer`'s planner figure: the whole [`Planner::step`] — TF lookups, lookahead on a 2 m plan,
+//! downsampling a 360-beam scan, normalisation, the actor, command integration — on a synthetic robot scene.
+
+use super::{Planner, PlannerConfig};
+use crate::model::PolicyModel;
+use msg_bridge::msgs::{
+    Header, LaserScan, Odometry, Path, Point, Pose, PoseStamped, Quaternion, TFMessage, Time, Transform,
+    TransformStamped, Vector3,
+};
+use serde::Serialize;
+use std::time::Instant;
+
+/// Latency of `Planner::step`.
+#[derive(Debug, Clone, Serialize)]
+pub struct StepBench {
+    /// Median, µs.
+    pub step_us_p50: f64,
+    /// 99th percentile, µs.
+    pub step_us_p99: f64,
+    /// Timed calls.
+    pub step_calls: usize,
+    /// Fraction of timed calls that produced a drive command (1.0: every call ran the full pipeline).
+    pub step_drive_fraction: f64,
+}
+
+fn tf(stamp: Time, parent: &str, child: &str, x: f64, y: f64, yaw: f64) -> TransformStamped {
+    TransformStamped {
+        header: Header::new(stamp, parent),
+        child_frame_id: child.into(),
+        transform: Transform { translation: Vector3 { x, y, z: 0.0 }, rotation: Quaternion::from_yaw(yaw) },
+    }
+}
+
+/// Time `calls` planner steps with `model`, feeding a fresh 360-beam scan, odometry and TF before each.
+pub fn bench_step(model: PolicyModel, calls: usize) -> StepBench {
+    let mut p = Planner::new(model, PlannerConfig::default()).expect("default config is valid");
+    p.on_tf(
+        &TFMessage { transforms: vec![tf(Time::default(), "base_link", "laser", 0.05, 0.0, std::f64::consts::PI)] },
+        true,
+    );
+    let path = Path {
+        header: Header::new(Time::default(), "map"),
+        poses: (0..=40)
+            .map(|i| PoseStamped {
+                header: Header::new(Time::default(), "map"),
+                pose: Pose {
+                    position: Point { x: i as f64 * 0.05, y: 0.3 * (i as f64 * 0.1).sin(), z: 0.0 },
+                    orientation: Quaternion::default(),
+                },
+            })
+            .collect(),
+    };
+    p.set_plan(path).expect("valid plan");
+    let mut scan = LaserScan {
+        header: Header::new(Time::default(), "laser"),
+        angle_min: -std::f32::consts::PI,
+        angle_max: std::f32::consts::PI,
+        angle_increment: std::f32::consts::TAU / 360.0,
+        time_increment: 0.0,
+        scan_time: 0.1,
+        range_min: 0.15,
+        range_max: 12.0,
+        ranges: (0..360)
+            .map(|i| if i % 7 == 0 { f32::INFINITY } else { 0.5 + (i as f32 * 0.05).sin().abs() })
+            .collect(),
+        intensities: vec![],
+    };
+    let mut odom = Odometry {
+        header: Header::new(Time::default(), "odom"),
+        child_frame_id: "base_link".into(),
+        ..Default::default()
+    };
+    let mut us = Vec::with_capacity(calls);
+    let mut drives = 0usize;
+    for k in 0..calls + 100 {
+        let now = Time::from_nanos(k as i64 * 100_000_000);
+        let x = (k % 20) as f64 * 0.02;
+        p.on_tf(
+            &TFMessage {
+                transforms: vec![tf(now, "map", "odom", 0.0, 0.0, 0.0), tf(now, "odom", "base_link", x, 0.0, 0.1)],
+            },
+            false,
+        );
+        scan.header.stamp = now;
+        p.on_scan(&scan, now);
+        odom.header.stamp = now;
+        odom.twist.twist.linear.x = 0.2;
+        p.on_odom(&odom, now);
+        let t0 = Instant::now();
+        let d = p.step(now);
+        let dt = t0.elapsed().as_secs_f64() * 1e6;
+        if k >= 100 {
+            us.push(dt);
+            drives += matches!(d, super::Decision::Drive(_)) as usize;
+        }
+        std::hint::black_box(d);
+    }
+    us.sort_by(|a, b| a.total_cmp(b));
+    let q = |f: f64| us[((us.len() as f64 - 1.0) * f).round() as usize];
+    StepBench {
+        step_us_p50: q(0.5),
+        step_us_p99: q(0.99),
+        step_calls: us.len(),
+        step_drive_fraction: drives as f64 / us.len().max(1) as f64,
+    }
+}
