@@ -4,8 +4,11 @@
 
 pub mod model;
 pub mod nn;
+pub mod planner;
 pub mod sim;
 
+#[cfg(feature = "train")]
+pub mod eval;
 #[cfg(feature = "train")]
 pub mod rl;
 
