@@ -16,7 +16,7 @@
 //! the action further into the tail or widen σ. With [`FalConfig::guard`] on (the default) an avoid term is
 //! `max(log π, logp_floor)`, so once an avoided action's log-density is below the floor it stops contributing
 //! gradient, like SIL's clamp of `−log π` at `max_nlogp` (floor −5 = SIL's default `max_nlogp` 5). Imitate
-//! terms are a bounded-below behaviour-cloning loss and are not clamped.
+//! terms are the same behaviour-cloning term as PSIL's (Eq. 8) and are not clamped, as PSIL's is not.
 
 use msg_bridge::contract::ObservationContract;
 use ndarray::{ArrayView1, ArrayView2};
