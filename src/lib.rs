@@ -7,4 +7,7 @@ pub mod sim;
 #[cfg(feature = "train")]
 pub mod rl;
 
+#[cfg(feature = "replay")]
+pub mod replay;
+
 pub use msg_bridge::contract;
