@@ -7,7 +7,9 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum BagError {
     /// The path given to [`super::Bag::open`] does not exist or cannot be inspected.
-    #[error("cannot open bag `{path}`: {source} (pass a rosbag2 directory, a `.db3` or a `.mcap` file)")]
+    #[error(
+        "cannot open bag `{path}`: {source} (pass a rosbag2 directory, a `.db3` or a `.mcap` file)"
+    )]
     Open {
         path: PathBuf,
         #[source]
@@ -90,7 +92,12 @@ pub struct BagWarning {
 impl std::fmt::Display for BagWarning {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self.byte_offset {
-            Some(off) => write!(f, "`{}` at byte {off}: {}", self.path.display(), self.message),
+            Some(off) => write!(
+                f,
+                "`{}` at byte {off}: {}",
+                self.path.display(),
+                self.message
+            ),
             None => write!(f, "`{}`: {}", self.path.display(), self.message),
         }
     }

@@ -119,16 +119,31 @@ mod tests {
             name: /scan\n        type: sensor_msgs/msg/LaserScan\n        serialization_format: cdr\n        \
             offered_qos_profiles: \"- depth: 0\\n\"\n      message_count: 3\n";
         let m = parse(humble, Path::new("m.yaml")).unwrap();
-        assert_eq!(m.topics_with_message_count[0].topic_metadata.offered_qos_raw(), "- depth: 0\n");
+        assert_eq!(
+            m.topics_with_message_count[0]
+                .topic_metadata
+                .offered_qos_raw(),
+            "- depth: 0\n"
+        );
         let jazzy = humble.replace("\"- depth: 0\\n\"", "\n          - depth: 0");
         let m = parse(&jazzy, Path::new("m.yaml")).unwrap();
-        assert_eq!(m.topics_with_message_count[0].topic_metadata.offered_qos_raw(), "- depth: 0\n");
+        assert_eq!(
+            m.topics_with_message_count[0]
+                .topic_metadata
+                .offered_qos_raw(),
+            "- depth: 0\n"
+        );
     }
 
     #[test]
     fn empty_file_list_is_an_error_naming_the_file() {
         let text = "rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: sqlite3\n";
-        let err = parse(text, Path::new("/x/metadata.yaml")).unwrap_err().to_string();
-        assert!(err.contains("/x/metadata.yaml") && err.contains("relative_file_paths"), "{err}");
+        let err = parse(text, Path::new("/x/metadata.yaml"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("/x/metadata.yaml") && err.contains("relative_file_paths"),
+            "{err}"
+        );
     }
 }

@@ -124,7 +124,9 @@ impl Storage {
         } else if head.starts_with(mcap::MAGIC) {
             Ok(Storage::Mcap)
         } else {
-            Err(BagError::UnknownFormat { path: path.to_owned() })
+            Err(BagError::UnknownFormat {
+                path: path.to_owned(),
+            })
         }
     }
 }
@@ -249,7 +251,9 @@ impl Bag {
     fn open_dir(dir: &Path) -> Result<Bag, BagError> {
         let meta_path = dir.join("metadata.yaml");
         if !meta_path.is_file() {
-            return Err(BagError::NoMetadata { dir: dir.to_owned() });
+            return Err(BagError::NoMetadata {
+                dir: dir.to_owned(),
+            });
         }
         let meta = metadata::read(&meta_path)?;
         let mut warnings = Vec::new();
@@ -314,7 +318,10 @@ impl Bag {
                         warnings.push(BagWarning {
                             path: path.clone(),
                             byte_offset: None,
-                            message: format!("topic `{}` is in the file but not in metadata.yaml", ft.name),
+                            message: format!(
+                                "topic `{}` is in the file but not in metadata.yaml",
+                                ft.name
+                            ),
                         });
                         topics.push(topic_info(ft));
                     }
@@ -395,7 +402,10 @@ impl Bag {
 
     /// Every topic of ROS type `type_name` (e.g. `sensor_msgs/msg/LaserScan`), in topic order.
     pub fn find_topic_by_type(&self, type_name: &str) -> Vec<&TopicInfo> {
-        self.topics.iter().filter(|t| t.type_name == type_name).collect()
+        self.topics
+            .iter()
+            .filter(|t| t.type_name == type_name)
+            .collect()
     }
 
     /// Total number of messages over all topics.
@@ -431,14 +441,24 @@ impl Bag {
     /// error, since anything after it could no longer be guaranteed to be in order.
     pub fn messages(&self, selection: &TopicSelection) -> Result<Messages, BagError> {
         let wanted: HashMap<String, usize> = match selection {
-            TopicSelection::All => self.topics.iter().enumerate().map(|(i, t)| (t.name.clone(), i)).collect(),
+            TopicSelection::All => self
+                .topics
+                .iter()
+                .enumerate()
+                .map(|(i, t)| (t.name.clone(), i))
+                .collect(),
             TopicSelection::Topics(names) => {
                 let mut wanted = HashMap::new();
                 for name in names {
                     let Some(i) = self.topics.iter().position(|t| &t.name == name) else {
                         return Err(BagError::UnknownTopic {
                             topic: name.clone(),
-                            available: self.topics.iter().map(|t| t.name.as_str()).collect::<Vec<_>>().join(", "),
+                            available: self
+                                .topics
+                                .iter()
+                                .map(|t| t.name.as_str())
+                                .collect::<Vec<_>>()
+                                .join(", "),
                         });
                     };
                     wanted.insert(name.clone(), i);
@@ -446,7 +466,11 @@ impl Bag {
                 wanted
             }
         };
-        let sources = self.files.iter().map(|f| f.source(&wanted)).collect::<Result<Vec<_>, _>>()?;
+        let sources = self
+            .files
+            .iter()
+            .map(|f| f.source(&wanted))
+            .collect::<Result<Vec<_>, _>>()?;
         Ok(Messages {
             heads: sources.iter().map(|_| None).collect(),
             live: vec![true; sources.len()],
@@ -515,7 +539,9 @@ impl Iterator for Messages {
         let mut best: Option<usize> = None;
         for (i, head) in self.heads.iter().enumerate() {
             if let Some(m) = head {
-                if best.is_none_or(|b| m.log_time_ns < self.heads[b].as_ref().map_or(i64::MAX, |x| x.log_time_ns)) {
+                if best.is_none_or(|b| {
+                    m.log_time_ns < self.heads[b].as_ref().map_or(i64::MAX, |x| x.log_time_ns)
+                }) {
                     best = Some(i);
                 }
             }

@@ -25,7 +25,9 @@ pub(crate) struct SqliteFile {
 /// locks and never creates `-journal`/`-wal`/`-shm` files next to the bag.
 fn connect(path: &Path) -> Result<Connection, BagError> {
     let uri = format!("file:{}?mode=ro&immutable=1", uri_escape(path));
-    let flags = OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_URI | OpenFlags::SQLITE_OPEN_NO_MUTEX;
+    let flags = OpenFlags::SQLITE_OPEN_READ_ONLY
+        | OpenFlags::SQLITE_OPEN_URI
+        | OpenFlags::SQLITE_OPEN_NO_MUTEX;
     Connection::open_with_flags(uri, flags).map_err(|source| BagError::Sqlite {
         path: path.to_owned(),
         context: "opening the database".into(),
@@ -93,15 +95,19 @@ impl SqliteFile {
                 })
                 .map_err(sql_err(path, "reading the topics table"))?;
             for row in rows {
-                let (id, name, type_name, fmt, qos) = row.map_err(sql_err(path, "reading the topics table"))?;
+                let (id, name, type_name, fmt, qos) =
+                    row.map_err(sql_err(path, "reading the topics table"))?;
                 topic_names.insert(id, name.clone());
-                topics.push((id, FileTopic {
-                    name,
-                    type_name,
-                    serialization_format: fmt,
-                    offered_qos: qos.unwrap_or_default(),
-                    message_count: 0,
-                }));
+                topics.push((
+                    id,
+                    FileTopic {
+                        name,
+                        type_name,
+                        serialization_format: fmt,
+                        offered_qos: qos.unwrap_or_default(),
+                        message_count: 0,
+                    },
+                ));
             }
         }
         let ctx = "counting messages";
@@ -118,7 +124,9 @@ impl SqliteFile {
             let Some((_, topic)) = topics.iter_mut().find(|(tid, _)| *tid == id) else {
                 return Err(BagError::Corrupt {
                     path: path.to_owned(),
-                    reason: format!("{count} messages reference topic_id {id}, which the topics table lacks"),
+                    reason: format!(
+                        "{count} messages reference topic_id {id}, which the topics table lacks"
+                    ),
                 });
             };
             topic.message_count = u64::try_from(count).unwrap_or(0);
@@ -136,7 +144,9 @@ impl SqliteFile {
             warnings.push(BagWarning {
                 path: path.to_owned(),
                 byte_offset: None,
-                message: "the messages table has no timestamp index; reading in time order will be slow".into(),
+                message:
+                    "the messages table has no timestamp index; reading in time order will be slow"
+                        .into(),
             });
         }
         let summary = FileSummary {
@@ -145,12 +155,21 @@ impl SqliteFile {
             end_ns: end,
             warnings,
         };
-        Ok((Self { path: path.to_owned(), topic_names }, summary))
+        Ok((
+            Self {
+                path: path.to_owned(),
+                topic_names,
+            },
+            summary,
+        ))
     }
 
     /// A log-time-ordered stream of this file's messages on the topics in `wanted` (topic name → bag
     /// topic index).
-    pub(crate) fn source(&self, wanted: &HashMap<String, usize>) -> Result<Box<dyn MessageSource>, BagError> {
+    pub(crate) fn source(
+        &self,
+        wanted: &HashMap<String, usize>,
+    ) -> Result<Box<dyn MessageSource>, BagError> {
         let conn = connect(&self.path)?;
         let mut ids: Vec<(i64, usize)> = self
             .topic_names
@@ -202,7 +221,10 @@ struct SqliteSource {
 impl SqliteSource {
     fn fetch_page(&mut self) -> Result<(), BagError> {
         let ctx = "reading messages";
-        let mut stmt = self.conn.prepare_cached(&self.sql).map_err(sql_err(&self.path, ctx))?;
+        let mut stmt = self
+            .conn
+            .prepare_cached(&self.sql)
+            .map_err(sql_err(&self.path, ctx))?;
         let mut rows = stmt
             .query(rusqlite::params![self.cursor.0, self.cursor.1])
             .map_err(sql_err(&self.path, ctx))?;
