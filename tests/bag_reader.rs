@@ -614,6 +614,17 @@ fn reading_never_touches_the_input() {
     }
 }
 
+#[test]
+fn bag_and_stream_can_move_to_a_worker_thread() {
+    fn send<T: Send>(_: &T) {}
+    let bag = Bag::open(fixtures().join("corridor_mcap")).unwrap();
+    let msgs = bag.messages(&TopicSelection::All).unwrap();
+    send(&bag);
+    send(&msgs);
+    let n = std::thread::spawn(move || msgs.count()).join().unwrap();
+    assert_eq!(n, 1198);
+}
+
 // ---- fuzzing ------------------------------------------------------------------------------------
 
 /// Small seed files, so random mutations land in headers and indexes rather than payload bytes.

@@ -188,7 +188,7 @@ impl Linker {
         limit: usize,
         on_message: &mut OnMessage<'_>,
     ) -> Result<(), String> {
-        // The decoder allocates the claimed size up front, so a damaged size must be refused first.
+        // The claimed size bounds what is decoded; a damaged one must not let that exceed the limit.
         let claimed = header.uncompressed_size;
         if claimed > limit as u64 || (header.compression.is_empty() && claimed != data.len() as u64)
         {
