@@ -381,6 +381,19 @@ impl McapFile {
     pub(crate) fn open(path: &Path) -> Result<(Self, FileSummary), BagError> {
         let mut file = File::open(path).map_err(io_err(path))?;
         let file_len = file.metadata().map_err(io_err(path))?.len();
+        // A file cut inside the magic is a (hopeless) truncated MCAP; anything else is not MCAP at all.
+        let mut head = Vec::with_capacity(mcap::MAGIC.len());
+        (&mut file)
+            .take(mcap::MAGIC.len() as u64)
+            .read_to_end(&mut head)
+            .map_err(io_err(path))?;
+        if !mcap::MAGIC.starts_with(&head) {
+            return Err(BagError::Corrupt {
+                path: path.to_owned(),
+                reason: "not an MCAP file (it does not start with the MCAP magic bytes)".into(),
+            });
+        }
+        file.seek(SeekFrom::Start(0)).map_err(io_err(path))?;
         let summary_error = match read_summary(&mut file, file_len) {
             Ok(Some(summary)) if !summary.chunk_indexes.is_empty() && summary.stats.is_some() => {
                 return Ok(Self::indexed(path, file_len, summary));
