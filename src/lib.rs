@@ -12,4 +12,7 @@ pub mod eval;
 #[cfg(feature = "train")]
 pub mod rl;
 
+#[cfg(feature = "replay")]
+pub mod replay;
+
 pub use msg_bridge::contract;
