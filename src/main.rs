@@ -2,6 +2,7 @@
 //! replay and the closed-loop demo.
 
 use clap::{Parser, Subcommand};
+use dfps_nav::rl;
 use dfps_nav::sim::{self, render, Env, Scenario, SimConfig};
 use std::path::PathBuf;
 use std::process::ExitCode;
@@ -25,12 +26,81 @@ enum Command {
     Bench(BenchCommand),
     /// Draw a generated scene (obstacles, traps, start, goal, LiDAR rays) as SVG.
     Render(RenderArgs),
+    /// Train a policy with PPO (+ PSIL/FAL when the config enables them).
+    Train(TrainArgs),
+    /// Overlay the Fig. 4 training curves of one or more runs.
+    Plot(PlotArgs),
+}
+
+#[derive(clap::Args)]
+struct TrainArgs {
+    /// Experiment config (TOML), e.g. configs/ppo.toml.
+    #[arg(long, default_value = "configs/ppo.toml")]
+    config: PathBuf,
+    /// Run directory (metrics.csv, curves.svg, checkpoint.safetensors, policy.safetensors).
+    #[arg(long)]
+    out: PathBuf,
+    /// Seed (overrides the config).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Total environment steps (overrides `total_steps`).
+    #[arg(long)]
+    steps: Option<u64>,
+    /// Continue from OUT/checkpoint.safetensors exactly where it stopped.
+    #[arg(long)]
+    resume: bool,
+    /// Override a config key, e.g. --set lr=1e-4 --set sim.horizon=500 (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(clap::Args)]
+struct PlotArgs {
+    /// Run directories to overlay.
+    #[arg(required = true)]
+    runs: Vec<PathBuf>,
+    /// Output SVG.
+    #[arg(long, default_value = "fig.svg")]
+    out: PathBuf,
+}
+
+#[derive(clap::Args)]
+struct BenchTrainArgs {
+    /// Experiment config (TOML).
+    #[arg(long, default_value = "configs/ppo.toml")]
+    config: PathBuf,
+    /// Timed iterations after one warm-up.
+    #[arg(long, default_value_t = 2)]
+    iterations: usize,
+    /// Override a config key (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args)]
+struct BenchInferArgs {
+    /// Calls timed.
+    #[arg(long, default_value_t = 20000)]
+    calls: usize,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Subcommand)]
 enum BenchCommand {
     /// Simulator env-steps per second with random actions, LiDAR on, all obstacles.
     Sim(BenchSimArgs),
+    /// Trainer throughput: full loop env-steps/s and update samples/s on the config's network.
+    Train(BenchTrainArgs),
+    /// Batch-1 latency of the paper's actor through `PolicyModel::act`.
+    Infer(BenchInferArgs),
 }
 
 #[derive(clap::Args)]
@@ -99,6 +169,50 @@ fn run(cli: Cli) -> Result<(), String> {
                     r.scenario, r.env_steps_per_s, r.envs, r.steps, r.seconds, r.threads, r.episodes
                 );
             }
+        }
+        Command::Bench(BenchCommand::Train(a)) => {
+            let cfg = rl::config::TrainConfig::load(&a.config, &a.set).map_err(|e| e.to_string())?;
+            let r = rl::bench::bench_train(cfg, a.iterations).map_err(|e| e.to_string())?;
+            if a.json {
+                println!("{}", serde_json::to_string(&r).map_err(|e| e.to_string())?);
+            } else {
+                println!(
+                    "full loop {:.0} env-steps/s, update {:.0} samples/s, rollout {:.0} steps/s (epochs {}, {} envs)",
+                    r.env_steps_per_s, r.update_samples_per_s, r.rollout_steps_per_s, r.epochs, r.num_envs
+                );
+            }
+        }
+        Command::Bench(BenchCommand::Infer(a)) => {
+            let r = rl::bench::bench_infer(a.calls);
+            if a.json {
+                println!("{}", serde_json::to_string(&r).map_err(|e| e.to_string())?);
+            } else {
+                println!("act(): p50 {:.2} µs, p99 {:.2} µs over {} calls", r.infer_us_p50, r.infer_us_p99, r.calls);
+            }
+        }
+        Command::Train(a) => {
+            let opts = rl::train::TrainOptions {
+                config: a.config,
+                out: a.out.clone(),
+                seed: a.seed,
+                steps: a.steps,
+                resume: a.resume,
+                overrides: a.set,
+                progress: !a.quiet,
+            };
+            let t = rl::train::run(&opts, &|_| Vec::new()).map_err(|e| e.to_string())?;
+            eprintln!(
+                "stopped at {} env steps ({} iterations); success rate {:.1}% over the last {} episodes; wrote {}",
+                t.env_steps,
+                t.iteration,
+                100.0 * t.success_rate(),
+                t.collector.stats.recent.len(),
+                a.out.display()
+            );
+        }
+        Command::Plot(a) => {
+            rl::plot::plot_runs(&a.runs, &a.out).map_err(|e| e.to_string())?;
+            eprintln!("wrote {}", a.out.display());
         }
         Command::Render(a) => {
             let cfg = load_sim_config(a.sim_config.as_ref())?;

@@ -41,11 +41,7 @@ pub struct TrainBench {
 
 /// Compiled-in features relevant to speed.
 pub fn features() -> Vec<&'static str> {
-    let mut f = vec![];
-    if cfg!(feature = "blas") {
-        f.push("blas");
-    }
-    f
+    Vec::new()
 }
 
 /// Time `iterations` training iterations after one warm-up.
