@@ -97,9 +97,7 @@ pub enum ModelError {
         expected: ObservationContract,
     },
     /// `act` got an observation of the wrong length.
-    #[error(
-        "observation has {got} values but the model expects {expected} (see msg_bridge::contract)"
-    )]
+    #[error("observation has {got} values but the model expects {expected} (see msg_bridge::contract)")]
     ObsLen {
         /// Provided length.
         got: usize,
@@ -159,10 +157,7 @@ pub struct ActScratch {
 impl PolicyModel {
     /// Buffers for [`PolicyModel::act`].
     pub fn scratch(&self) -> ActScratch {
-        ActScratch {
-            input: vec![0.0; self.actor.inputs()],
-            mlp: self.actor.scratch(),
-        }
+        ActScratch { input: vec![0.0; self.actor.inputs()], mlp: self.actor.scratch() }
     }
 
     /// Deterministic action (the Gaussian mean, clipped per axis to ±a_max) for one raw observation laid out
@@ -170,17 +165,10 @@ impl PolicyModel {
     pub fn act(&self, obs: &[f32], scratch: &mut ActScratch) -> Result<[f32; 2], ModelError> {
         let d = self.actor.inputs();
         if obs.len() != d {
-            return Err(ModelError::ObsLen {
-                got: obs.len(),
-                expected: d,
-            });
+            return Err(ModelError::ObsLen { got: obs.len(), expected: d });
         }
-        for (i, ((dst, &x), (&m, &v))) in scratch
-            .input
-            .iter_mut()
-            .zip(obs)
-            .zip(self.obs_mean.iter().zip(&self.obs_var))
-            .enumerate()
+        for (i, ((dst, &x), (&m, &v))) in
+            scratch.input.iter_mut().zip(obs).zip(self.obs_mean.iter().zip(&self.obs_var)).enumerate()
         {
             if !x.is_finite() {
                 return Err(ModelError::NonFinite { index: i, value: x });
@@ -195,10 +183,7 @@ impl PolicyModel {
     /// Error unless this model was trained for `expected`.
     pub fn check_contract(&self, expected: &ObservationContract) -> Result<(), ModelError> {
         if self.contract != *expected {
-            return Err(ModelError::ContractMismatch {
-                model: self.contract,
-                expected: *expected,
-            });
+            return Err(ModelError::ContractMismatch { model: self.contract, expected: *expected });
         }
         Ok(())
     }
@@ -207,36 +192,14 @@ impl PolicyModel {
     pub fn save(&self, path: &Path) -> Result<(), ModelError> {
         let mut t = TensorWriter::default();
         for (i, l) in self.actor.layers.iter().enumerate() {
-            t.add(
-                format!("actor.{i}.weight"),
-                vec![l.inputs(), l.outputs()],
-                l.w.as_slice().expect("standard"),
-            );
-            t.add(
-                format!("actor.{i}.bias"),
-                vec![l.outputs()],
-                l.b.as_slice().expect("standard"),
-            );
+            t.add(format!("actor.{i}.weight"), vec![l.inputs(), l.outputs()], l.w.as_slice().expect("standard"));
+            t.add(format!("actor.{i}.bias"), vec![l.outputs()], l.b.as_slice().expect("standard"));
         }
-        t.add(
-            "obs_norm.mean".into(),
-            vec![self.obs_mean.len()],
-            &self.obs_mean,
-        );
-        t.add(
-            "obs_norm.var".into(),
-            vec![self.obs_var.len()],
-            &self.obs_var,
-        );
+        t.add("obs_norm.mean".into(), vec![self.obs_mean.len()], &self.obs_mean);
+        t.add("obs_norm.var".into(), vec![self.obs_var.len()], &self.obs_var);
         t.add("log_std".into(), vec![ACT_DIM], &self.log_std);
         let c = &self.contract;
-        let sizes = self
-            .actor
-            .sizes()
-            .iter()
-            .map(|s| s.to_string())
-            .collect::<Vec<_>>()
-            .join(",");
+        let sizes = self.actor.sizes().iter().map(|s| s.to_string()).collect::<Vec<_>>().join(",");
         let meta: HashMap<String, String> = [
             (keys::FORMAT, FORMAT.to_string()),
             (keys::FORMAT_VERSION, FORMAT_VERSION.to_string()),
@@ -258,46 +221,28 @@ impl PolicyModel {
         .into_iter()
         .map(|(k, v)| (k.to_string(), v))
         .collect();
-        let bytes = t.serialize(meta).map_err(|reason| ModelError::Invalid {
-            path: path.into(),
-            reason,
-        })?;
-        atomic_write(path, &bytes).map_err(|source| ModelError::Io {
-            path: path.into(),
-            source,
-        })
+        let bytes = t.serialize(meta).map_err(|reason| ModelError::Invalid { path: path.into(), reason })?;
+        atomic_write(path, &bytes).map_err(|source| ModelError::Io { path: path.into(), source })
     }
 
     /// Load and validate a model file.
     pub fn load(path: &Path) -> Result<Self, ModelError> {
-        let bytes = std::fs::read(path).map_err(|source| ModelError::Io {
-            path: path.into(),
-            source,
-        })?;
+        let bytes = std::fs::read(path).map_err(|source| ModelError::Io { path: path.into(), source })?;
         Self::from_bytes(&bytes, path)
     }
 
     /// Parse and validate model bytes (`path` is only used in error messages).
     pub fn from_bytes(bytes: &[u8], path: &Path) -> Result<Self, ModelError> {
-        let invalid = |reason: String| ModelError::Invalid {
-            path: path.into(),
-            reason,
-        };
-        let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| ModelError::Format {
-            path: path.into(),
-            reason: e.to_string(),
-        })?;
-        let st = SafeTensors::deserialize(bytes).map_err(|e| ModelError::Format {
-            path: path.into(),
-            reason: e.to_string(),
-        })?;
+        let invalid = |reason: String| ModelError::Invalid { path: path.into(), reason };
+        let (_, header) = SafeTensors::read_metadata(bytes)
+            .map_err(|e| ModelError::Format { path: path.into(), reason: e.to_string() })?;
+        let st = SafeTensors::deserialize(bytes)
+            .map_err(|e| ModelError::Format { path: path.into(), reason: e.to_string() })?;
         let meta = header.metadata().clone().unwrap_or_default();
         let get = |k: &str| -> Result<&str, ModelError> {
-            meta.get(k).map(String::as_str).ok_or_else(|| {
-                invalid(format!(
-                    "metadata key `{k}` is missing; this is not a dfps-nav policy export"
-                ))
-            })
+            meta.get(k)
+                .map(String::as_str)
+                .ok_or_else(|| invalid(format!("metadata key `{k}` is missing; this is not a dfps-nav policy export")))
         };
         fn num<T: std::str::FromStr>(k: &str, v: &str, path: &Path) -> Result<T, ModelError> {
             v.parse().map_err(|_| ModelError::Invalid {
@@ -306,14 +251,13 @@ impl PolicyModel {
             })
         }
         if get(keys::FORMAT)? != FORMAT {
-            return Err(invalid(format!(
-                "format is {:?}, expected {FORMAT:?}",
-                get(keys::FORMAT)?
-            )));
+            return Err(invalid(format!("format is {:?}, expected {FORMAT:?}", get(keys::FORMAT)?)));
         }
         let fv: u32 = num(keys::FORMAT_VERSION, get(keys::FORMAT_VERSION)?, path)?;
         if fv != FORMAT_VERSION {
-            return Err(invalid(format!("file format version {fv}, this build reads {FORMAT_VERSION}; use a matching dfps-nav build")));
+            return Err(invalid(format!(
+                "file format version {fv}, this build reads {FORMAT_VERSION}; use a matching dfps-nav build"
+            )));
         }
         let cv: u32 = num(keys::CONTRACT_VERSION, get(keys::CONTRACT_VERSION)?, path)?;
         if cv != CONTRACT_VERSION {
@@ -330,41 +274,29 @@ impl PolicyModel {
         };
         let obs_dim: usize = num(keys::OBS_DIM, get(keys::OBS_DIM)?, path)?;
         if obs_dim != contract.obs_dim() {
-            return Err(invalid(format!(
-                "obs_dim {obs_dim} does not match n_beams {} (+4)",
-                contract.n_beams
-            )));
+            return Err(invalid(format!("obs_dim {obs_dim} does not match n_beams {} (+4)", contract.n_beams)));
         }
         let sizes: Vec<usize> = get(keys::LAYER_SIZES)?
             .split(',')
             .map(|s| num(keys::LAYER_SIZES, s.trim(), path))
             .collect::<Result<_, _>>()?;
         if sizes.len() < 2 || sizes[0] != obs_dim || *sizes.last().unwrap_or(&0) != ACT_DIM {
-            return Err(invalid(format!(
-                "layer_sizes {sizes:?} must start at obs_dim {obs_dim} and end at {ACT_DIM}"
-            )));
+            return Err(invalid(format!("layer_sizes {sizes:?} must start at obs_dim {obs_dim} and end at {ACT_DIM}")));
         }
         let act_name = get(keys::ACTIVATION)?;
         let activation = Activation::parse(act_name)
             .ok_or_else(|| invalid(format!("unknown activation {act_name:?} (tanh|relu)")))?;
         let mut layers = Vec::with_capacity(sizes.len() - 1);
         for i in 0..sizes.len() - 1 {
-            let w = read_tensor(&st, &format!("actor.{i}.weight"), &[sizes[i], sizes[i + 1]])
-                .map_err(invalid)?;
-            let b =
-                read_tensor(&st, &format!("actor.{i}.bias"), &[sizes[i + 1]]).map_err(invalid)?;
+            let w = read_tensor(&st, &format!("actor.{i}.weight"), &[sizes[i], sizes[i + 1]]).map_err(invalid)?;
+            let b = read_tensor(&st, &format!("actor.{i}.bias"), &[sizes[i + 1]]).map_err(invalid)?;
             layers.push(Layer {
                 w: Array2::from_shape_vec((sizes[i], sizes[i + 1]), w).expect("shape checked"),
                 b: Array1::from_vec(b),
             });
         }
-        if st
-            .tensor(&format!("actor.{}.weight", sizes.len() - 1))
-            .is_ok()
-        {
-            return Err(invalid(
-                "file has more actor layers than layer_sizes describes".into(),
-            ));
+        if st.tensor(&format!("actor.{}.weight", sizes.len() - 1)).is_ok() {
+            return Err(invalid("file has more actor layers than layer_sizes describes".into()));
         }
         let obs_mean = read_tensor(&st, "obs_norm.mean", &[obs_dim]).map_err(invalid)?;
         let obs_var = read_tensor(&st, "obs_norm.var", &[obs_dim]).map_err(invalid)?;
@@ -419,30 +351,16 @@ impl TensorWriter {
 
 /// Read a finite `F32` tensor of exactly `shape`; the error string names the tensor and the problem.
 pub fn read_tensor(st: &SafeTensors<'_>, name: &str, shape: &[usize]) -> Result<Vec<f32>, String> {
-    let t = st
-        .tensor(name)
-        .map_err(|_| format!("tensor `{name}` is missing"))?;
+    let t = st.tensor(name).map_err(|_| format!("tensor `{name}` is missing"))?;
     if t.dtype() != Dtype::F32 {
-        return Err(format!(
-            "tensor `{name}` has dtype {:?}, expected F32",
-            t.dtype()
-        ));
+        return Err(format!("tensor `{name}` has dtype {:?}, expected F32", t.dtype()));
     }
     if t.shape() != shape {
-        return Err(format!(
-            "tensor `{name}` has shape {:?}, expected {shape:?}",
-            t.shape()
-        ));
+        return Err(format!("tensor `{name}` has shape {:?}, expected {shape:?}", t.shape()));
     }
-    let v: Vec<f32> = t
-        .data()
-        .chunks_exact(4)
-        .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-        .collect();
+    let v: Vec<f32> = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
     if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-        return Err(format!(
-            "tensor `{name}` has a non-finite value at {i}; the training run diverged"
-        ));
+        return Err(format!("tensor `{name}` has a non-finite value at {i}; the training run diverged"));
     }
     Ok(v)
 }
@@ -454,10 +372,7 @@ pub fn atomic_write(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| "out".into());
     let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
     {
         let mut f = std::fs::File::create(&tmp)?;
@@ -488,11 +403,7 @@ mod tests {
             norm_eps: 1e-8,
             log_std: [-0.5, -0.25],
             contract: c,
-            info: ModelInfo {
-                config: "x = 1\n".into(),
-                env_steps: 1234,
-                git_commit: "abc".into(),
-            },
+            info: ModelInfo { config: "x = 1\n".into(), env_steps: 1234, git_commit: "abc".into() },
         }
     }
 
@@ -510,14 +421,8 @@ mod tests {
         assert_eq!(a, l.act(&obs, &mut s2).unwrap());
         assert!(a.iter().all(|v| v.abs() <= m.contract.a_max));
         l.check_contract(&ObservationContract::default()).unwrap();
-        let other = ObservationContract {
-            n_beams: 360,
-            ..Default::default()
-        };
-        assert!(matches!(
-            l.check_contract(&other),
-            Err(ModelError::ContractMismatch { .. })
-        ));
+        let other = ObservationContract { n_beams: 360, ..Default::default() };
+        assert!(matches!(l.check_contract(&other), Err(ModelError::ContractMismatch { .. })));
     }
 
     #[test]
@@ -532,29 +437,17 @@ mod tests {
         let mut s = m.actor.scratch();
         let raw = m.actor.forward_one(&norm, &mut s).to_vec();
         let a = m.act(&obs, &mut m.scratch()).unwrap();
-        assert!(
-            (a[0] - raw[0].clamp(-1.0, 1.0)).abs() < 1e-6
-                && (a[1] - raw[1].clamp(-1.0, 1.0)).abs() < 1e-6
-        );
+        assert!((a[0] - raw[0].clamp(-1.0, 1.0)).abs() < 1e-6 && (a[1] - raw[1].clamp(-1.0, 1.0)).abs() < 1e-6);
     }
 
     #[test]
     fn act_rejects_bad_input() {
         let m = model();
         let mut s = m.scratch();
-        assert!(matches!(
-            m.act(&[0.0; 10], &mut s),
-            Err(ModelError::ObsLen {
-                got: 10,
-                expected: 184
-            })
-        ));
+        assert!(matches!(m.act(&[0.0; 10], &mut s), Err(ModelError::ObsLen { got: 10, expected: 184 })));
         let mut obs = vec![0.0f32; 184];
         obs[7] = f32::NAN;
-        assert!(matches!(
-            m.act(&obs, &mut s),
-            Err(ModelError::NonFinite { index: 7, .. })
-        ));
+        assert!(matches!(m.act(&obs, &mut s), Err(ModelError::NonFinite { index: 7, .. })));
     }
 
     #[test]
@@ -562,14 +455,8 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let p = dir.path().join("junk.safetensors");
         std::fs::write(&p, b"not a model").unwrap();
-        assert!(matches!(
-            PolicyModel::load(&p),
-            Err(ModelError::Format { .. })
-        ));
-        assert!(matches!(
-            PolicyModel::load(&dir.path().join("missing")),
-            Err(ModelError::Io { .. })
-        ));
+        assert!(matches!(PolicyModel::load(&p), Err(ModelError::Format { .. })));
+        assert!(matches!(PolicyModel::load(&dir.path().join("missing")), Err(ModelError::Io { .. })));
         // A safetensors file without our metadata.
         let mut t = TensorWriter::default();
         t.add("x".into(), vec![1], &[1.0]);

@@ -75,22 +75,8 @@ impl Activation {
 
 // Numerator / denominator (in y = x²) of the [11/10] convergent of Lambert's continued fraction
 // tanh x = x / (1 + x²/(3 + x²/(5 + …))), normalised so the constant terms are 1.
-const TANH_N: [f32; 6] = [
-    1.0,
-    0.142_857_14,
-    0.004_678_362_6,
-    4.914_246_4e-5,
-    1.560_078_2e-7,
-    7.273_092e-11,
-];
-const TANH_D: [f32; 6] = [
-    1.0,
-    0.476_190_48,
-    0.030_075_188,
-    5.503_956e-4,
-    3.276_164_3e-6,
-    4.800_240_7e-9,
-];
+const TANH_N: [f32; 6] = [1.0, 0.142_857_14, 0.004_678_362_6, 4.914_246_4e-5, 1.560_078_2e-7, 7.273_092e-11];
+const TANH_D: [f32; 6] = [1.0, 0.476_190_48, 0.030_075_188, 5.503_956e-4, 3.276_164_3e-6, 4.800_240_7e-9];
 /// Beyond this |x| the convergent drifts; tanh(8) = 1 − 2.3·10⁻⁷, so clamping costs nothing measurable.
 const TANH_CLAMP: f32 = 8.0;
 
@@ -101,10 +87,8 @@ const TANH_CLAMP: f32 = 8.0;
 pub fn fast_tanh(x: f32) -> f32 {
     let x = x.clamp(-TANH_CLAMP, TANH_CLAMP);
     let y = x * x;
-    let n = TANH_N[0]
-        + y * (TANH_N[1] + y * (TANH_N[2] + y * (TANH_N[3] + y * (TANH_N[4] + y * TANH_N[5]))));
-    let d = TANH_D[0]
-        + y * (TANH_D[1] + y * (TANH_D[2] + y * (TANH_D[3] + y * (TANH_D[4] + y * TANH_D[5]))));
+    let n = TANH_N[0] + y * (TANH_N[1] + y * (TANH_N[2] + y * (TANH_N[3] + y * (TANH_N[4] + y * TANH_N[5]))));
+    let d = TANH_D[0] + y * (TANH_D[1] + y * (TANH_D[2] + y * (TANH_D[3] + y * (TANH_D[4] + y * TANH_D[5]))));
     (x * n / d).clamp(-1.0, 1.0)
 }
 
@@ -121,10 +105,7 @@ pub struct Layer {
 impl Layer {
     /// A zero layer of the given shape.
     pub fn zeros(inp: usize, out: usize) -> Self {
-        Self {
-            w: Array2::zeros((inp, out)),
-            b: Array1::zeros(out),
-        }
+        Self { w: Array2::zeros((inp, out)), b: Array1::zeros(out) }
     }
 
     /// Input width.
@@ -168,25 +149,15 @@ impl Mlp {
     /// A network with layer widths `sizes` (`[in, h1, …, out]`), Xavier-uniform weights (suited to tanh)
     /// and zero biases; the output layer's weights are scaled by `out_scale` (0.01 for the actor, as in
     /// CleanRL, so the initial policy mean is ≈ 0 and exploration is driven by the log-std).
-    pub fn new<R: Rng + ?Sized>(
-        sizes: &[usize],
-        activation: Activation,
-        out_scale: f32,
-        rng: &mut R,
-    ) -> Self {
-        assert!(
-            sizes.len() >= 2,
-            "an MLP needs at least input and output sizes"
-        );
+    pub fn new<R: Rng + ?Sized>(sizes: &[usize], activation: Activation, out_scale: f32, rng: &mut R) -> Self {
+        assert!(sizes.len() >= 2, "an MLP needs at least input and output sizes");
         let n = sizes.len() - 1;
         let layers = (0..n)
             .map(|i| {
                 let (fi, fo) = (sizes[i], sizes[i + 1]);
-                let lim =
-                    (6.0 / (fi + fo) as f32).sqrt() * if i == n - 1 { out_scale } else { 1.0 };
+                let lim = (6.0 / (fi + fo) as f32).sqrt() * if i == n - 1 { out_scale } else { 1.0 };
                 let mut l = Layer::zeros(fi, fo);
-                l.w.iter_mut()
-                    .for_each(|w| *w = rng.random_range(-lim..=lim));
+                l.w.iter_mut().for_each(|w| *w = rng.random_range(-lim..=lim));
                 l
             })
             .collect();
@@ -217,28 +188,18 @@ impl Mlp {
 
     /// Zero-filled gradient holder with this network's shapes.
     pub fn zeros_like(&self) -> Vec<Layer> {
-        self.layers
-            .iter()
-            .map(|l| Layer::zeros(l.inputs(), l.outputs()))
-            .collect()
+        self.layers.iter().map(|l| Layer::zeros(l.inputs(), l.outputs())).collect()
     }
 
     /// Scratch for [`Mlp::forward_one`].
     pub fn scratch(&self) -> Scratch {
         let w = self.sizes().into_iter().max().unwrap_or(0);
-        Scratch {
-            a: vec![0.0; w],
-            b: vec![0.0; w],
-        }
+        Scratch { a: vec![0.0; w], b: vec![0.0; w] }
     }
 
     /// Batched forward pass over `x` (`n × in`); returns the `n × out` output, which lives in `work`.
     /// Keeps every layer's output in `work` for [`Mlp::backward`].
-    pub fn forward<'w>(
-        &self,
-        x: ArrayView2<'_, f32>,
-        work: &'w mut MlpWork,
-    ) -> ArrayView2<'w, f32> {
+    pub fn forward<'w>(&self, x: ArrayView2<'_, f32>, work: &'w mut MlpWork) -> ArrayView2<'w, f32> {
         let n = x.nrows();
         assert_eq!(x.ncols(), self.inputs(), "input width mismatch");
         work.ensure(self, n);
@@ -254,10 +215,7 @@ impl Mlp {
             general_mat_mul(1.0, &input, &layer.w, 1.0, out);
             if i != last {
                 let act = self.activation;
-                out.as_slice_mut()
-                    .expect("standard layout")
-                    .iter_mut()
-                    .for_each(|v| *v = act.apply(*v));
+                out.as_slice_mut().expect("standard layout").iter_mut().for_each(|v| *v = act.apply(*v));
             }
         }
         work.acts[last].view()
@@ -275,16 +233,8 @@ impl Mlp {
     ) {
         let n = x.nrows();
         let last = self.layers.len() - 1;
-        assert_eq!(
-            work.acts.len(),
-            self.layers.len(),
-            "backward called before forward"
-        );
-        assert_eq!(
-            work.acts[0].nrows(),
-            n,
-            "backward batch differs from forward batch"
-        );
+        assert_eq!(work.acts.len(), self.layers.len(), "backward called before forward");
+        assert_eq!(work.acts[0].nrows(), n, "backward batch differs from forward batch");
         assert_eq!(d_out.dim(), (n, self.outputs()), "d_out shape mismatch");
         work.deltas[last].assign(&d_out);
         for i in (0..=last).rev() {
@@ -292,11 +242,7 @@ impl Mlp {
             let g = &mut grads[i];
             {
                 let delta = &work.deltas[i];
-                let input = if i == 0 {
-                    x.view()
-                } else {
-                    work.acts[i - 1].view()
-                };
+                let input = if i == 0 { x.view() } else { work.acts[i - 1].view() };
                 // dW += inputᵀ · δ ; db += Σ_rows δ
                 general_mat_mul(1.0, &input.t(), delta, 1.0, &mut g.w);
                 g.b += &delta.sum_axis(Axis(0));
@@ -360,12 +306,7 @@ impl Mlp {
 pub fn layer_tensors(layers: &[Layer]) -> Vec<&[f32]> {
     layers
         .iter()
-        .flat_map(|l| {
-            [
-                l.w.as_slice().expect("standard layout"),
-                l.b.as_slice().expect("standard layout"),
-            ]
-        })
+        .flat_map(|l| [l.w.as_slice().expect("standard layout"), l.b.as_slice().expect("standard layout")])
         .collect()
 }
 
@@ -375,10 +316,7 @@ pub fn layer_tensors_mut(layers: &mut [Layer]) -> Vec<&mut [f32]> {
         .iter_mut()
         .flat_map(|l| {
             let Layer { w, b } = l;
-            [
-                w.as_slice_mut().expect("standard layout"),
-                b.as_slice_mut().expect("standard layout"),
-            ]
+            [w.as_slice_mut().expect("standard layout"), b.as_slice_mut().expect("standard layout")]
         })
         .collect()
 }
@@ -394,22 +332,10 @@ pub fn zero_grads(grads: &mut [Layer]) {
 impl MlpWork {
     fn ensure(&mut self, mlp: &Mlp, n: usize) {
         let ok = self.acts.len() == mlp.layers.len()
-            && self
-                .acts
-                .iter()
-                .zip(&mlp.layers)
-                .all(|(a, l)| a.dim() == (n, l.outputs()));
+            && self.acts.iter().zip(&mlp.layers).all(|(a, l)| a.dim() == (n, l.outputs()));
         if !ok {
-            self.acts = mlp
-                .layers
-                .iter()
-                .map(|l| Array2::zeros((n, l.outputs())))
-                .collect();
-            self.deltas = mlp
-                .layers
-                .iter()
-                .map(|l| Array2::zeros((n, l.outputs())))
-                .collect();
+            self.acts = mlp.layers.iter().map(|l| Array2::zeros((n, l.outputs()))).collect();
+            self.deltas = mlp.layers.iter().map(|l| Array2::zeros((n, l.outputs()))).collect();
         }
     }
 
@@ -422,27 +348,15 @@ impl MlpWork {
 
 /// Euclidean norm over all tensors, summed in f64.
 pub fn global_norm(tensors: &[&[f32]]) -> f64 {
-    tensors
-        .iter()
-        .flat_map(|t| t.iter())
-        .map(|&g| (g as f64) * (g as f64))
-        .sum::<f64>()
-        .sqrt()
+    tensors.iter().flat_map(|t| t.iter()).map(|&g| (g as f64) * (g as f64)).sum::<f64>().sqrt()
 }
 
 /// Scale all tensors so their global norm is at most `max_norm`; returns the norm before clipping.
 pub fn clip_global_norm(tensors: &mut [&mut [f32]], max_norm: f64) -> f64 {
-    let norm = tensors
-        .iter()
-        .flat_map(|t| t.iter())
-        .map(|&g| (g as f64) * (g as f64))
-        .sum::<f64>()
-        .sqrt();
+    let norm = tensors.iter().flat_map(|t| t.iter()).map(|&g| (g as f64) * (g as f64)).sum::<f64>().sqrt();
     if norm > max_norm && norm > 0.0 {
         let s = (max_norm / norm) as f32;
-        tensors
-            .iter_mut()
-            .for_each(|t| t.iter_mut().for_each(|g| *g *= s));
+        tensors.iter_mut().for_each(|t| t.iter_mut().for_each(|g| *g *= s));
     }
     norm
 }
@@ -472,33 +386,17 @@ pub struct Adam {
 impl Adam {
     /// A fresh optimiser.
     pub fn new(lr: f32, beta1: f32, beta2: f32, eps: f32) -> Self {
-        Self {
-            lr,
-            beta1,
-            beta2,
-            eps,
-            t: 0,
-            m: Vec::new(),
-            v: Vec::new(),
-        }
+        Self { lr, beta1, beta2, eps, t: 0, m: Vec::new(), v: Vec::new() }
     }
 
     /// One update `θ ← θ − lr·m̂/(√v̂ + ε)` of every tensor in `params` with the matching `grads`.
     pub fn step(&mut self, params: &mut [&mut [f32]], grads: &[&[f32]]) {
-        assert_eq!(
-            params.len(),
-            grads.len(),
-            "params/grads tensor count mismatch"
-        );
+        assert_eq!(params.len(), grads.len(), "params/grads tensor count mismatch");
         if self.m.is_empty() {
             self.m = grads.iter().map(|g| vec![0.0; g.len()]).collect();
             self.v = grads.iter().map(|g| vec![0.0; g.len()]).collect();
         }
-        assert_eq!(
-            self.m.len(),
-            grads.len(),
-            "optimiser state does not match the parameter list"
-        );
+        assert_eq!(self.m.len(), grads.len(), "optimiser state does not match the parameter list");
         self.t += 1;
         let (b1, b2) = (self.beta1, self.beta2);
         let bc1 = 1.0 - (b1 as f64).powi(self.t as i32);
@@ -506,19 +404,9 @@ impl Adam {
         // Fold the bias corrections into the step size and epsilon (the PyTorch formulation).
         let step = (self.lr as f64 / bc1) as f32;
         let sqrt_bc2 = bc2.sqrt() as f32;
-        for (((p, g), m), v) in params
-            .iter_mut()
-            .zip(grads)
-            .zip(&mut self.m)
-            .zip(&mut self.v)
-        {
+        for (((p, g), m), v) in params.iter_mut().zip(grads).zip(&mut self.m).zip(&mut self.v) {
             assert_eq!(p.len(), g.len(), "param/grad length mismatch");
-            for (((p, &g), m), v) in p
-                .iter_mut()
-                .zip(g.iter())
-                .zip(m.iter_mut())
-                .zip(v.iter_mut())
-            {
+            for (((p, &g), m), v) in p.iter_mut().zip(g.iter()).zip(m.iter_mut()).zip(v.iter_mut()) {
                 *m = b1 * *m + (1.0 - b1) * g;
                 *v = b2 * *v + (1.0 - b2) * g * g;
                 *p -= step * *m / (v.sqrt() / sqrt_bc2 + self.eps);
@@ -553,10 +441,7 @@ mod tests {
     fn loss(mlp: &Mlp, x: &Array2<f32>, c: &Array2<f32>) -> f64 {
         let mut w = MlpWork::default();
         let y = mlp.forward(x.view(), &mut w);
-        y.iter()
-            .zip(c.iter())
-            .map(|(&a, &b)| a as f64 * b as f64)
-            .sum()
+        y.iter().zip(c.iter()).map(|(&a, &b)| a as f64 * b as f64).sum()
     }
 
     fn grad_check(act: Activation) {
@@ -564,8 +449,7 @@ mod tests {
         let mut mlp = Mlp::new(&[5, 7, 6, 3], act, 1.0, &mut rng);
         // Non-zero biases so ReLU kinks are not all at the same place.
         for l in &mut mlp.layers {
-            l.b.iter_mut()
-                .for_each(|b| *b = rng.random_range(-0.5..0.5));
+            l.b.iter_mut().for_each(|b| *b = rng.random_range(-0.5..0.5));
         }
         let x = Array2::from_shape_fn((4, 5), |_| rng.random_range(-1.0..1.0f32));
         let c = Array2::from_shape_fn((4, 3), |_| rng.random_range(-1.0..1.0f32));
@@ -638,12 +522,7 @@ mod tests {
             let row = x.row(i).to_vec();
             let one = mlp.forward_one(&row, &mut s);
             for j in 0..2 {
-                assert!(
-                    (one[j] - y[[i, j]]).abs() < 1e-4,
-                    "{} vs {}",
-                    one[j],
-                    y[[i, j]]
-                );
+                assert!((one[j] - y[[i, j]]).abs() < 1e-4, "{} vs {}", one[j], y[[i, j]]);
             }
         }
     }
@@ -655,19 +534,13 @@ mod tests {
         let mut p = vec![1.0f32, -2.0];
         let g = [300.0f32, -0.001];
         adam.step(&mut [&mut p[..]], &[&g[..]]);
-        assert!(
-            (p[0] - 0.9).abs() < 1e-5 && (p[1] + 1.9).abs() < 1e-3,
-            "{p:?}"
-        );
+        assert!((p[0] - 0.9).abs() < 1e-5 && (p[1] + 1.9).abs() < 1e-3, "{p:?}");
         // It converges on f(p) = ½|p − (3, −1)|².
         for _ in 0..2000 {
             let g = [p[0] - 3.0, p[1] + 1.0];
             adam.step(&mut [&mut p[..]], &[&g[..]]);
         }
-        assert!(
-            (p[0] - 3.0).abs() < 1e-2 && (p[1] + 1.0).abs() < 1e-2,
-            "{p:?}"
-        );
+        assert!((p[0] - 3.0).abs() < 1e-2 && (p[1] + 1.0).abs() < 1e-2, "{p:?}");
     }
 
     #[test]

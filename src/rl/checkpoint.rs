@@ -31,7 +31,9 @@ pub enum CheckpointError {
         source: std::io::Error,
     },
     /// Corrupt or incompatible file.
-    #[error("checkpoint {path} is unusable: {reason}; start a fresh run (without --resume) or point --out at the right run")]
+    #[error(
+        "checkpoint {path} is unusable: {reason}; start a fresh run (without --resume) or point --out at the right run"
+    )]
     Invalid {
         /// File.
         path: PathBuf,
@@ -40,7 +42,8 @@ pub enum CheckpointError {
     },
 }
 
-/// Scalar and small state, stored as JSON in the safetensors metadata (f64 and u64 round-trip exactly).
+/// Scalar and small state, stored as JSON in the safetensors metadata (serde_json's `float_roundtrip` makes
+/// f64 values round-trip exactly; the resume test checks it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CheckpointMeta {
     /// Config TOML of the run.
@@ -98,7 +101,10 @@ fn read_mlp(st: &SafeTensors<'_>, prefix: &str, sizes: &[usize], act: crate::nn:
     for i in 0..sizes.len().saturating_sub(1) {
         let w = read_tensor(st, &format!("{prefix}.{i}.weight"), &[sizes[i], sizes[i + 1]])?;
         let b = read_tensor(st, &format!("{prefix}.{i}.bias"), &[sizes[i + 1]])?;
-        layers.push(Layer { w: Array2::from_shape_vec((sizes[i], sizes[i + 1]), w).expect("shape"), b: Array1::from_vec(b) });
+        layers.push(Layer {
+            w: Array2::from_shape_vec((sizes[i], sizes[i + 1]), w).expect("shape"),
+            b: Array1::from_vec(b),
+        });
     }
     Ok(Mlp { layers, activation: act })
 }
@@ -115,10 +121,8 @@ impl Checkpoint {
             t.add(format!("adam.v.{k}"), vec![v.len()], v);
         }
         t.add("traj.actions".into(), vec![self.traj_actions.len() / 2, 2], &self.traj_actions);
-        let json = serde_json::to_string(&self.meta).map_err(|e| CheckpointError::Invalid {
-            path: path.into(),
-            reason: e.to_string(),
-        })?;
+        let json = serde_json::to_string(&self.meta)
+            .map_err(|e| CheckpointError::Invalid { path: path.into(), reason: e.to_string() })?;
         let mut meta = HashMap::new();
         meta.insert("format".to_string(), "dfps-nav-checkpoint".to_string());
         meta.insert("state".to_string(), json);
@@ -162,6 +166,10 @@ impl Checkpoint {
 
     /// The rolling window as summaries.
     pub fn recent(&self) -> impl Iterator<Item = EpisodeSummary> + '_ {
-        self.meta.recent.iter().map(|&(outcome, episode_return, steps)| EpisodeSummary { outcome, episode_return, steps })
+        self.meta.recent.iter().map(|&(outcome, episode_return, steps)| EpisodeSummary {
+            outcome,
+            episode_return,
+            steps,
+        })
     }
 }

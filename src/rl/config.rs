@@ -66,6 +66,10 @@ pub struct TrainConfig {
     pub ent_coef: f64,
     /// Critic loss coefficient (Eq. 10).
     pub vf_coef: f64,
+    /// Rewards are multiplied by this before GAE (the paper is silent; the Section III-A terminal rewards of
+    /// ±hundreds make the critic's targets large, and scaling them keeps the value loss and its gradient in a
+    /// range Adam and the gradient clip handle well). Episode returns in logs are unscaled.
+    pub reward_scale: f32,
     /// Adam learning rate.
     pub lr: f32,
     /// Linearly anneal the learning rate to 0 over `total_steps`.
@@ -135,6 +139,7 @@ impl Default for TrainConfig {
             clip_eps: 0.2,
             ent_coef: 0.0,
             vf_coef: 0.5,
+            reward_scale: 1.0,
             lr: 3e-4,
             anneal_lr: true,
             adam_eps: 1e-5,
@@ -176,8 +181,9 @@ impl TrainConfig {
 
     /// Parse TOML text and apply overrides (`origin` names the source in errors).
     pub fn from_toml_str(text: &str, overrides: &[String], origin: &str) -> Result<Self, ConfigError> {
-        let mut table: toml::Table =
-            text.parse().map_err(|e: toml::de::Error| ConfigError::Parse { path: origin.into(), message: e.to_string() })?;
+        let mut table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| ConfigError::Parse { path: origin.into(), message: e.to_string() })?;
         for o in overrides {
             let (k, v) = o.split_once('=').ok_or_else(|| ConfigError::BadOverride(o.clone()))?;
             let value: toml::Value = match format!("x = {v}").parse::<toml::Table>() {
@@ -217,7 +223,10 @@ impl TrainConfig {
             return bad("minibatch_size and epochs must be ≥ 1".into());
         }
         if !(0.0..1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.gae_lambda) {
-            return bad(format!("gamma must be in [0,1) and gae_lambda in [0,1], got {} and {}", self.gamma, self.gae_lambda));
+            return bad(format!(
+                "gamma must be in [0,1) and gae_lambda in [0,1], got {} and {}",
+                self.gamma, self.gae_lambda
+            ));
         }
         if self.clip_eps <= 0.0 || self.lr <= 0.0 {
             return bad("clip_eps and lr must be > 0".into());
@@ -240,8 +249,9 @@ mod tests {
 
     #[test]
     fn overrides_apply_and_typos_are_rejected() {
-        let c = TrainConfig::from_toml_str("lr = 1e-3\nepochs = 2\n", &["epochs=7".into(), "hidden=[32, 32]".into()], "t")
-            .unwrap();
+        let c =
+            TrainConfig::from_toml_str("lr = 1e-3\nepochs = 2\n", &["epochs=7".into(), "hidden=[32, 32]".into()], "t")
+                .unwrap();
         assert_eq!((c.lr, c.epochs, c.hidden.clone()), (1e-3, 7, vec![32, 32]));
         assert_eq!(c.gamma, 0.99);
         let e = TrainConfig::from_toml_str("lerning_rate = 1\n", &[], "t").unwrap_err().to_string();

@@ -124,8 +124,13 @@ fn draw(curves: &[RunCurves], out: &Path) -> Result<(), PlotError> {
             .map_err(|e| derr(e.to_string()))?;
         for (i, c) in curves.iter().enumerate() {
             let color = Palette99::pick(i).to_rgba();
-            let pts: Vec<(f64, f64)> =
-                c.steps.iter().zip(&c.series[k]).filter(|(x, y)| x.is_finite() && y.is_finite()).map(|(&x, &y)| (x, y)).collect();
+            let pts: Vec<(f64, f64)> = c
+                .steps
+                .iter()
+                .zip(&c.series[k])
+                .filter(|(x, y)| x.is_finite() && y.is_finite())
+                .map(|(&x, &y)| (x, y))
+                .collect();
             chart
                 .draw_series(LineSeries::new(pts, color.stroke_width(2)))
                 .map_err(|e| derr(e.to_string()))?
@@ -157,14 +162,25 @@ mod tests {
             std::fs::create_dir_all(&d).unwrap();
             let mut s = String::from("iteration,env_steps,mean_return,entropy,success_rate,collision_rate\n");
             for i in 0..5 {
-                s += &format!("{i},{},{},{},{},{}\n", i * 1000, i as f64 + off, 2.8 - 0.1 * i as f64, 0.2 * i as f64, 0.1);
+                s += &format!(
+                    "{i},{},{},{},{},{}\n",
+                    i * 1000,
+                    i as f64 + off,
+                    2.8 - 0.1 * i as f64,
+                    0.2 * i as f64,
+                    0.1
+                );
             }
             std::fs::write(d.join(files::METRICS), s).unwrap();
         }
         let out = dir.path().join("fig.svg");
         plot_runs(&[dir.path().join("a"), dir.path().join("b")], &out).unwrap();
         let svg = std::fs::read_to_string(&out).unwrap();
-        assert!(svg.contains("<svg") && svg.contains("Success rate") && svg.matches("<polyline").count() >= 8, "{}", &svg[..200.min(svg.len())]);
+        assert!(
+            svg.contains("<svg") && svg.contains("Success rate") && svg.matches("<polyline").count() >= 8,
+            "{}",
+            &svg[..200.min(svg.len())]
+        );
         let e = plot_runs(&[dir.path().join("missing")], &out).unwrap_err().to_string();
         assert!(e.contains("metrics.csv"), "{e}");
     }

@@ -245,28 +245,41 @@ fn minibatch_step(
     let m = w.mb_obs.nrows();
     let mut d_ls = [0.0f64; 2];
 
-    // --- PPO terms on the rollout minibatch: one actor forward/backward.
-    let mean = agent.actor.forward(w.mb_obs.view(), &mut w.actor_work);
-    let (l_clip, g_clip, cs) =
-        ppo_clip_term(mean, agent.log_std, w.mb_act.view(), &w.mb_logp, &w.mb_adv, cfg.clip_eps as f64);
-    let (l_ent, g_ent) = entropy_term(agent.log_std, m);
-    let mut d_mean = Array2::<f32>::zeros((m, 2));
-    add_head(&mut d_mean, &mut d_ls, &g_clip, 1.0);
-    if cfg.ent_coef != 0.0 {
-        add_head(&mut d_mean, &mut d_ls, &g_ent, cfg.ent_coef);
-    }
-    agent.actor.backward(w.mb_obs.view(), d_mean.view(), &mut w.actor_work, &mut w.actor_grads);
+    // --- PPO terms on the rollout minibatch. Actor and critic are independent here, so they run on two
+    // threads (rayon::join): on the 2-core target this is a cleaner split than threading each matmul.
+    let UpdateWork {
+        actor_work, critic_work, actor_grads, critic_grads, mb_obs, mb_act, mb_logp, mb_adv, mb_ret, ..
+    } = &mut *w;
+    let (actor, critic) = (&agent.actor, &agent.critic);
+    let log_std = agent.log_std;
+    let ((l_clip, l_ent, cs), l_v) = rayon::join(
+        || {
+            let mean = actor.forward(mb_obs.view(), actor_work);
+            let (l_clip, g_clip, cs) =
+                ppo_clip_term(mean, log_std, mb_act.view(), mb_logp, mb_adv, cfg.clip_eps as f64);
+            let (l_ent, g_ent) = entropy_term(log_std, m);
+            let mut d_mean = Array2::<f32>::zeros((m, 2));
+            add_head(&mut d_mean, &mut d_ls, &g_clip, 1.0);
+            if cfg.ent_coef != 0.0 {
+                add_head(&mut d_mean, &mut d_ls, &g_ent, cfg.ent_coef);
+            }
+            actor.backward(mb_obs.view(), d_mean.view(), actor_work, actor_grads);
+            (l_clip, l_ent, cs)
+        },
+        || {
+            // Critic (Eq. 10).
+            let v = critic.forward(mb_obs.view(), critic_work);
+            let (l_v, dv) = value_term(v.column(0), mb_ret);
+            let dv2 = (dv * cfg.vf_coef as f32).insert_axis(ndarray::Axis(1));
+            critic.backward(mb_obs.view(), dv2.view(), critic_work, critic_grads);
+            l_v
+        },
+    );
     st.add("policy", l_clip);
     st.add("entropy", -l_ent);
+    st.add("value", l_v);
     st.clip_frac += cs.clip_frac;
     st.approx_kl += cs.approx_kl;
-
-    // --- Critic (Eq. 10).
-    let v = agent.critic.forward(w.mb_obs.view(), &mut w.critic_work);
-    let (l_v, dv) = value_term(v.column(0), &w.mb_ret);
-    let dv2 = (dv * cfg.vf_coef as f32).insert_axis(ndarray::Axis(1));
-    agent.critic.backward(w.mb_obs.view(), dv2.view(), &mut w.critic_work, &mut w.critic_grads);
-    st.add("value", l_v);
 
     // --- Experience modules (PSIL, FAL, SIL): their own batches, same gradient accumulators.
     for module in modules.iter_mut() {
@@ -392,17 +405,19 @@ mod tests {
         let act = Array2::from_shape_vec((4, 2), vec![0.5, -0.25, 1.0, 0.0, -1.0, 0.5, 0.0, 0.0]).unwrap();
         let ls0 = [-0.25f32, 0.125];
         let lp0: Vec<f64> = (0..4)
-            .map(|i| {
-                gaussian::log_prob(&[mean[[i, 0]], mean[[i, 1]]], &ls0, &[act[[i, 0]], act[[i, 1]]])
-            })
+            .map(|i| gaussian::log_prob(&[mean[[i, 0]], mean[[i, 1]]], &ls0, &[act[[i, 0]], act[[i, 1]]]))
             .collect();
         let shifts = [0.05, 0.6, -0.6, -0.05];
         let old: Vec<f32> = lp0.iter().zip(shifts).map(|(l, s)| (l - s) as f32).collect();
         let adv = [1.5f32, -0.7, 0.9, -2.0];
-        fd_check_head(|m, ls| {
-            let (l, g, _) = ppo_clip_term(m.view(), ls, act.view(), &old, &adv, 0.2);
-            (l, g)
-        }, mean, ls0);
+        fd_check_head(
+            |m, ls| {
+                let (l, g, _) = ppo_clip_term(m.view(), ls, act.view(), &old, &adv, 0.2);
+                (l, g)
+            },
+            mean,
+            ls0,
+        );
     }
 
     #[test]

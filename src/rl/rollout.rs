@@ -185,11 +185,15 @@ pub struct Collector {
 
 impl Collector {
     /// `num_envs` environments of `scenario`, env `i`'s episode `k` seeded from `(seed, i, k)`.
-    pub fn new(cfg: &SimConfig, scenario: Scenario, num_envs: usize, seed: u64, stats_window: usize) -> Result<Self, SimError> {
-        let envs = (0..num_envs)
-            .into_par_iter()
-            .map(|i| Env::new(cfg, scenario, seed, i))
-            .collect::<Result<Vec<_>, _>>()?;
+    pub fn new(
+        cfg: &SimConfig,
+        scenario: Scenario,
+        num_envs: usize,
+        seed: u64,
+        stats_window: usize,
+    ) -> Result<Self, SimError> {
+        let envs =
+            (0..num_envs).into_par_iter().map(|i| Env::new(cfg, scenario, seed, i)).collect::<Result<Vec<_>, _>>()?;
         let d = cfg.contract.obs_dim();
         let mut c = Self {
             trajs: (0..num_envs).map(|_| Trajectory::new(d)).collect(),
@@ -301,6 +305,7 @@ impl Collector {
         modules: &mut [Box<dyn ExperienceModule>],
         gamma: f32,
         lambda: f32,
+        reward_scale: f32,
     ) -> Result<(), SimError> {
         let e_n = self.num_envs();
         let d = self.obs_dim;
@@ -317,8 +322,8 @@ impl Collector {
                 norm.normalize(&self.obs, rows.as_slice_mut().expect("contiguous rows"));
             }
             let rows = buf.obs.slice(s![r0..r0 + e_n, ..]);
-            let mean = agent.actor.forward(rows, &mut self.actor_work);
-            let values = agent.critic.forward(rows, &mut self.critic_work);
+            let (aw, cw) = (&mut self.actor_work, &mut self.critic_work);
+            let (mean, values) = rayon::join(|| agent.actor.forward(rows, aw), || agent.critic.forward(rows, cw));
             for e in 0..e_n {
                 let i = r0 + e;
                 let (z0, z1) = standard_normal_pair(rng);
@@ -353,7 +358,7 @@ impl Collector {
             for e in 0..e_n {
                 let i = r0 + e;
                 let sl = self.slots[e];
-                buf.rewards[i] = sl.reward;
+                buf.rewards[i] = sl.reward * reward_scale;
                 buf.terminated[i] = sl.terminated;
                 buf.truncated[i] = sl.truncated;
                 if !sl.truncated {

@@ -127,10 +127,12 @@ impl Trainer {
             &mut self.modules,
             self.cfg.gamma,
             self.cfg.gae_lambda,
+            self.cfg.reward_scale,
         )?;
         let rollout_s = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
-        let st = update(&mut self.agent, &self.cfg, &self.buf, &mut self.modules, &self.norm, &mut self.rng, &mut self.work);
+        let st =
+            update(&mut self.agent, &self.cfg, &self.buf, &mut self.modules, &self.norm, &mut self.rng, &mut self.work);
         let update_s = t1.elapsed().as_secs_f64();
         self.iteration += 1;
         self.env_steps += self.buf.len() as u64;
@@ -346,7 +348,10 @@ fn truncate_metrics(path: &Path, keep: u64) -> std::io::Result<()> {
 }
 
 /// Run `dfps-nav train`. Returns the trainer at the end (for tests and the CLI summary).
-pub fn run(opts: &TrainOptions, make_modules: &dyn Fn(&TrainConfig) -> Vec<Box<dyn ExperienceModule>>) -> Result<Trainer, TrainError> {
+pub fn run(
+    opts: &TrainOptions,
+    make_modules: &dyn Fn(&TrainConfig) -> Vec<Box<dyn ExperienceModule>>,
+) -> Result<Trainer, TrainError> {
     let io = |path: &Path| {
         let path = path.to_path_buf();
         move |source| TrainError::Io { path: path.clone(), source }
@@ -373,11 +378,7 @@ pub fn run(opts: &TrainOptions, make_modules: &dyn Fn(&TrainConfig) -> Vec<Box<d
     };
     std::fs::write(opts.out.join(files::CONFIG), trainer.cfg.to_toml()).map_err(io(&opts.out))?;
     let fresh_metrics = !opts.resume || !metrics_path.exists();
-    let mut metrics = OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(&metrics_path)
-        .map_err(io(&metrics_path))?;
+    let mut metrics = OpenOptions::new().create(true).append(true).open(&metrics_path).map_err(io(&metrics_path))?;
     if fresh_metrics {
         metrics.set_len(0).map_err(io(&metrics_path))?;
         writeln!(metrics, "{}", metrics_header(&trainer.modules)).map_err(io(&metrics_path))?;
