@@ -22,7 +22,10 @@ pub struct HeadGrad {
 impl HeadGrad {
     /// A zero gradient for `n` samples.
     pub fn zeros(n: usize) -> Self {
-        Self { d_mean: Array2::zeros((n, 2)), d_log_std: [0.0; 2] }
+        Self {
+            d_mean: Array2::zeros((n, 2)),
+            d_log_std: [0.0; 2],
+        }
     }
 }
 
@@ -65,7 +68,10 @@ pub fn log_prob_grad(
 /// Differential entropy of the diagonal Gaussian, `Σ_j (½ + ½ln2π + logσ_j)`; its gradient w.r.t. each
 /// `logσ_j` is 1 and w.r.t. the mean 0.
 pub fn entropy(log_std: &[f32]) -> f64 {
-    log_std.iter().map(|&ls| 0.5 + HALF_LN_2PI + ls as f64).sum()
+    log_std
+        .iter()
+        .map(|&ls| 0.5 + HALF_LN_2PI + ls as f64)
+        .sum()
 }
 
 #[cfg(test)]
@@ -89,7 +95,10 @@ mod tests {
         let ls = [0.3f32, -0.7];
         let expect: f64 = ls
             .iter()
-            .map(|&l| 0.5 * (2.0 * std::f64::consts::PI * std::f64::consts::E * (2.0 * l as f64).exp()).ln())
+            .map(|&l| {
+                0.5 * (2.0 * std::f64::consts::PI * std::f64::consts::E * (2.0 * l as f64).exp())
+                    .ln()
+            })
             .sum();
         assert!((entropy(&ls) - expect).abs() < 1e-6);
     }
@@ -108,12 +117,20 @@ mod tests {
             mp[j] += h;
             mm[j] -= h;
             let fd = (log_prob(&mp, &ls, &a) - log_prob(&mm, &ls, &a)) / (2.0 * h as f64);
-            assert!((fd - dm[j] as f64).abs() < 1e-3, "d_mean[{j}] {fd} vs {}", dm[j]);
+            assert!(
+                (fd - dm[j] as f64).abs() < 1e-3,
+                "d_mean[{j}] {fd} vs {}",
+                dm[j]
+            );
             let (mut lp, mut lm) = (ls, ls);
             lp[j] += h;
             lm[j] -= h;
             let fd = (log_prob(&mean, &lp, &a) - log_prob(&mean, &lm, &a)) / (2.0 * h as f64);
-            assert!((fd - dl[j]).abs() < 1e-3, "d_log_std[{j}] {fd} vs {}", dl[j]);
+            assert!(
+                (fd - dl[j]).abs() < 1e-3,
+                "d_log_std[{j}] {fd} vs {}",
+                dl[j]
+            );
         }
     }
 }

@@ -26,7 +26,10 @@ pub struct Trajectory {
 impl Trajectory {
     /// An empty trajectory for observations of length `obs_dim`.
     pub fn new(obs_dim: usize) -> Self {
-        Self { obs_dim, ..Default::default() }
+        Self {
+            obs_dim,
+            ..Default::default()
+        }
     }
 
     /// Number of steps T.
