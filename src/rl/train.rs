@@ -93,7 +93,7 @@ impl Trainer {
         let collector = Collector::new(&cfg.sim, cfg.scenario, cfg.num_envs, cfg.seed, cfg.stats_window)?;
         let d = collector.obs_dim();
         // The learner RNG is seeded apart from the simulator's episode seeds.
-        let mut rng = TrainRng::seed_from_u64(cfg.seed ^ 0x5EED_0F_1EA2_7E2);
+        let mut rng = TrainRng::seed_from_u64(cfg.seed ^ 0x0005_EED0_F1EA_27E2);
         let agent = Agent::new(&cfg, d, &mut rng);
         Ok(Self {
             norm: RunningNorm::new(d, cfg.obs_clip),
@@ -420,13 +420,13 @@ pub fn run(
         ));
         if trainer.cfg.checkpoint_every > 0 && trainer.iteration % trainer.cfg.checkpoint_every == 0 {
             trainer.checkpoint().save(&ck_path)?;
-            let _ = super::plot::plot_runs(&[opts.out.clone()], &opts.out.join(files::CURVES));
+            let _ = super::plot::plot_runs(std::slice::from_ref(&opts.out), &opts.out.join(files::CURVES));
         }
     }
     bar.finish();
     trainer.checkpoint().save(&ck_path)?;
     trainer.policy_model().save(&opts.out.join(files::POLICY))?;
-    super::plot::plot_runs(&[opts.out.clone()], &opts.out.join(files::CURVES))
+    super::plot::plot_runs(std::slice::from_ref(&opts.out), &opts.out.join(files::CURVES))
         .map_err(|e| TrainError::Other(format!("writing curves: {e}")))?;
     Ok(trainer)
 }
