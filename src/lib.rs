@@ -2,6 +2,10 @@
 //! Learning") — simulator, trainer, evaluation, and the planner core shared by the ROS 2 node and the
 //! rosbag replay harness.
 
+// Links the BLAS provider that ndarray's `blas` feature calls into.
+#[cfg(feature = "blas")]
+extern crate blas_src;
+
 pub mod model;
 pub mod nn;
 pub mod sim;

@@ -41,7 +41,11 @@ pub struct TrainBench {
 
 /// Compiled-in features relevant to speed.
 pub fn features() -> Vec<&'static str> {
-    Vec::new()
+    let mut f = vec![];
+    if cfg!(feature = "blas") {
+        f.push("blas");
+    }
+    f
 }
 
 /// Time `iterations` training iterations after one warm-up.
