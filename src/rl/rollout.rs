@@ -175,6 +175,8 @@ pub struct Collector {
     final_obs: Vec<f32>,
     slots: Vec<Slot>,
     trunc_idx: Vec<usize>,
+    /// Raw observations the current step's actions were taken in (kept for the trajectories).
+    step_raw: Vec<f32>,
     final_raw: Vec<f32>,
     final_norm: Vec<f32>,
     last_norm: Array2<f32>,
@@ -203,6 +205,7 @@ impl Collector {
             final_obs: vec![0.0; num_envs * d],
             slots: vec![Slot::default(); num_envs],
             trunc_idx: Vec::with_capacity(num_envs),
+            step_raw: Vec::new(),
             final_raw: Vec::new(),
             final_norm: Vec::new(),
             last_norm: Array2::zeros((num_envs, d)),
@@ -313,7 +316,7 @@ impl Collector {
         let t_n = buf.len() / e_n;
         let std = [agent.log_std[0].exp(), agent.log_std[1].exp()];
         // The raw observations the actions were taken in, kept for the trajectories.
-        let mut raw = std::mem::take(&mut self.final_raw);
+        let mut raw = std::mem::take(&mut self.step_raw);
         for t in 0..t_n {
             let r0 = t * e_n;
             norm.update(&self.obs);
@@ -343,12 +346,12 @@ impl Collector {
             self.trunc_idx.clear();
             self.trunc_idx.extend((0..e_n).filter(|&e| self.slots[e].truncated));
             if !self.trunc_idx.is_empty() {
-                self.final_norm.clear();
+                self.final_raw.clear();
                 for &e in &self.trunc_idx {
-                    self.final_norm.extend_from_slice(&self.final_obs[e * d..(e + 1) * d]);
+                    self.final_raw.extend_from_slice(&self.final_obs[e * d..(e + 1) * d]);
                 }
-                let fin = self.final_norm.clone();
-                norm.normalize(&fin, &mut self.final_norm);
+                self.final_norm.resize(self.final_raw.len(), 0.0);
+                norm.normalize(&self.final_raw, &mut self.final_norm);
                 let x = ArrayView2::from_shape((self.trunc_idx.len(), d), &self.final_norm).expect("shape");
                 let fv = agent.critic.forward(x, &mut self.final_work);
                 for (k, &e) in self.trunc_idx.iter().enumerate() {
@@ -377,7 +380,7 @@ impl Collector {
                 }
             }
         }
-        self.final_raw = raw;
+        self.step_raw = raw;
         // Values of the observations the next rollout starts from (normalised without updating the stats; the
         // next rollout's first step counts them).
         norm.normalize(&self.obs, self.last_norm.as_slice_mut().expect("standard layout"));
