@@ -8,8 +8,11 @@ extern crate blas_src;
 
 pub mod model;
 pub mod nn;
+pub mod planner;
 pub mod sim;
 
+#[cfg(feature = "train")]
+pub mod eval;
 #[cfg(feature = "train")]
 pub mod rl;
 

@@ -33,7 +33,7 @@ fn train_writes_run_directory_and_resume_continues() {
         overrides: vec!["epochs=2".into()],
         progress: false,
     };
-    let t = run(&opts, &|_| Vec::new()).unwrap();
+    let t = run(&opts, &|_| Ok(Vec::new())).unwrap();
     assert_eq!((t.iteration, t.env_steps, t.cfg.epochs), (3, 192, 2));
     let metrics = std::fs::read_to_string(out.join(files::METRICS)).unwrap();
     let lines: Vec<&str> = metrics.lines().collect();
@@ -50,7 +50,7 @@ fn train_writes_run_directory_and_resume_continues() {
 
     opts.resume = true;
     opts.steps = Some(320);
-    let t = run(&opts, &|_| Vec::new()).unwrap();
+    let t = run(&opts, &|_| Ok(Vec::new())).unwrap();
     assert_eq!((t.iteration, t.env_steps, t.cfg.epochs), (5, 320, 2), "resume keeps the run's config");
     let metrics = std::fs::read_to_string(out.join(files::METRICS)).unwrap();
     let its: Vec<&str> = metrics.lines().skip(1).map(|l| l.split(',').next().unwrap()).collect();

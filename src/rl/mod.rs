@@ -2,14 +2,19 @@
 //! unified objective (Eq. 9).
 
 pub mod bench;
+pub mod buffer;
 pub mod checkpoint;
 pub mod config;
 pub mod experience;
+pub mod fal;
 pub mod gae;
 pub mod gaussian;
 pub mod normalizer;
 pub mod plot;
 pub mod ppo;
+pub mod psil;
 pub mod rollout;
+pub mod sil;
+pub mod sum_tree;
 pub mod train;
 pub mod trajectory;

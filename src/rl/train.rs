@@ -347,11 +347,12 @@ fn truncate_metrics(path: &Path, keep: u64) -> std::io::Result<()> {
     crate::model::atomic_write(path, out.as_bytes())
 }
 
+/// Builds the experience modules a config switches on (e.g. `|c| rl::psil::experience_modules(c)`); the error
+/// is shown to the user.
+pub type ModuleFactory = dyn Fn(&TrainConfig) -> Result<Vec<Box<dyn ExperienceModule>>, String>;
+
 /// Run `dfps-nav train`. Returns the trainer at the end (for tests and the CLI summary).
-pub fn run(
-    opts: &TrainOptions,
-    make_modules: &dyn Fn(&TrainConfig) -> Vec<Box<dyn ExperienceModule>>,
-) -> Result<Trainer, TrainError> {
+pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer, TrainError> {
     let io = |path: &Path| {
         let path = path.to_path_buf();
         move |source| TrainError::Io { path: path.clone(), source }
@@ -362,7 +363,7 @@ pub fn run(
     let mut trainer = if opts.resume {
         let ck = Checkpoint::load(&ck_path)?;
         let cfg = TrainConfig::from_toml_str(&ck.meta.config, &[], "checkpoint")?;
-        let t = Trainer::from_checkpoint(ck, opts.steps, make_modules(&cfg))?;
+        let t = Trainer::from_checkpoint(ck, opts.steps, make_modules(&cfg).map_err(TrainError::Other)?)?;
         truncate_metrics(&metrics_path, t.iteration).map_err(io(&metrics_path))?;
         t
     } else {
@@ -373,7 +374,7 @@ pub fn run(
         if let Some(s) = opts.steps {
             cfg.total_steps = s;
         }
-        let modules = make_modules(&cfg);
+        let modules = make_modules(&cfg).map_err(TrainError::Other)?;
         Trainer::new(cfg, modules)?
     };
     std::fs::write(opts.out.join(files::CONFIG), trainer.cfg.to_toml()).map_err(io(&opts.out))?;
