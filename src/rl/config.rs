@@ -66,6 +66,10 @@ pub struct TrainConfig {
     pub ent_coef: f64,
     /// Critic loss coefficient (Eq. 10).
     pub vf_coef: f64,
+    /// Rewards are multiplied by this before GAE (the paper is silent; the Section III-A terminal rewards of
+    /// ±hundreds make the critic's targets large, and scaling them keeps the value loss and its gradient in a
+    /// range Adam and the gradient clip handle well). Episode returns in logs are unscaled.
+    pub reward_scale: f32,
     /// Adam learning rate.
     pub lr: f32,
     /// Linearly anneal the learning rate to 0 over `total_steps`.
@@ -135,6 +139,7 @@ impl Default for TrainConfig {
             clip_eps: 0.2,
             ent_coef: 0.0,
             vf_coef: 0.5,
+            reward_scale: 1.0,
             lr: 3e-4,
             anneal_lr: true,
             adam_eps: 1e-5,
