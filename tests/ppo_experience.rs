@@ -87,7 +87,8 @@ fn modules_receive_trajectories_and_their_gradient_trains_the_actor() {
     )
     .unwrap();
     let seen = Arc::new(Mutex::new(Seen::default()));
-    let obs = Array2::from_shape_fn((16, 184), |(i, j)| if j < 4 { (i as f32 * 0.1) - 0.8 } else { 0.6 });
+    // 2048 rows: large enough that the trainer splits the module batch over two threads (SPLIT_MIN_ROWS).
+    let obs = Array2::from_shape_fn((2048, 184), |(i, j)| if j < 4 { ((i % 16) as f32 * 0.1) - 0.8 } else { 0.6 });
     let target = [0.7f32, -0.7];
     let module = Clone2 { seen: seen.clone(), obs: obs.clone(), target };
     let mut t = Trainer::new(cfg, vec![Box::new(module)]).unwrap();

@@ -2,7 +2,7 @@
 //! head ([`HeadGrad`]) or the critic output, and the update that sums named, weighted terms into one
 //! backward pass per network followed by one Adam step.
 
-use ndarray::{Array1, Array2, ArrayView1, ArrayView2};
+use ndarray::{s, Array1, Array2, ArrayView1, ArrayView2};
 use rand::seq::SliceRandom;
 
 use super::config::TrainConfig;
@@ -160,7 +160,14 @@ pub struct UpdateWork {
     mb_ret: Vec<f32>,
     perm: Vec<usize>,
     ext_obs: Array2<f32>,
+    /// Second actor work/gradient set: large module batches are split over two threads.
+    ext_work: MlpWork,
+    ext_grads: Vec<Layer>,
 }
+
+/// Module batches at least this large are split in two halves run on two threads (forward and backward);
+/// below it the thread hand-off costs more than it saves.
+const SPLIT_MIN_ROWS: usize = 2048;
 
 /// Accumulates the weighted head gradient of all terms on one batch.
 fn add_head(dst_mean: &mut Array2<f32>, dst_ls: &mut [f64; 2], g: &HeadGrad, w: f64) {
@@ -307,7 +314,19 @@ fn minibatch_step(
             batch.obs.as_slice().expect("standard layout"),
             w.ext_obs.as_slice_mut().expect("standard layout"),
         );
-        let mean = agent.actor.forward(w.ext_obs.view(), &mut w.actor_work).to_owned();
+        let split = if bn >= SPLIT_MIN_ROWS { bn / 2 } else { bn };
+        let actor = &agent.actor;
+        let mean = {
+            let UpdateWork { actor_work, ext_work, ext_obs, .. } = &mut *w;
+            let (x0, x1) = (ext_obs.slice(s![..split, ..]), ext_obs.slice(s![split.., ..]));
+            if split < bn {
+                let (m0, m1) =
+                    rayon::join(|| actor.forward(x0, actor_work).to_owned(), || actor.forward(x1, ext_work).to_owned());
+                ndarray::concatenate(ndarray::Axis(0), &[m0.view(), m1.view()]).expect("same width")
+            } else {
+                actor.forward(x0, actor_work).to_owned()
+            }
+        };
         let values = if module.needs_values() {
             Some(agent.critic.forward(w.ext_obs.view(), &mut w.critic_work).column(0).to_owned())
         } else {
@@ -316,7 +335,27 @@ fn minibatch_step(
         let ml = module.loss(&batch, mean.view(), agent.log_std, values.as_ref().map(|v| v.view()));
         let mut dm = Array2::<f32>::zeros((bn, 2));
         add_head(&mut dm, &mut d_ls, &ml.head, weight);
-        agent.actor.backward(w.ext_obs.view(), dm.view(), &mut w.actor_work, &mut w.actor_grads);
+        {
+            let UpdateWork { actor_work, ext_work, ext_obs, actor_grads, ext_grads, .. } = &mut *w;
+            let (x0, x1) = (ext_obs.slice(s![..split, ..]), ext_obs.slice(s![split.., ..]));
+            let (d0, d1) = (dm.slice(s![..split, ..]), dm.slice(s![split.., ..]));
+            if split < bn {
+                if ext_grads.is_empty() {
+                    *ext_grads = actor.zeros_like();
+                }
+                rayon::join(
+                    || actor.backward(x0, d0, actor_work, actor_grads),
+                    || actor.backward(x1, d1, ext_work, ext_grads),
+                );
+                for (g, e) in actor_grads.iter_mut().zip(ext_grads.iter_mut()) {
+                    g.w += &e.w;
+                    g.b += &e.b;
+                }
+                nn::zero_grads(ext_grads);
+            } else {
+                actor.backward(x0, d0, actor_work, actor_grads);
+            }
+        }
         if let Some(dvm) = ml.d_value.as_ref().filter(|_| values.is_some()) {
             let dv2 = (dvm * weight as f32).insert_axis(ndarray::Axis(1));
             agent.critic.backward(w.ext_obs.view(), dv2.view(), &mut w.critic_work, &mut w.critic_grads);
