@@ -511,6 +511,30 @@ mod tests {
     }
 
     #[test]
+    fn split_batch_gradients_sum_to_full_batch_gradient() {
+        // The trainer splits large batches over two threads and adds the halves' gradients.
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(9);
+        let mlp = Mlp::new(&[6, 8, 3], Activation::Tanh, 1.0, &mut rng);
+        let x = Array2::from_shape_fn((10, 6), |_| rng.random_range(-1.0..1.0f32));
+        let d = Array2::from_shape_fn((10, 3), |_| rng.random_range(-1.0..1.0f32));
+        let mut w = MlpWork::default();
+        let mut full = mlp.zeros_like();
+        mlp.forward(x.view(), &mut w);
+        mlp.backward(x.view(), d.view(), &mut w, &mut full);
+        let mut halves = mlp.zeros_like();
+        for r in [0..4, 4..10] {
+            let (xs, ds) = (x.slice(s![r.clone(), ..]), d.slice(s![r, ..]));
+            mlp.forward(xs, &mut w);
+            mlp.backward(xs, ds, &mut w, &mut halves);
+        }
+        for (a, b) in layer_tensors(&full).iter().zip(layer_tensors(&halves).iter()) {
+            for (&a, &b) in a.iter().zip(b.iter()) {
+                assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+            }
+        }
+    }
+
+    #[test]
     fn forward_one_matches_batched_forward() {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
         let mlp = Mlp::new(&[184, 256, 256, 128, 2], Activation::Tanh, 1.0, &mut rng);
