@@ -15,23 +15,17 @@ fn fixtures() -> PathBuf {
 }
 
 fn truth() -> serde_json::Value {
-    serde_json::from_str(&fs::read_to_string(fixtures().join("corridor_truth.json")).unwrap())
-        .unwrap()
+    serde_json::from_str(&fs::read_to_string(fixtures().join("corridor_truth.json")).unwrap()).unwrap()
 }
 
 fn all(bag: &Bag) -> Vec<RawMessage> {
-    bag.messages(&TopicSelection::All)
-        .unwrap()
-        .collect::<Result<Vec<_>, _>>()
-        .unwrap()
+    bag.messages(&TopicSelection::All).unwrap().collect::<Result<Vec<_>, _>>().unwrap()
 }
 
 type Key = (String, i64, Vec<u8>);
 
 fn keys(msgs: &[RawMessage]) -> Vec<Key> {
-    msgs.iter()
-        .map(|m| (m.topic.to_string(), m.log_time_ns, m.data.clone()))
-        .collect()
+    msgs.iter().map(|m| (m.topic.to_string(), m.log_time_ns, m.data.clone())).collect()
 }
 
 const CORRIDOR_TYPES: [(&str, &str); 7] = [
@@ -65,35 +59,22 @@ fn corridor_topics_and_counts_match_truth_for_both_storages() {
         let counts = &truth["bags"][name]["counts"];
         assert_eq!(bag.topics().len(), 7, "{name}");
         for (topic, ty) in CORRIDOR_TYPES {
-            let info = bag
-                .topic(topic)
-                .unwrap_or_else(|| panic!("{name} lacks {topic}"));
+            let info = bag.topic(topic).unwrap_or_else(|| panic!("{name} lacks {topic}"));
             assert_eq!(info.type_name, ty);
             assert_eq!(info.serialization_format, "cdr");
-            assert_eq!(
-                info.message_count,
-                counts[topic].as_u64().unwrap(),
-                "{name} {topic}"
-            );
+            assert_eq!(info.message_count, counts[topic].as_u64().unwrap(), "{name} {topic}");
             let durability = truth["qos_offered"][topic]["durability"].as_str().unwrap();
             assert!(
-                info.offered_qos
-                    .contains(&format!("durability: {durability}")),
+                info.offered_qos.contains(&format!("durability: {durability}")),
                 "{name} {topic}: {}",
                 info.offered_qos
             );
         }
-        assert_eq!(
-            bag.message_count(),
-            truth["bags"][name]["message_count"].as_u64().unwrap()
-        );
+        assert_eq!(bag.message_count(), truth["bags"][name]["message_count"].as_u64().unwrap());
         assert_eq!(bag.start_time_ns(), Some(1_718_000_000_000_000_000));
         assert_eq!(bag.duration_ns(), 16_806_075_291);
-        let scans: Vec<_> = bag
-            .find_topic_by_type("sensor_msgs/msg/LaserScan")
-            .iter()
-            .map(|t| t.name.clone())
-            .collect();
+        let scans: Vec<_> =
+            bag.find_topic_by_type("sensor_msgs/msg/LaserScan").iter().map(|t| t.name.clone()).collect();
         assert_eq!(scans, ["/scan"]);
         assert_eq!(bag.find_topic_by_type("tf2_msgs/msg/TFMessage").len(), 2);
 
@@ -104,21 +85,10 @@ fn corridor_topics_and_counts_match_truth_for_both_storages() {
             assert_eq!(bag.topics()[m.topic_index].name, *m.topic);
         }
         for (topic, _) in CORRIDOR_TYPES {
-            assert_eq!(
-                seen[topic],
-                counts[topic].as_u64().unwrap(),
-                "{name} stream {topic}"
-            );
+            assert_eq!(seen[topic], counts[topic].as_u64().unwrap(), "{name} stream {topic}");
         }
-        assert!(
-            msgs.windows(2)
-                .all(|w| w[0].log_time_ns <= w[1].log_time_ns),
-            "{name} not in log-time order"
-        );
-        assert_eq!(
-            msgs.first().unwrap().log_time_ns,
-            bag.start_time_ns().unwrap()
-        );
+        assert!(msgs.windows(2).all(|w| w[0].log_time_ns <= w[1].log_time_ns), "{name} not in log-time order");
+        assert_eq!(msgs.first().unwrap().log_time_ns, bag.start_time_ns().unwrap());
         assert_eq!(msgs.last().unwrap().log_time_ns, bag.end_time_ns().unwrap());
     }
 }
@@ -127,11 +97,7 @@ fn corridor_topics_and_counts_match_truth_for_both_storages() {
 fn scan_payload_is_raw_cdr_with_the_recorded_header_and_latency() {
     let truth = truth();
     let bag = Bag::open(fixtures().join("corridor_mcap")).unwrap();
-    let scans: Vec<_> = bag
-        .messages(&TopicSelection::topics(["/scan"]))
-        .unwrap()
-        .collect::<Result<_, _>>()
-        .unwrap();
+    let scans: Vec<_> = bag.messages(&TopicSelection::topics(["/scan"])).unwrap().collect::<Result<_, _>>().unwrap();
     assert_eq!(scans.len(), 169);
     let [lo, hi] = [0, 1].map(|i| truth["latency_ns_uniform"]["/scan"][i].as_i64().unwrap());
     for (k, m) in scans.iter().enumerate() {
@@ -141,11 +107,7 @@ fn scan_payload_is_raw_cdr_with_the_recorded_header_and_latency() {
         let stamp = sec as i64 * 1_000_000_000 + nsec as i64;
         // header.stamp = start + k * 0.1 s exactly; the log time trails it by the simulated latency.
         assert_eq!(stamp, 1_718_000_000_000_000_000 + k as i64 * 100_000_000);
-        assert!(
-            (lo..=hi).contains(&(m.log_time_ns - stamp)),
-            "scan {k} latency {}",
-            m.log_time_ns - stamp
-        );
+        assert!((lo..=hi).contains(&(m.log_time_ns - stamp)), "scan {k} latency {}", m.log_time_ns - stamp);
     }
 }
 
@@ -157,16 +119,9 @@ fn sqlite3_and_mcap_yield_byte_identical_streams() {
     assert_eq!(keys(&a), keys(&b));
     // A subset selection is the same stream filtered.
     let sel = TopicSelection::topics(["/odom", "/cmd_vel"]);
-    let sub = Bag::open(fixtures().join("corridor_mcap"))
-        .unwrap()
-        .messages(&sel)
-        .unwrap();
+    let sub = Bag::open(fixtures().join("corridor_mcap")).unwrap().messages(&sel).unwrap();
     let sub: Vec<_> = sub.collect::<Result<_, _>>().unwrap();
-    let want: Vec<_> = a
-        .iter()
-        .filter(|m| &*m.topic == "/odom" || &*m.topic == "/cmd_vel")
-        .cloned()
-        .collect();
+    let want: Vec<_> = a.iter().filter(|m| &*m.topic == "/odom" || &*m.topic == "/cmd_vel").cloned().collect();
     assert_eq!(keys(&sub), keys(&want));
 }
 
@@ -174,17 +129,11 @@ fn sqlite3_and_mcap_yield_byte_identical_streams() {
 fn bare_files_open_without_metadata() {
     let dir = fixtures();
     let from_dir = keys(&all(&Bag::open(dir.join("corridor_sqlite3")).unwrap()));
-    for file in [
-        "corridor_sqlite3/corridor_sqlite3.db3",
-        "corridor_mcap/corridor_mcap.mcap",
-    ] {
+    for file in ["corridor_sqlite3/corridor_sqlite3.db3", "corridor_mcap/corridor_mcap.mcap"] {
         let bag = Bag::open(dir.join(file)).unwrap();
         assert_eq!(bag.metadata_version(), None);
         assert_eq!(bag.message_count(), 1198, "{file}");
-        assert_eq!(
-            bag.topic("/scan").unwrap().type_name,
-            "sensor_msgs/msg/LaserScan"
-        );
+        assert_eq!(bag.topic("/scan").unwrap().type_name, "sensor_msgs/msg/LaserScan");
         assert_eq!(bag.topic("/tf").unwrap().message_count, 506);
         assert_eq!(bag.start_time_ns(), Some(from_dir[0].1));
         assert_eq!(keys(&all(&bag)), from_dir, "{file}");
@@ -199,17 +148,12 @@ fn humble_v5_bag_without_message_definitions_opens() {
     assert!(bag.warnings().is_empty(), "{:?}", bag.warnings());
     assert_eq!(bag.topic("/scan").unwrap().message_count, 147);
     assert_eq!(bag.topic("/imu_data").unwrap().message_count, 590);
-    assert_eq!(
-        bag.topic("/imu_data").unwrap().type_name,
-        "sensor_msgs/msg/Imu"
-    );
+    assert_eq!(bag.topic("/imu_data").unwrap().type_name, "sensor_msgs/msg/Imu");
     assert_eq!(bag.topic("/scan").unwrap().offered_qos, "");
     assert_eq!(bag.duration_ns(), 19_627_177_515);
     let msgs = all(&bag);
     assert_eq!(msgs.len(), 737);
-    assert!(msgs
-        .windows(2)
-        .all(|w| w[0].log_time_ns <= w[1].log_time_ns));
+    assert!(msgs.windows(2).all(|w| w[0].log_time_ns <= w[1].log_time_ns));
     let scan = msgs.iter().find(|m| &*m.topic == "/scan").unwrap();
     assert_eq!(header_of(&scan.data).2, "laser_frame");
 }
@@ -229,25 +173,11 @@ fn truncated_mcap_yields_a_prefix_and_a_warning_with_the_offset() {
     let tmp = tempfile::tempdir().unwrap();
     let len = original.len();
     let mut recovered = BTreeMap::new();
-    for cut in [
-        len - 1,
-        len - 200,
-        len * 9 / 10,
-        len / 2,
-        len / 4,
-        40_000,
-        5000,
-        100,
-        9,
-    ] {
+    for cut in [len - 1, len - 200, len * 9 / 10, len / 2, len / 4, 40_000, 5000, 100, 9] {
         let path = tmp.path().join(format!("cut_{cut}.mcap"));
         fs::write(&path, &original[..cut]).unwrap();
         let bag = Bag::open(&path).unwrap_or_else(|e| panic!("cut at {cut}: {e}"));
-        let w = bag
-            .warnings()
-            .iter()
-            .find(|w| w.byte_offset.is_some())
-            .expect("a warning with an offset");
+        let w = bag.warnings().iter().find(|w| w.byte_offset.is_some()).expect("a warning with an offset");
         assert_eq!(w.path, path);
         assert!(w.byte_offset.unwrap() <= cut as u64, "{w}");
         assert!(w.to_string().contains(&format!("{cut}")), "{w}");
@@ -262,11 +192,7 @@ fn truncated_mcap_yields_a_prefix_and_a_warning_with_the_offset() {
     let mut payload_ends = Vec::new();
     let mut from = 0;
     for (_, _, data) in &full {
-        let at = from
-            + original[from..]
-                .windows(data.len())
-                .position(|w| w == &data[..])
-                .unwrap();
+        let at = from + original[from..].windows(data.len()).position(|w| w == &data[..]).unwrap();
         payload_ends.push(at + data.len());
         from = at + data.len();
     }
@@ -282,13 +208,7 @@ fn truncated_mcap_yields_a_prefix_and_a_warning_with_the_offset() {
     copy_dir(&fixtures().join("corridor_mcap"), &dir);
     fs::write(dir.join("corridor_mcap.mcap"), &original[..len / 2]).unwrap();
     let bag = Bag::open(&dir).unwrap();
-    assert!(
-        bag.warnings()
-            .iter()
-            .any(|w| w.message.contains("metadata.yaml lists")),
-        "{:?}",
-        bag.warnings()
-    );
+    assert!(bag.warnings().iter().any(|w| w.message.contains("metadata.yaml lists")), "{:?}", bag.warnings());
     assert_eq!(all(&bag).len(), recovered[&(len / 2)]);
 }
 
@@ -297,10 +217,7 @@ fn truncated_compressed_chunk_is_decoded_up_to_the_cut() {
     let bag = Bag::open(fixtures().join("corridor_sqlite3")).unwrap();
     let msgs = all(&bag);
     let tmp = tempfile::tempdir().unwrap();
-    for (name, compression) in [
-        ("zstd", mcap::Compression::Zstd),
-        ("lz4", mcap::Compression::Lz4),
-    ] {
+    for (name, compression) in [("zstd", mcap::Compression::Zstd), ("lz4", mcap::Compression::Lz4)] {
         let path = tmp.path().join(format!("{name}.mcap"));
         // One chunk per 4 MiB: the whole recording sits in a single compressed chunk.
         write_mcap_chunked(&path, &bag, &msgs, Some(compression), true, 4 << 20);
@@ -309,28 +226,16 @@ fn truncated_compressed_chunk_is_decoded_up_to_the_cut() {
         fs::write(&path, &bytes[..cut]).unwrap();
         let back = Bag::open(&path).unwrap();
         let got = keys(&all(&back));
-        assert!(
-            got.len() > msgs.len() / 4,
-            "{name}: only {} messages from the cut chunk",
-            got.len()
-        );
+        assert!(got.len() > msgs.len() / 4, "{name}: only {} messages from the cut chunk", got.len());
         assert!(got.len() < msgs.len());
         assert_eq!(got[..], keys(&msgs)[..got.len()], "{name}");
-        assert!(
-            back.warnings()[0].message.contains("partly written chunk"),
-            "{:?}",
-            back.warnings()
-        );
+        assert!(back.warnings()[0].message.contains("partly written chunk"), "{:?}", back.warnings());
     }
 }
 
 fn assert_err_names(err: BagError, what: &Path) {
     let text = err.to_string();
-    assert!(
-        text.contains(&what.display().to_string()),
-        "error `{text}` does not name {}",
-        what.display()
-    );
+    assert!(text.contains(&what.display().to_string()), "error `{text}` does not name {}", what.display());
 }
 
 #[test]
@@ -349,10 +254,7 @@ fn corrupt_db3_is_an_error_naming_the_file() {
     assert_err_names(Bag::open(&db).unwrap_err(), &db);
     // A file that is not SQLite at all.
     fs::write(&db, b"definitely not a database").unwrap();
-    assert!(matches!(
-        Bag::open(&db),
-        Err(BagError::UnknownFormat { .. })
-    ));
+    assert!(matches!(Bag::open(&db), Err(BagError::UnknownFormat { .. })));
     assert_err_names(Bag::open(&dir).unwrap_err(), &db);
 }
 
@@ -372,57 +274,26 @@ fn bad_metadata_gives_clear_errors() {
     fs::write(&meta, "just: a mapping\n").unwrap();
     assert!(matches!(Bag::open(&dir), Err(BagError::Metadata { .. })));
 
-    fs::write(
-        &meta,
-        good.replace(
-            "storage_identifier: sqlite3",
-            "storage_identifier: rosbag_v2",
-        ),
-    )
-    .unwrap();
+    fs::write(&meta, good.replace("storage_identifier: sqlite3", "storage_identifier: rosbag_v2")).unwrap();
     let err = Bag::open(&dir).unwrap_err();
-    assert!(
-        matches!(&err, BagError::UnsupportedStorage { storage_id, .. } if storage_id == "rosbag_v2"),
-        "{err}"
-    );
+    assert!(matches!(&err, BagError::UnsupportedStorage { storage_id, .. } if storage_id == "rosbag_v2"), "{err}");
 
-    fs::write(
-        &meta,
-        good.replace("compression_format: ''", "compression_format: zstd"),
-    )
-    .unwrap();
-    assert!(matches!(
-        Bag::open(&dir),
-        Err(BagError::UnsupportedCompression { .. })
-    ));
+    fs::write(&meta, good.replace("compression_format: ''", "compression_format: zstd")).unwrap();
+    assert!(matches!(Bag::open(&dir), Err(BagError::UnsupportedCompression { .. })));
 
-    fs::write(
-        &meta,
-        good.replace(
-            "- corridor_sqlite3.db3",
-            "- corridor_sqlite3.db3\n  - corridor_sqlite3_1.db3",
-        ),
-    )
-    .unwrap();
+    fs::write(&meta, good.replace("- corridor_sqlite3.db3", "- corridor_sqlite3.db3\n  - corridor_sqlite3_1.db3"))
+        .unwrap();
     let err = Bag::open(&dir).unwrap_err();
     assert!(matches!(err, BagError::MissingFile { .. }), "{err}");
     assert_err_names(err, &dir.join("corridor_sqlite3_1.db3"));
 
     fs::remove_file(&meta).unwrap();
     assert!(matches!(Bag::open(&dir), Err(BagError::NoMetadata { .. })));
-    assert!(matches!(
-        Bag::open(tmp.path().join("nope")),
-        Err(BagError::Open { .. })
-    ));
+    assert!(matches!(Bag::open(tmp.path().join("nope")), Err(BagError::Open { .. })));
 
     let bag = Bag::open(fixtures().join("corridor_sqlite3")).unwrap();
-    let err = bag
-        .messages(&TopicSelection::topics(["/scan", "/lidar"]))
-        .unwrap_err();
-    assert!(
-        err.to_string().contains("/lidar") && err.to_string().contains("/scan"),
-        "{err}"
-    );
+    let err = bag.messages(&TopicSelection::topics(["/scan", "/lidar"])).unwrap_err();
+    assert!(err.to_string().contains("/lidar") && err.to_string().contains("/scan"), "{err}");
 }
 
 /// Writes `msgs` as a rosbag2 sqlite3 file with the Humble schema.
@@ -441,13 +312,7 @@ fn write_db3(path: &Path, bag: &Bag, msgs: &[RawMessage]) {
     for (i, t) in bag.topics().iter().enumerate() {
         conn.execute(
             "INSERT INTO topics VALUES (?1, ?2, ?3, ?4, ?5)",
-            rusqlite::params![
-                i as i64 + 1,
-                t.name,
-                t.type_name,
-                t.serialization_format,
-                t.offered_qos
-            ],
+            rusqlite::params![i as i64 + 1, t.name, t.type_name, t.serialization_format, t.offered_qos],
         )
         .unwrap();
     }
@@ -463,13 +328,7 @@ fn write_db3(path: &Path, bag: &Bag, msgs: &[RawMessage]) {
 
 /// Writes `msgs` as an MCAP file the way rosbag2 does (one ros2msg schema and one cdr channel per
 /// topic), with the given chunking.
-fn write_mcap(
-    path: &Path,
-    bag: &Bag,
-    msgs: &[RawMessage],
-    compression: Option<mcap::Compression>,
-    chunks: bool,
-) {
+fn write_mcap(path: &Path, bag: &Bag, msgs: &[RawMessage], compression: Option<mcap::Compression>, chunks: bool) {
     write_mcap_chunked(path, bag, msgs, compression, chunks, 16 * 1024);
 }
 
@@ -539,44 +398,24 @@ fn split_bags_merge_in_log_time_order() {
         // Interleave the messages over three splits so the merge, not the file order, sorts them.
         let names: Vec<String> = (0..3).map(|i| format!("split_{i}.{ext}")).collect();
         for (i, name) in names.iter().enumerate() {
-            let part: Vec<_> = msgs
-                .iter()
-                .enumerate()
-                .filter(|(k, _)| k % 3 == i)
-                .map(|(_, m)| m.clone())
-                .collect();
+            let part: Vec<_> = msgs.iter().enumerate().filter(|(k, _)| k % 3 == i).map(|(_, m)| m.clone()).collect();
             if storage == "mcap" {
-                write_mcap(
-                    &dir.join(name),
-                    &src,
-                    &part,
-                    Some(mcap::Compression::Zstd),
-                    true,
-                );
+                write_mcap(&dir.join(name), &src, &part, Some(mcap::Compression::Zstd), true);
             } else {
                 write_db3(&dir.join(name), &src, &part);
             }
         }
         let list: String = names.iter().map(|n| format!("\n  - {n}")).collect();
         let m = meta
-            .replace(
-                "storage_identifier: sqlite3",
-                &format!("storage_identifier: {storage}"),
-            )
-            .replace(
-                "relative_file_paths:\n  - corridor_sqlite3.db3",
-                &format!("relative_file_paths:{list}"),
-            );
+            .replace("storage_identifier: sqlite3", &format!("storage_identifier: {storage}"))
+            .replace("relative_file_paths:\n  - corridor_sqlite3.db3", &format!("relative_file_paths:{list}"));
         fs::write(dir.join("metadata.yaml"), m).unwrap();
         let bag = Bag::open(&dir).unwrap();
         assert_eq!(bag.files().len(), 3);
         assert_eq!(bag.message_count(), 1198);
         assert!(bag.warnings().is_empty(), "{storage}: {:?}", bag.warnings());
         let got = all(&bag);
-        assert!(
-            got.windows(2).all(|w| w[0].log_time_ns <= w[1].log_time_ns),
-            "{storage}"
-        );
+        assert!(got.windows(2).all(|w| w[0].log_time_ns <= w[1].log_time_ns), "{storage}");
         // Same multiset of messages; with distinct stamps that means the same sequence.
         let mut a = keys(&got);
         let mut b = keys(&msgs);
@@ -607,10 +446,7 @@ fn reading_never_touches_the_input() {
         let n = all(&bag).len();
         assert!(n > 0);
         drop(bag);
-        assert!(
-            before == snapshot(),
-            "{name}: files changed or appeared (journal/wal/shm?)"
-        );
+        assert!(before == snapshot(), "{name}: files changed or appeared (journal/wal/shm?)");
     }
 }
 
@@ -657,10 +493,7 @@ fn seeds() -> &'static [(String, Vec<u8>)] {
 }
 
 fn fuzz_cases() -> u32 {
-    std::env::var("BAG_FUZZ_CASES")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(48)
+    std::env::var("BAG_FUZZ_CASES").ok().and_then(|v| v.parse().ok()).unwrap_or(48)
 }
 
 #[derive(Debug, Clone)]
@@ -701,12 +534,7 @@ fn apply(mut bytes: Vec<u8>, muts: &[Mutation]) -> Vec<u8> {
 /// Open and drain; any result is fine, a panic is not.
 fn exercise(path: &Path) {
     if let Ok(bag) = Bag::open(path) {
-        let _ = (
-            bag.topics(),
-            bag.warnings(),
-            bag.duration_ns(),
-            bag.message_count(),
-        );
+        let _ = (bag.topics(), bag.warnings(), bag.duration_ns(), bag.message_count());
         if let Ok(msgs) = bag.messages(&TopicSelection::All) {
             for m in msgs.take(100_000) {
                 if m.is_err() {

@@ -64,7 +64,7 @@ fn each_stop_reason_is_produced() {
 
     // A blind laser (all NaN).
     let mut p = ready_planner(goal_seeking_model(2.0, 1.0));
-    let s = scan(t(10.0), "laser", 360, -3.14159, 0.017453, |_| f32::NAN);
+    let s = scan(t(10.0), "laser", 360, -std::f32::consts::PI, std::f32::consts::TAU / 360.0, |_| f32::NAN);
     p.on_scan(&s, t(10.0));
     assert!(matches!(stop_reason(p.step(t(10.0))), StopReason::InvalidInput(e) if e.contains("blind")));
 
@@ -110,8 +110,7 @@ fn invalid_parameters_are_rejected_by_name() {
 fn command_never_exceeds_the_speed_limits() {
     // Random actors give arbitrary actions; the command must stay within v_max, max_speed and speed_limit.
     for seed in 0..20 {
-        let mut cfg = PlannerConfig::default();
-        cfg.max_speed = if seed % 2 == 0 { 0.5 } else { 0.3 };
+        let cfg = PlannerConfig { max_speed: if seed % 2 == 0 { 0.5 } else { 0.3 }, ..Default::default() };
         let mut p = Planner::new(random_model(seed), cfg.clone()).unwrap();
         p.on_tf(&tf_static(0.0), true);
         p.set_plan(straight_path(t(0.0), [0.0, 0.0], [0.0, -3.0])).unwrap();

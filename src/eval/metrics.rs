@@ -116,7 +116,7 @@ mod tests {
         assert!((lo - 0.8498).abs() < 1e-3 && (hi - 0.9588).abs() < 1e-3, "{lo} {hi}");
         // 0 of 200 is not a zero-width interval.
         let [lo, hi] = wilson_interval(0, 200);
-        assert_eq!(lo, 0.0);
+        assert!(lo.abs() < 1e-12, "{lo}");
         assert!(hi > 0.015 && hi < 0.02, "{hi}");
     }
 }

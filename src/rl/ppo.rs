@@ -128,6 +128,8 @@ pub struct UpdateStats {
     pub approx_kl: f64,
     /// Mean gradient norm before clipping.
     pub grad_norm: f64,
+    /// Mean critic gradient norm before clipping.
+    pub critic_grad_norm: f64,
     /// Minibatch steps taken.
     pub steps: usize,
 }
@@ -235,6 +237,7 @@ pub fn update(
     st.clip_frac /= k;
     st.approx_kl /= k;
     st.grad_norm /= k;
+    st.critic_grad_norm /= k;
     st
 }
 
@@ -366,13 +369,16 @@ fn minibatch_step(
         }
     }
 
-    // --- One clipped Adam step over actor, log-std and critic together.
+    // --- Gradient-norm clip per network, then one Adam step over actor, log-std and critic. The networks are
+    // separate, so each gets its own norm budget: a shared clip lets the critic's gradient (values are large
+    // early in training) shrink the actor's step to nothing, and Adam's ε then stalls the policy.
     let mut ls_grad = [d_ls[0] as f32, d_ls[1] as f32];
     {
         let mut grads: Vec<&mut [f32]> = nn::layer_tensors_mut(&mut w.actor_grads);
         grads.push(&mut ls_grad[..]);
-        grads.extend(nn::layer_tensors_mut(&mut w.critic_grads));
         st.grad_norm += nn::clip_global_norm(&mut grads, cfg.max_grad_norm);
+        let mut grads: Vec<&mut [f32]> = nn::layer_tensors_mut(&mut w.critic_grads);
+        st.critic_grad_norm += nn::clip_global_norm(&mut grads, cfg.max_grad_norm);
     }
     let mut grads: Vec<&[f32]> = nn::layer_tensors(&w.actor_grads);
     grads.push(&ls_grad[..]);
