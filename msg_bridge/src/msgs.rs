@@ -579,10 +579,7 @@ pub struct FollowPathSendGoalResponse {
     /// When it was accepted.
     pub stamp: Time,
 }
-ros_type!(
-    FollowPathSendGoalResponse,
-    "nav2_msgs/action/FollowPath_SendGoal_Response"
-);
+ros_type!(FollowPathSendGoalResponse, "nav2_msgs/action/FollowPath_SendGoal_Response");
 
 /// `FollowPath_GetResult_Request`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -590,10 +587,7 @@ pub struct FollowPathGetResultRequest {
     /// Goal whose result is wanted.
     pub goal_id: Uuid,
 }
-ros_type!(
-    FollowPathGetResultRequest,
-    "nav2_msgs/action/FollowPath_GetResult_Request"
-);
+ros_type!(FollowPathGetResultRequest, "nav2_msgs/action/FollowPath_GetResult_Request");
 
 /// `FollowPath_GetResult_Response`: a [`goal_status`] code + the result. `R` is [`FollowPathResult`]
 /// (Jazzy) or [`FollowPathResultHumble`].
@@ -613,27 +607,12 @@ pub struct FollowPathFeedbackMessage {
     /// The feedback.
     pub feedback: FollowPathFeedback,
 }
-ros_type!(
-    FollowPathFeedbackMessage,
-    "nav2_msgs/action/FollowPath_FeedbackMessage"
-);
+ros_type!(FollowPathFeedbackMessage, "nav2_msgs/action/FollowPath_FeedbackMessage");
 
-ros_type!(
-    FollowPathSendGoalRequest<FollowPathGoal>,
-    "nav2_msgs/action/FollowPath_SendGoal_Request"
-);
-ros_type!(
-    FollowPathSendGoalRequest<FollowPathGoalHumble>,
-    "nav2_msgs/action/FollowPath_SendGoal_Request"
-);
-ros_type!(
-    FollowPathGetResultResponse<FollowPathResult>,
-    "nav2_msgs/action/FollowPath_GetResult_Response"
-);
-ros_type!(
-    FollowPathGetResultResponse<FollowPathResultHumble>,
-    "nav2_msgs/action/FollowPath_GetResult_Response"
-);
+ros_type!(FollowPathSendGoalRequest<FollowPathGoal>, "nav2_msgs/action/FollowPath_SendGoal_Request");
+ros_type!(FollowPathSendGoalRequest<FollowPathGoalHumble>, "nav2_msgs/action/FollowPath_SendGoal_Request");
+ros_type!(FollowPathGetResultResponse<FollowPathResult>, "nav2_msgs/action/FollowPath_GetResult_Response");
+ros_type!(FollowPathGetResultResponse<FollowPathResultHumble>, "nav2_msgs/action/FollowPath_GetResult_Response");
 
 #[cfg(test)]
 mod tests {

@@ -101,55 +101,26 @@ fn all_types_round_trip() {
 
 #[test]
 fn action_wrappers_round_trip_and_layout() {
-    let id = Uuid {
-        uuid: std::array::from_fn(|i| i as u8 + 1),
-    };
-    rt(&FollowPathSendGoalRequest {
-        goal_id: id,
-        goal: FollowPathGoal {
-            path: path(2),
-            ..Default::default()
-        },
-    });
-    rt(&FollowPathSendGoalRequest {
-        goal_id: id,
-        goal: FollowPathGoalHumble {
-            path: path(1),
-            ..Default::default()
-        },
-    });
-    rt(&FollowPathSendGoalResponse {
-        accepted: true,
-        stamp: Time { sec: 5, nanosec: 6 },
-    });
+    let id = Uuid { uuid: std::array::from_fn(|i| i as u8 + 1) };
+    rt(&FollowPathSendGoalRequest { goal_id: id, goal: FollowPathGoal { path: path(2), ..Default::default() } });
+    rt(&FollowPathSendGoalRequest { goal_id: id, goal: FollowPathGoalHumble { path: path(1), ..Default::default() } });
+    rt(&FollowPathSendGoalResponse { accepted: true, stamp: Time { sec: 5, nanosec: 6 } });
     rt(&FollowPathGetResultRequest { goal_id: id });
     rt(&FollowPathGetResultResponse {
         status: goal_status::STATUS_ABORTED,
-        result: FollowPathResult {
-            error_code: FollowPathResult::NO_VALID_CONTROL,
-            ..Default::default()
-        },
+        result: FollowPathResult { error_code: FollowPathResult::NO_VALID_CONTROL, ..Default::default() },
     });
     rt(&FollowPathGetResultResponse {
         status: goal_status::STATUS_SUCCEEDED,
         result: FollowPathResultHumble::default(),
     });
-    rt(&FollowPathFeedbackMessage {
-        goal_id: id,
-        feedback: FollowPathFeedback {
-            distance_to_goal: 1.0,
-            speed: 0.2,
-        },
-    });
+    rt(&FollowPathFeedbackMessage { goal_id: id, feedback: FollowPathFeedback { distance_to_goal: 1.0, speed: 0.2 } });
     // The UUID is a fixed array: 16 raw bytes, no length prefix.
     let b = encode(&FollowPathGetResultRequest { goal_id: id });
     assert_eq!(b.len(), 4 + 16);
     assert_eq!(&b[4..], &id.uuid);
     // Feedback message: 16-byte id, then two float32.
-    assert_eq!(
-        encode(&FollowPathFeedbackMessage::default()).len(),
-        4 + 16 + 8
-    );
+    assert_eq!(encode(&FollowPathFeedbackMessage::default()).len(), 4 + 16 + 8);
 }
 
 #[test]
