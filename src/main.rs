@@ -211,10 +211,24 @@ fn run(cli: Cli) -> Result<(), String> {
         }
         Command::Bench(BenchCommand::Infer(a)) => {
             let r = rl::bench::bench_infer(a.calls);
+            let s = dfps_nav::planner::bench::bench_step(rl::bench::bench_model(), a.calls);
             if a.json {
-                println!("{}", serde_json::to_string(&r).map_err(|e| e.to_string())?);
+                let mut v = serde_json::to_value(&r).map_err(|e| e.to_string())?;
+                if let (Some(o), serde_json::Value::Object(extra)) =
+                    (v.as_object_mut(), serde_json::to_value(&s).map_err(|e| e.to_string())?)
+                {
+                    o.extend(extra);
+                }
+                println!("{v}");
             } else {
                 println!("act(): p50 {:.2} µs, p99 {:.2} µs over {} calls", r.infer_us_p50, r.infer_us_p99, r.calls);
+                println!(
+                    "Planner::step (360-beam scan): p50 {:.2} µs, p99 {:.2} µs over {} calls ({:.0}% drove)",
+                    s.step_us_p50,
+                    s.step_us_p99,
+                    s.step_calls,
+                    100.0 * s.step_drive_fraction
+                );
             }
         }
         Command::Train(a) => {

@@ -75,6 +75,22 @@ pub fn bench_train(cfg: TrainConfig, iterations: usize) -> Result<TrainBench, Tr
     })
 }
 
+/// The paper-sized actor (`184 → 256 → 256 → 128 → 2`, tanh) with fixed random weights, as benchmarked.
+pub fn bench_model() -> PolicyModel {
+    let mut rng = TrainRng::seed_from_u64(0);
+    let c = msg_bridge::contract::ObservationContract::default();
+    PolicyModel {
+        actor: Mlp::new(&[c.obs_dim(), 256, 256, 128, 2], Activation::Tanh, 0.01, &mut rng),
+        obs_mean: vec![0.0; c.obs_dim()],
+        obs_var: vec![1.0; c.obs_dim()],
+        obs_clip: 10.0,
+        norm_eps: 1e-8,
+        log_std: [0.0; 2],
+        contract: c,
+        info: ModelInfo::default(),
+    }
+}
+
 /// Result of `bench infer`.
 #[derive(Debug, Clone, Serialize)]
 pub struct InferBench {
@@ -91,18 +107,8 @@ pub struct InferBench {
 /// Batch-1 latency of the paper's actor (`184 → 256 → 256 → 128 → 2`, tanh) through `PolicyModel::act`,
 /// on the calling thread.
 pub fn bench_infer(calls: usize) -> InferBench {
-    let mut rng = TrainRng::seed_from_u64(0);
-    let c = msg_bridge::contract::ObservationContract::default();
-    let model = PolicyModel {
-        actor: Mlp::new(&[c.obs_dim(), 256, 256, 128, 2], Activation::Tanh, 0.01, &mut rng),
-        obs_mean: vec![0.0; c.obs_dim()],
-        obs_var: vec![1.0; c.obs_dim()],
-        obs_clip: 10.0,
-        norm_eps: 1e-8,
-        log_std: [0.0; 2],
-        contract: c,
-        info: ModelInfo::default(),
-    };
+    let model = bench_model();
+    let c = model.contract;
     let mut s = model.scratch();
     let obs: Vec<f32> = (0..c.obs_dim()).map(|i| ((i * 37 % 101) as f32) / 101.0).collect();
     for _ in 0..200 {

@@ -110,7 +110,7 @@ pub struct TrainConfig {
     pub fal_buffer_size: usize,
     /// Samples drawn from the FAL buffer per minibatch update (paper: 6×10⁴).
     pub fal_batch_size: usize,
-    /// FAL segment length (paper Table IV: 5 is best).
+    /// FAL segment length (paper Section IV-C: 10 was chosen; Table IV sweeps 5/10/15/20).
     pub fal_segment_len: usize,
     /// SIL loss coefficient (0: off).
     pub sil_coef: f64,
@@ -118,6 +118,14 @@ pub struct TrainConfig {
     pub sil_value_coef: f64,
     /// SIL buffer capacity in samples.
     pub sil_buffer_size: usize,
+    /// PSIL η of Eq. 7 (numerical stability of the smoothness term).
+    pub psil_eta: f64,
+    /// PSIL importance-sampling exponent β at the start, annealed linearly to 1 over `total_steps` (PER).
+    pub psil_beta0: f64,
+    /// FAL avoid-term guard: clamp `log π` of avoided actions at `fal_logp_floor` (docs/fal_psil.md).
+    pub fal_guard: bool,
+    /// The floor of the FAL guard.
+    pub fal_logp_floor: f64,
     /// Samples drawn from the SIL buffer per minibatch update.
     pub sil_batch_size: usize,
     /// Simulator settings (defaults: paper Table I).
@@ -160,10 +168,14 @@ impl Default for TrainConfig {
             psil_alpha: 0.6,
             fal_buffer_size: 20_000_000,
             fal_batch_size: 60_000,
-            fal_segment_len: 5,
+            fal_segment_len: 10,
             sil_coef: 0.0,
             sil_value_coef: 0.01,
             sil_buffer_size: 1_000_000,
+            psil_eta: 1e-3,
+            psil_beta0: 0.4,
+            fal_guard: true,
+            fal_logp_floor: -5.0,
             sil_batch_size: 512,
             sim: SimConfig::default(),
         }

@@ -79,7 +79,13 @@ pub trait ExperienceModule: Send {
     /// Draw a batch of up to `n` samples; `None` while the buffer is too empty to train on.
     fn sample(&mut self, n: usize, rng: &mut TrainRng) -> Option<ExperienceBatch>;
 
-    /// Whether [`ExperienceModule::loss`] needs critic values.
+    /// Diagnostics logged as extra `metrics.csv` columns every iteration (buffer fill, samples drawn,
+    /// imitate/avoid fractions, …). The names must not change during a run: they form the CSV header.
+    fn metrics(&self) -> Vec<(&'static str, f64)> {
+        Vec::new()
+    }
+
+    /// Whether [`ExperienceModule::loss`] needs the critic's values of the batch (SIL does).
     fn needs_values(&self) -> bool {
         false
     }

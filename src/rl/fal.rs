@@ -78,14 +78,15 @@ impl FalConfig {
     }
 
     /// The FAL settings of a training config (`fal_buffer_size`, `fal_batch_size`, `lambda_fal`,
-    /// `fal_segment_len`); the guard keeps its default (on, floor −5) until `TrainConfig` has keys for it.
+    /// `fal_segment_len`, `fal_guard`, `fal_logp_floor`).
     pub fn from_train(cfg: &TrainConfig) -> Self {
         Self {
             capacity: cfg.fal_buffer_size,
             batch_size: cfg.fal_batch_size,
             lambda: cfg.lambda_fal,
             seg_len: cfg.fal_segment_len,
-            ..Self::default()
+            guard: cfg.fal_guard,
+            logp_floor: cfg.fal_logp_floor,
         }
     }
 
@@ -333,6 +334,10 @@ impl FalModule {
 impl ExperienceModule for FalModule {
     fn name(&self) -> &'static str {
         "fal"
+    }
+
+    fn metrics(&self) -> Vec<(&'static str, f64)> {
+        FalModule::metrics(self)
     }
 
     fn weight(&self) -> f64 {

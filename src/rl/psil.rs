@@ -83,8 +83,7 @@ impl PsilConfig {
     }
 
     /// The PSIL settings of a training config (`psil_buffer_size`, `psil_batch_size`, `lambda_psil`,
-    /// `psil_w_eff`, `psil_w_smooth`, `psil_alpha`); η and β₀ keep their defaults, `TrainConfig` has no keys
-    /// for them yet.
+    /// `psil_w_eff`, `psil_w_smooth`, `psil_alpha`, `psil_eta`, `psil_beta0`).
     pub fn from_train(cfg: &TrainConfig) -> Self {
         Self {
             capacity: cfg.psil_buffer_size,
@@ -93,7 +92,8 @@ impl PsilConfig {
             w_eff: cfg.psil_w_eff,
             w_smooth: cfg.psil_w_smooth,
             alpha: cfg.psil_alpha,
-            ..Self::default()
+            eta: cfg.psil_eta,
+            beta0: cfg.psil_beta0,
         }
     }
 
@@ -375,6 +375,10 @@ impl PsilModule {
 impl ExperienceModule for PsilModule {
     fn name(&self) -> &'static str {
         "psil"
+    }
+
+    fn metrics(&self) -> Vec<(&'static str, f64)> {
+        PsilModule::metrics(self)
     }
 
     fn weight(&self) -> f64 {

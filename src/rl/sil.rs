@@ -324,6 +324,10 @@ impl ExperienceModule for SilModule {
         "sil"
     }
 
+    fn metrics(&self) -> Vec<(&'static str, f64)> {
+        SilModule::metrics(self)
+    }
+
     fn weight(&self) -> f64 {
         self.buf.config().lambda
     }

@@ -303,6 +303,7 @@ pub const METRIC_COLUMNS: &[&str] = &[
 fn metrics_header(modules: &[Box<dyn ExperienceModule>]) -> String {
     let mut h: Vec<String> = METRIC_COLUMNS.iter().map(|s| s.to_string()).collect();
     h.extend(modules.iter().map(|m| format!("loss_{}", m.name())));
+    h.extend(modules.iter().flat_map(|m| m.metrics()).map(|(k, _)| k.to_string()));
     h.join(",")
 }
 
@@ -332,6 +333,7 @@ fn metrics_row(t: &Trainer, r: &IterationReport) -> String {
         format!("{:.1}", (r.samples * t.cfg.epochs) as f64 / r.update_s.max(1e-9)),
     ];
     v.extend(t.modules.iter().map(|m| format!("{:.6}", u.term(m.name()).unwrap_or(0.0))));
+    v.extend(t.modules.iter().flat_map(|m| m.metrics()).map(|(_, x)| format!("{x:.6}")));
     v.join(",")
 }
 
