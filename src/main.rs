@@ -27,6 +27,47 @@ enum Command {
     Render(RenderArgs),
     /// Evaluate a policy file on fixed-seed episodes: SR, CR, SPL, SCT with 95% intervals.
     Eval(EvalArgs),
+    /// Replay a rosbag2 recording (directory, .db3 or .mcap) through the planner on bag time and report what it
+    /// would have commanded, whether it was safe, and how it compares with the recorded /cmd_vel.
+    #[cfg(feature = "replay")]
+    Replay(ReplayArgs),
+}
+
+#[cfg(feature = "replay")]
+#[derive(clap::Args)]
+struct ReplayArgs {
+    /// The bag: a rosbag2 directory (metadata.yaml + splits) or a bare .db3 / .mcap file.
+    bag: PathBuf,
+    /// Policy file (safetensors) exported by `dfps-nav train`.
+    #[arg(long, default_value = "models/dfps_nav.safetensors")]
+    model: PathBuf,
+    /// Write commands.csv and report.json (and path.svg / replayed.mcap) here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Print the report (plus replay speed) as one JSON object instead of the summary.
+    #[arg(long)]
+    json: bool,
+    /// Draw DIR/path.svg: robot path from TF, local goals, commanded velocity arrows.
+    #[arg(long)]
+    plot: bool,
+    /// Write DIR/replayed.mcap: the original topics plus /dfps_nav/cmd_vel and /local_goal.
+    #[arg(long)]
+    mcap: bool,
+    /// LaserScan topic (default: found by type, preferring /scan).
+    #[arg(long)]
+    scan_topic: Option<String>,
+    /// Odometry topic (default: found by type, preferring /odom).
+    #[arg(long)]
+    odom_topic: Option<String>,
+    /// Path topic (default: found by type, preferring /plan).
+    #[arg(long)]
+    plan_topic: Option<String>,
+    /// Recorded Twist/TwistStamped command topic to compare with (default: found by type, preferring /cmd_vel).
+    #[arg(long)]
+    cmd_vel_topic: Option<String>,
+    /// Control rate on bag time, Hz.
+    #[arg(long, default_value_t = 10.0)]
+    rate: f64,
 }
 
 #[derive(clap::Args)]
@@ -164,6 +205,39 @@ fn run(cli: Cli) -> Result<(), String> {
                 println!("  mean path {:.2} m, mean time {:.1} s", m.mean_path_length, m.mean_time_s);
                 if let Some(d) = &a.render {
                     println!("  trajectories drawn in {}", d.display());
+                }
+            }
+        }
+        #[cfg(feature = "replay")]
+        Command::Replay(a) => {
+            if (a.plot || a.mcap) && a.out.is_none() {
+                return Err("--plot and --mcap write into the output directory: pass --out DIR".into());
+            }
+            let opts = dfps_nav::replay::ReplayOptions {
+                control_rate_hz: a.rate,
+                scan_topic: a.scan_topic,
+                odom_topic: a.odom_topic,
+                plan_topic: a.plan_topic,
+                cmd_vel_topic: a.cmd_vel_topic,
+                out_dir: a.out.clone(),
+                plot: a.plot,
+                write_mcap: a.mcap,
+                progress: !a.json,
+                ..Default::default()
+            };
+            let r = dfps_nav::replay::run_file(&a.bag, &a.model, &opts).map_err(|e| e.to_string())?;
+            if a.json {
+                #[derive(serde::Serialize)]
+                struct Out<'a> {
+                    #[serde(flatten)]
+                    report: &'a dfps_nav::replay::Report,
+                    timing: &'a dfps_nav::replay::Timing,
+                }
+                println!("{}", serde_json::to_string(&Out { report: &r, timing: &r.timing }).map_err(|e| e.to_string())?);
+            } else {
+                print!("{}", r.summary());
+                if let Some(d) = &a.out {
+                    println!("  wrote {}", d.display());
                 }
             }
         }

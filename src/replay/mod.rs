@@ -1,7 +1,16 @@
 //! Offline replay of recorded robot data.
 //!
 //! [`bag`] reads rosbag2 recordings (sqlite3 and MCAP storage) into a single log-time-ordered stream
-//! of raw CDR messages. Decoding those bytes into typed messages is `msg_bridge::msgs`' job; the planner
-//! replay harness sits on top of both.
+//! of raw CDR messages. [`harness`] decodes them with `msg_bridge::msgs` and drives the node's own
+//! [`crate::planner::Planner`] on bag time: [`run`] is the library entry point that bag-based tests and
+//! `dfps-nav replay` call.
 
 pub mod bag;
+pub mod harness;
+pub mod mcap_out;
+pub mod output;
+
+pub use harness::{
+    run, run_file, run_with, Agreement, ReplayError, ReplayOptions, Report, SpeedStats, TickRecord, Timing,
+    TopicCount, TopicRoles,
+};
