@@ -233,7 +233,10 @@ fn run(cli: Cli) -> Result<(), String> {
                     report: &'a dfps_nav::replay::Report,
                     timing: &'a dfps_nav::replay::Timing,
                 }
-                println!("{}", serde_json::to_string(&Out { report: &r, timing: &r.timing }).map_err(|e| e.to_string())?);
+                println!(
+                    "{}",
+                    serde_json::to_string(&Out { report: &r, timing: &r.timing }).map_err(|e| e.to_string())?
+                );
             } else {
                 print!("{}", r.summary());
                 if let Some(d) = &a.out {

@@ -14,7 +14,9 @@
 use super::bag::{Bag, BagError, TopicInfo, TopicSelection};
 use crate::model::{ModelError, PolicyModel};
 use crate::planner::{Decision, Planner, PlannerConfig, PlannerError, StopReason};
-use msg_bridge::msgs::{decode, DecodeError, LaserScan, Odometry, Path as PathMsg, TFMessage, Time, Twist, TwistStamped};
+use msg_bridge::msgs::{
+    decode, DecodeError, LaserScan, Odometry, Path as PathMsg, TFMessage, Time, Twist, TwistStamped,
+};
 use msg_bridge::tf::planar;
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -418,10 +420,7 @@ pub fn run_with(
 ) -> Result<Report, ReplayError> {
     let wall = Instant::now();
     if !(opts.control_rate_hz.is_finite() && opts.control_rate_hz > 0.0 && opts.control_rate_hz <= 1000.0) {
-        return Err(ReplayError::Option(format!(
-            "control_rate_hz must be in (0, 1000], got {}",
-            opts.control_rate_hz
-        )));
+        return Err(ReplayError::Option(format!("control_rate_hz must be in (0, 1000], got {}", opts.control_rate_hz)));
     }
     if (opts.plot || opts.write_mcap) && opts.out_dir.is_none() {
         return Err(ReplayError::Option("the plot and the replayed MCAP need an output directory (--out DIR)".into()));
@@ -459,7 +458,11 @@ pub fn run_with(
 
     let bar = progress_bar(opts.progress, bag.message_count());
 
-    let mut tick = |time_ns: i64, planner: &mut Planner, recorded: Option<[f64; 2]>, mcap: &mut Option<super::mcap_out::ReplayedMcap>| -> Result<(), ReplayError> {
+    let mut tick = |time_ns: i64,
+                    planner: &mut Planner,
+                    recorded: Option<[f64; 2]>,
+                    mcap: &mut Option<super::mcap_out::ReplayedMcap>|
+     -> Result<(), ReplayError> {
         let now = Time::from_nanos(time_ns);
         let d = planner.step(now);
         let robot_pose = planner.tf().lookup(&global, &base, now, tf_timeout).ok().map(|iso| {
@@ -749,7 +752,11 @@ impl Report {
     pub fn summary(&self) -> String {
         use std::fmt::Write;
         let mut s = String::new();
-        let _ = writeln!(s, "replayed {} ({}, {:.1} s of bag time, {} messages)", self.timing.bag, self.timing.storage, self.duration_s, self.messages);
+        let _ = writeln!(
+            s,
+            "replayed {} ({}, {:.1} s of bag time, {} messages)",
+            self.timing.bag, self.timing.storage, self.duration_s, self.messages
+        );
         let r = &self.roles;
         let opt = |o: &Option<String>| o.clone().unwrap_or_else(|| "(none)".into());
         let _ = writeln!(
@@ -762,9 +769,14 @@ impl Report {
             r.tf_static.join(", "),
             opt(&r.cmd_vel)
         );
-        let _ = writeln!(s, "  ticks: {} at {} Hz; driving {}; final: {}", self.ticks, self.control_rate_hz, self.driving_ticks, self.final_decision);
+        let _ = writeln!(
+            s,
+            "  ticks: {} at {} Hz; driving {}; final: {}",
+            self.ticks, self.control_rate_hz, self.driving_ticks, self.final_decision
+        );
         for (label, n) in &self.stopped {
-            let _ = writeln!(s, "    stopped {n:>5} × {label}: {}", self.first_stop_message.get(label).map_or("", |m| m));
+            let _ =
+                writeln!(s, "    stopped {n:>5} × {label}: {}", self.first_stop_message.get(label).map_or("", |m| m));
         }
         let _ = writeln!(
             s,
@@ -799,7 +811,11 @@ impl Report {
                 f(a.correlation[1])
             );
         }
-        let _ = writeln!(s, "  replay speed: {:.0}× real time ({:.3} s wall)", self.timing.speed_x_real_time, self.timing.wall_s);
+        let _ = writeln!(
+            s,
+            "  replay speed: {:.0}× real time ({:.3} s wall)",
+            self.timing.speed_x_real_time, self.timing.wall_s
+        );
         s
     }
 }

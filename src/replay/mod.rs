@@ -11,6 +11,6 @@ pub mod mcap_out;
 pub mod output;
 
 pub use harness::{
-    run, run_file, run_with, Agreement, ReplayError, ReplayOptions, Report, SpeedStats, TickRecord, Timing,
-    TopicCount, TopicRoles,
+    run, run_file, run_with, Agreement, ReplayError, ReplayOptions, Report, SpeedStats, TickRecord, Timing, TopicCount,
+    TopicRoles,
 };

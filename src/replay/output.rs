@@ -6,7 +6,8 @@ use std::io::Write;
 use std::path::Path;
 
 /// Header of `commands.csv`.
-pub const CSV_HEADER: &str = "t,v_x,v_y,decision,local_goal_x,local_goal_y,min_clearance,robot_x,robot_y,robot_yaw,recorded_v_x,recorded_v_y";
+pub const CSV_HEADER: &str =
+    "t,v_x,v_y,decision,local_goal_x,local_goal_y,min_clearance,robot_x,robot_y,robot_yaw,recorded_v_x,recorded_v_y";
 
 /// Write one row per tick. `decision` is `drive` or the stop label; empty cells mean "not available at this
 /// tick" (no local goal on a stop, no pose without fresh TF, no recorded command yet). Floats use Rust's
@@ -67,7 +68,8 @@ pub fn plot_path(path: &Path, ticks: &[TickRecord], plan: Option<&[[f64; 2]]>) -
     }
     let lo = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
     let hi = |v: &[f64]| v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    let (mut x0, mut x1, mut y0, mut y1) = if xs.is_empty() { (-1.0, 1.0, -1.0, 1.0) } else { (lo(&xs), hi(&xs), lo(&ys), hi(&ys)) };
+    let (mut x0, mut x1, mut y0, mut y1) =
+        if xs.is_empty() { (-1.0, 1.0, -1.0, 1.0) } else { (lo(&xs), hi(&xs), lo(&ys), hi(&ys)) };
     // Equal scale on both axes, 0.5 m margin.
     let span = (x1 - x0).max(y1 - y0) + 1.0;
     let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);

@@ -1,0 +1,420 @@
+//! The replay harness on the bag fixtures (`tests/fixtures/bags/`, see PROVENANCE.md there), checked against the
+//! generator's ground truth in `corridor_truth.json`: message counts, the yaw-π laser mount seen through the
+//! 180-beam observation, local goals on the plan ahead of the robot, the speed bound, the stop at the goal,
+//! storage independence and determinism of every output, and the scan-only Humble bag.
+#![cfg(feature = "replay")]
+
+mod common;
+
+use dfps_nav::planner::StopReason;
+use dfps_nav::replay::bag::{Bag, TopicSelection};
+use dfps_nav::replay::{run, run_file, run_with, ReplayError, ReplayOptions, Report};
+use msg_bridge::msgs::{decode, LaserScan, Path as PathMsg};
+use std::fs;
+use std::path::{Path, PathBuf};
+
+fn fixtures() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/bags")
+}
+
+fn truth() -> serde_json::Value {
+    serde_json::from_str(&fs::read_to_string(fixtures().join("corridor_truth.json")).unwrap()).unwrap()
+}
+
+fn model() -> dfps_nav::model::PolicyModel {
+    common::goal_seeking_model(2.0, 1.0)
+}
+
+fn pts(v: &serde_json::Value) -> Vec<[f64; 2]> {
+    v.as_array().unwrap().iter().map(|p| [p[0].as_f64().unwrap(), p[1].as_f64().unwrap()]).collect()
+}
+
+fn replay(bag: &str, opts: &ReplayOptions) -> Report {
+    run(&fixtures().join(bag), &model(), opts).unwrap()
+}
+
+#[test]
+fn every_message_is_read_and_the_planner_inputs_decoded_with_the_truth_counts() {
+    let truth = truth();
+    for bag in ["corridor_sqlite3", "corridor_mcap"] {
+        let r = replay(bag, &ReplayOptions::default());
+        let counts = truth["bags"][bag]["counts"].as_object().unwrap();
+        assert_eq!(r.topics.len(), counts.len(), "{bag}");
+        for (topic, n) in counts {
+            let c = &r.topics[topic];
+            assert_eq!(c.messages, n.as_u64().unwrap(), "{bag} {topic}");
+            // /goal_pose is not a planner input; everything else is decoded.
+            let expect_decoded = if topic == "/goal_pose" { 0 } else { c.messages };
+            assert_eq!(c.decoded, expect_decoded, "{bag} {topic}");
+        }
+        assert_eq!(r.messages, truth["bags"][bag]["message_count"].as_u64().unwrap());
+        assert_eq!(r.roles.scan.as_deref(), Some("/scan"));
+        assert_eq!(r.roles.odom.as_deref(), Some("/odom"));
+        assert_eq!(r.roles.plan.as_deref(), Some("/plan"));
+        assert_eq!(r.roles.cmd_vel.as_deref(), Some("/cmd_vel"));
+        assert_eq!(r.roles.tf, ["/tf"]);
+        assert_eq!(r.roles.tf_static, ["/tf_static"]);
+        assert_eq!(r.plans_received, 15);
+        assert_eq!(r.plans_rejected, 0, "{:?}", r.plan_rejections);
+        assert!(r.tf_errors.is_empty(), "{:?}", r.tf_errors);
+        // Ticks at start + k·0.1 s up to the last message: 16.8 s → 169 ticks (k = 0..=168).
+        assert_eq!(r.ticks, 169, "{bag}");
+        assert_eq!(r.tick_records.len(), 169);
+    }
+}
+
+// ---- ground-truth ray casting for the laser check ----------------------------------------------------------
+
+fn ray_segment(o: [f64; 2], d: [f64; 2], a: [f64; 2], b: [f64; 2]) -> Option<f64> {
+    let e = [b[0] - a[0], b[1] - a[1]];
+    let den = d[0] * e[1] - d[1] * e[0];
+    if den.abs() < 1e-12 {
+        return None;
+    }
+    let w = [a[0] - o[0], a[1] - o[1]];
+    let t = (w[0] * e[1] - w[1] * e[0]) / den;
+    let u = (w[0] * d[1] - w[1] * d[0]) / den;
+    (t > 0.0 && (0.0..=1.0).contains(&u)).then_some(t)
+}
+
+fn ray_circle(o: [f64; 2], d: [f64; 2], c: [f64; 2], r: f64) -> Option<f64> {
+    let w = [o[0] - c[0], o[1] - c[1]];
+    let b = w[0] * d[0] + w[1] * d[1];
+    let disc = b * b - (w[0] * w[0] + w[1] * w[1] - r * r);
+    if disc < 0.0 {
+        return None;
+    }
+    let t = -b - disc.sqrt();
+    (t > 0.0).then_some(t)
+}
+
+/// The 180-beam observation the truth world predicts at time `t` (s) for the robot at `pose` (map x, y, yaw),
+/// with the laser mounted at (0.05, 0) and yaw `mount_yaw`: the same 360 rays, projected to the base origin and
+/// binned to the nearest 2° beam (minimum per bin), clipped to 1 m.
+fn expected_beams(truth: &serde_json::Value, pose: [f64; 3], t: f64, mount_yaw: f64) -> Vec<f64> {
+    let w = &truth["world"];
+    let mut segs: Vec<([f64; 2], [f64; 2])> = Vec::new();
+    for wall in w["walls"].as_array().unwrap() {
+        let (a, b) = (
+            pts(&serde_json::json!([wall["p0"], wall["p1"]]))[0],
+            pts(&serde_json::json!([wall["p0"], wall["p1"]]))[1],
+        );
+        segs.push((a, b));
+    }
+    let corners = pts(&w["box"]["corners"]);
+    for k in 0..4 {
+        segs.push((corners[k], corners[(k + 1) % 4]));
+    }
+    let mut circles: Vec<([f64; 2], f64)> = w["pillars"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| (pts(&serde_json::json!([p["center"]]))[0], p["radius"].as_f64().unwrap()))
+        .collect();
+    circles.push(([3.0, (0.5 * (t - 5.0)).clamp(-0.8, 0.8)], 0.2));
+
+    let (s, c) = pose[2].sin_cos();
+    let laser = [pose[0] + 0.05 * c, pose[1] + 0.05 * s];
+    let sc = &truth["scan"];
+    let (amin, inc) = (sc["angle_min"].as_f64().unwrap() as f32, sc["angle_increment"].as_f64().unwrap() as f32);
+    let mut out = vec![f64::INFINITY; 180];
+    for j in 0..360 {
+        let a_laser = (amin + inc * j as f32) as f64;
+        let ang = pose[2] + mount_yaw + a_laser;
+        let d = [ang.cos(), ang.sin()];
+        let mut best = f64::INFINITY;
+        for (a, b) in &segs {
+            if let Some(h) = ray_segment(laser, d, *a, *b) {
+                best = best.min(h);
+            }
+        }
+        for (cc, r) in &circles {
+            if let Some(h) = ray_circle(laser, d, *cc, *r) {
+                best = best.min(h);
+            }
+        }
+        if best > 12.0 {
+            continue;
+        }
+        // Hit point in the base frame.
+        let hw = [laser[0] + best * d[0] - pose[0], laser[1] + best * d[1] - pose[1]];
+        let hb = [c * hw[0] + s * hw[1], -s * hw[0] + c * hw[1]];
+        let bearing = hb[1].atan2(hb[0]);
+        let bin = ((bearing / (std::f64::consts::TAU / 180.0)).round() as i64).rem_euclid(180) as usize;
+        out[bin] = out[bin].min(hb[0].hypot(hb[1]));
+    }
+    out.iter().map(|r| r.min(1.0)).collect()
+}
+
+/// (log time ns, header stamp s since bag start) of every scan.
+fn scan_stamps(bag: &Path, start_ns: i64) -> Vec<(i64, f64)> {
+    let bag = Bag::open(bag).unwrap();
+    bag.messages(&TopicSelection::topics(["/scan"]))
+        .unwrap()
+        .map(|m| {
+            let m = m.unwrap();
+            let s: LaserScan = decode(&m.data).unwrap();
+            (m.log_time_ns, (s.header.stamp.to_nanos() - start_ns) as f64 * 1e-9)
+        })
+        .collect()
+}
+
+/// Fraction of the beams the truth puts on an obstacle (< 0.9 m) that the observation matches within 5 cm.
+fn match_fraction(obs: &[f32], expected: &[f64]) -> (usize, usize) {
+    let near: Vec<usize> = (0..180).filter(|&i| expected[i] < 0.9).collect();
+    let ok = near.iter().filter(|&&i| (obs[4 + i] as f64 - expected[i]).abs() < 0.05).count();
+    (ok, near.len())
+}
+
+#[test]
+fn the_yaw_pi_laser_mount_puts_obstacles_where_the_truth_world_has_them() {
+    let truth = truth();
+    let start_ns = truth["bag_start_time_ns"].as_i64().unwrap();
+    let traj: Vec<[f64; 4]> = truth["trajectory_10hz"]["rows"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|r| [r[0].as_f64().unwrap(), r[1].as_f64().unwrap(), r[2].as_f64().unwrap(), r[3].as_f64().unwrap()])
+        .collect();
+    let bag = fixtures().join("corridor_mcap");
+    let scans = scan_stamps(&bag, start_ns);
+    let (mut ok, mut near, mut ok_flipped, mut checked_ticks) = (0, 0, 0, 0);
+    let mut per_tick_worst = 1.0f64;
+    run_with(&bag, &model(), &ReplayOptions::default(), |rec, planner| {
+        if rec.stop.is_some() {
+            return;
+        }
+        // The scan the planner used: the latest logged at or before the tick.
+        let (_, stamp) = *scans.iter().rev().find(|(log, _)| *log <= rec.time_ns).unwrap();
+        let row = traj.iter().min_by(|a, b| (a[0] - stamp).abs().total_cmp(&(b[0] - stamp).abs())).unwrap();
+        assert!((row[0] - stamp).abs() < 1e-6, "trajectory rows are at scan stamps");
+        let pose = [row[1], row[2], row[3]];
+        let obs = planner.last_observation();
+        let exp = expected_beams(&truth, pose, stamp, std::f64::consts::PI);
+        let (o, n) = match_fraction(obs, &exp);
+        // A harness that ignored the mount (took laser angles as body angles) would see the world turned by π:
+        // beam i would hold what the truth puts at beam i + 90.
+        let turned: Vec<f64> = (0..180).map(|i| exp[(i + 90) % 180]).collect();
+        let (of, _) = match_fraction(obs, &turned);
+        if n >= 10 {
+            per_tick_worst = per_tick_worst.min(o as f64 / n as f64);
+            checked_ticks += 1;
+        }
+        ok += o;
+        near += n;
+        ok_flipped += of;
+    })
+    .unwrap();
+    assert!(checked_ticks >= 50, "only {checked_ticks} driving ticks with obstacles in view");
+    let frac = ok as f64 / near as f64;
+    let frac_flipped = ok_flipped as f64 / near as f64;
+    // Dropouts (1%), σ = 1 cm noise and beams grazing an edge account for the misses.
+    assert!(frac > 0.95, "{ok}/{near} obstacle beams match the truth world");
+    assert!(per_tick_worst > 0.8, "worst tick matched only {per_tick_worst:.2}");
+    // Ignoring the mount would put the pillars, the box and the person on the wrong side.
+    assert!(
+        frac_flipped < 0.6,
+        "the world turned by π also matched {frac_flipped:.2}: the check cannot tell them apart"
+    );
+    eprintln!("obstacle beams matched: {frac:.3} (turned by π: {frac_flipped:.3}), {checked_ticks} ticks, worst {per_tick_worst:.2}");
+}
+
+#[test]
+fn local_goals_lie_on_the_plan_ahead_of_the_robot_and_speed_stays_within_limits() {
+    let bag = fixtures().join("corridor_sqlite3");
+    let b = Bag::open(&bag).unwrap();
+    let first: PathMsg =
+        decode(&b.messages(&TopicSelection::topics(["/plan"])).unwrap().next().unwrap().unwrap().data).unwrap();
+    let plan: Vec<[f64; 2]> = first.poses.iter().map(|p| [p.pose.position.x, p.pose.position.y]).collect();
+    // Arc length of the closest point of the plan polyline to p, and the distance to it.
+    let project = |p: [f64; 2]| -> (f64, f64) {
+        let (mut best, mut best_s, mut s0) = (f64::INFINITY, 0.0, 0.0);
+        for w in plan.windows(2) {
+            let (a, b) = (w[0], w[1]);
+            let e = [b[0] - a[0], b[1] - a[1]];
+            let len = e[0].hypot(e[1]);
+            let u = (((p[0] - a[0]) * e[0] + (p[1] - a[1]) * e[1]) / (len * len)).clamp(0.0, 1.0);
+            let q = [a[0] + u * e[0], a[1] + u * e[1]];
+            let d = (p[0] - q[0]).hypot(p[1] - q[1]);
+            if d < best {
+                (best, best_s) = (d, s0 + u * len);
+            }
+            s0 += len;
+        }
+        (best_s, best)
+    };
+    let r = run(&bag, &common::random_model(3), &ReplayOptions::default()).unwrap();
+    let mut driving = 0;
+    for t in &r.tick_records {
+        let v = (t.velocity[0] as f64).hypot(t.velocity[1] as f64);
+        assert!(v <= 0.5 + 1e-6, "t = {}: commanded {v} m/s", t.t);
+        let (Some(g), Some(pose)) = (t.local_goal, t.robot_pose) else { continue };
+        driving += 1;
+        let (s, c) = pose[2].sin_cos();
+        let gm = [pose[0] + c * g[0] - s * g[1], pose[1] + s * g[0] + c * g[1]];
+        let (s_goal, d_goal) = project(gm);
+        let (s_robot, _) = project([pose[0], pose[1]]);
+        assert!(d_goal < 0.03, "t = {}: local goal {gm:?} is {d_goal:.3} m off the plan", t.t);
+        assert!(
+            s_goal > s_robot,
+            "t = {}: local goal at s = {s_goal:.2} is not ahead of the robot ({s_robot:.2})",
+            t.t
+        );
+        assert!(g[0].hypot(g[1]) <= 0.8 + 1e-6, "beyond the lookahead");
+    }
+    assert!(driving > 100, "only {driving} driving ticks");
+    // A random actor saturates its acceleration, so the 0.5 m/s clamp is what holds the bound.
+    assert!(r.speed.max > 0.45 && r.speed.max <= 0.5 + 1e-6, "max speed {}", r.speed.max);
+}
+
+#[test]
+fn the_planner_stops_at_the_goal_exactly_when_the_truth_robot_is_within_tolerance() {
+    let truth = truth();
+    let goal = pts(&serde_json::json!([truth["robot"]["goal_map"]]))[0];
+    let rows = truth["trajectory_10hz"]["rows"].as_array().unwrap();
+    let r = replay("corridor_mcap", &ReplayOptions::default());
+    let tol = ReplayOptions::default().planner.xy_goal_tolerance;
+    for t in &r.tick_records {
+        let Some(pose) = t.robot_pose else { continue };
+        let d = (pose[0] - goal[0]).hypot(pose[1] - goal[1]);
+        let k = (t.t * 10.0).round() as usize;
+        let truth_d = (rows[k.min(rows.len() - 1)][1].as_f64().unwrap() - goal[0])
+            .hypot(rows[k.min(rows.len() - 1)][2].as_f64().unwrap() - goal[1]);
+        // TF-derived pose agrees with the truth (one control period of motion at most).
+        assert!((d - truth_d).abs() < 0.05, "t = {}: TF distance {d:.3} vs truth {truth_d:.3}", t.t);
+        if d < tol - 0.02 {
+            assert_eq!(t.stop, Some(StopReason::GoalReached), "t = {}: {d:.3} m from the goal", t.t);
+        } else if d > tol + 0.02 {
+            assert_ne!(t.stop, Some(StopReason::GoalReached), "t = {}", t.t);
+        }
+    }
+    assert_eq!(r.final_decision, "goal_reached");
+    assert!(r.stopped["goal_reached"] >= 15, "{:?}", r.stopped);
+    // Before the first plan (t = 0.2 s) the planner has nothing to follow.
+    assert_eq!(r.tick_records[0].stop, Some(StopReason::NoPlan));
+    // The recorded controller drove the same route: agreement is computed over every tick.
+    let a = r.agreement.as_ref().unwrap();
+    assert_eq!(a.pairs, 168, "the first recorded /cmd_vel is logged after the t = 0 tick");
+    assert!(a.cosine_similarity.unwrap() > 0.5, "{a:?}");
+}
+
+fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<_> = fs::read_dir(dir)
+        .unwrap()
+        .map(|e| {
+            let e = e.unwrap();
+            (e.file_name().to_string_lossy().into_owned(), fs::read(e.path()).unwrap())
+        })
+        .collect();
+    v.sort();
+    v
+}
+
+#[test]
+fn sqlite3_and_mcap_give_byte_identical_outputs_and_reruns_are_identical() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = |name: &str| ReplayOptions {
+        out_dir: Some(dir.path().join(name)),
+        plot: true,
+        write_mcap: true,
+        ..Default::default()
+    };
+    replay("corridor_sqlite3", &out("sqlite"));
+    replay("corridor_mcap", &out("mcap"));
+    replay("corridor_mcap", &out("mcap_again"));
+    let (s, m, m2) =
+        (files(&dir.path().join("sqlite")), files(&dir.path().join("mcap")), files(&dir.path().join("mcap_again")));
+    let names: Vec<_> = m.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(names, ["commands.csv", "path.svg", "replayed.mcap", "report.json"]);
+    assert_eq!(m, m2, "the same bag twice must give byte-identical outputs");
+    for ((name, a), (_, b)) in s.iter().zip(&m) {
+        assert!(a == b, "{name} differs between the sqlite3 and MCAP copies");
+    }
+    let csv = String::from_utf8(m[0].1.clone()).unwrap();
+    assert_eq!(csv.lines().count(), 170);
+    assert!(csv.lines().last().unwrap().contains(",goal_reached,"));
+    let json: serde_json::Value = serde_json::from_slice(&m[3].1).unwrap();
+    assert_eq!(json["ticks"], 169);
+    assert!(json.get("timing").is_none(), "wall-clock figures would break determinism");
+}
+
+#[test]
+fn the_replayed_mcap_holds_the_original_topics_and_the_planner_outputs() {
+    let dir = tempfile::tempdir().unwrap();
+    let opts = ReplayOptions { out_dir: Some(dir.path().to_owned()), write_mcap: true, ..Default::default() };
+    let r = replay("corridor_mcap", &opts);
+    let out = Bag::open(dir.path().join("replayed.mcap")).unwrap();
+    assert!(out.warnings().is_empty(), "{:?}", out.warnings());
+    for (topic, c) in &r.topics {
+        assert_eq!(out.topic(topic).unwrap().message_count, c.messages, "{topic}");
+    }
+    assert_eq!(out.topic("/dfps_nav/cmd_vel").unwrap().message_count, r.ticks);
+    assert_eq!(out.topic("/dfps_nav/cmd_vel").unwrap().type_name, "geometry_msgs/msg/Twist");
+    assert_eq!(out.topic("/local_goal").unwrap().message_count, r.driving_ticks);
+    // The copies are the recorded bytes, and the planner's commands decode back to the report's.
+    let orig = Bag::open(fixtures().join("corridor_mcap")).unwrap();
+    let a: Vec<_> = orig.messages(&TopicSelection::topics(["/scan"])).unwrap().map(|m| m.unwrap().data).collect();
+    let b: Vec<_> = out.messages(&TopicSelection::topics(["/scan"])).unwrap().map(|m| m.unwrap().data).collect();
+    assert_eq!(a, b);
+    let cmds: Vec<msg_bridge::msgs::Twist> = out
+        .messages(&TopicSelection::topics(["/dfps_nav/cmd_vel"]))
+        .unwrap()
+        .map(|m| decode(&m.unwrap().data).unwrap())
+        .collect();
+    for (c, t) in cmds.iter().zip(&r.tick_records) {
+        assert_eq!([c.linear.x as f32, c.linear.y as f32], t.velocity);
+    }
+}
+
+#[test]
+fn the_scan_only_humble_bag_replays_with_every_tick_stopped_for_want_of_a_plan() {
+    let r = replay("mumble_straight", &ReplayOptions::default());
+    assert_eq!(r.topics["/scan"].messages, 147);
+    assert_eq!(r.topics["/scan"].decoded, 147);
+    assert_eq!(r.roles.scan.as_deref(), Some("/scan"));
+    assert_eq!((r.roles.odom.as_deref(), r.roles.plan.as_deref(), r.roles.cmd_vel.as_deref()), (None, None, None));
+    assert_eq!(r.driving_ticks, 0);
+    assert!(r.ticks >= 190, "{} ticks over {:.1} s", r.ticks, r.duration_s);
+    assert_eq!(r.stopped.len(), 1);
+    assert_eq!(r.stopped["no_plan"], r.ticks);
+    assert!(r.first_stop_message["no_plan"].contains("no global plan"));
+    assert!(r.agreement.is_none() && r.min_clearance.is_none());
+}
+
+#[test]
+fn a_missing_model_says_how_to_get_one_and_bad_overrides_name_the_candidates() {
+    let e =
+        run_file(&fixtures().join("corridor_mcap"), Path::new("/nonexistent/m.safetensors"), &ReplayOptions::default())
+            .unwrap_err()
+            .to_string();
+    assert!(e.contains("dfps-nav train") && e.contains("--model"), "{e}");
+    let opts = ReplayOptions { scan_topic: Some("/front_scan".into()), ..Default::default() };
+    let e = run(&fixtures().join("corridor_mcap"), &model(), &opts).unwrap_err();
+    assert!(matches!(e, ReplayError::Topic { .. }));
+    assert!(e.to_string().contains("/front_scan") && e.to_string().contains("/scan"), "{e}");
+    let opts = ReplayOptions { scan_topic: Some("/odom".into()), ..Default::default() };
+    let e = run(&fixtures().join("corridor_mcap"), &model(), &opts).unwrap_err().to_string();
+    assert!(e.contains("nav_msgs/msg/Odometry"), "{e}");
+}
+
+#[test]
+fn a_message_that_does_not_decode_is_an_error_naming_topic_and_index() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("bad.mcap");
+    {
+        let mut w = mcap::Writer::new(std::io::BufWriter::new(fs::File::create(&path).unwrap())).unwrap();
+        let s = w.add_schema("sensor_msgs/msg/LaserScan", "ros2msg", b"").unwrap();
+        let ch = w.add_channel(s, "/scan", "cdr", &Default::default()).unwrap();
+        let good = msg_bridge::msgs::encode(&common::open_scan(common::t(1.0)));
+        for (k, data) in [good.clone(), good, vec![0, 1, 0, 0, 7]].iter().enumerate() {
+            let t = 1_000_000_000 + k as u64 * 100_000_000;
+            let h = mcap::records::MessageHeader { channel_id: ch, sequence: k as u32, log_time: t, publish_time: t };
+            w.write_to_known_channel(&h, data).unwrap();
+        }
+        w.finish().unwrap();
+    }
+    let e = run(&path, &model(), &ReplayOptions::default()).unwrap_err();
+    assert!(matches!(e, ReplayError::Decode { index: 2, .. }), "{e:?}");
+    let msg = e.to_string();
+    assert!(msg.contains("/scan") && msg.contains("#2") && msg.contains("--scan-topic"), "{msg}");
+}
