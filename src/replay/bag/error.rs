@@ -7,7 +7,9 @@ use std::path::PathBuf;
 #[derive(Debug, thiserror::Error)]
 pub enum BagError {
     /// The path given to [`super::Bag::open`] does not exist or cannot be inspected.
-    #[error("cannot open bag `{path}`: {source} (pass a rosbag2 directory, a `.db3` or a `.mcap` file)")]
+    #[error(
+        "cannot open bag `{path}`: {source} (pass a rosbag2 directory, a `.db3` or a `.mcap` file)"
+    )]
     Open {
         path: PathBuf,
         #[source]
@@ -33,7 +35,11 @@ pub enum BagError {
         "`{path}`: bag is compressed (`{format}`, mode `{mode}`), which this reader does not decode; \
          decompress it first with `ros2 bag convert`"
     )]
-    UnsupportedCompression { path: PathBuf, format: String, mode: String },
+    UnsupportedCompression {
+        path: PathBuf,
+        format: String,
+        mode: String,
+    },
     /// A file listed in metadata.yaml is not on disk.
     #[error("split file `{path}` (listed in {metadata}) is missing")]
     MissingFile { path: PathBuf, metadata: PathBuf },
@@ -86,7 +92,12 @@ pub struct BagWarning {
 impl std::fmt::Display for BagWarning {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self.byte_offset {
-            Some(off) => write!(f, "`{}` at byte {off}: {}", self.path.display(), self.message),
+            Some(off) => write!(
+                f,
+                "`{}` at byte {off}: {}",
+                self.path.display(),
+                self.message
+            ),
             None => write!(f, "`{}`: {}", self.path.display(), self.message),
         }
     }

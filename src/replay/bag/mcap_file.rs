@@ -13,8 +13,8 @@ use std::sync::Arc;
 
 use mcap::records::{ChunkHeader, Record};
 use mcap::sans_io::{
-    IndexedReadEvent, IndexedReader, IndexedReaderOptions, LinearReadEvent, LinearReader, LinearReaderOptions,
-    SummaryReadEvent, SummaryReader, SummaryReaderOptions,
+    IndexedReadEvent, IndexedReader, IndexedReaderOptions, LinearReadEvent, LinearReader,
+    LinearReaderOptions, SummaryReadEvent, SummaryReader, SummaryReaderOptions,
 };
 use mcap::{McapError, Summary};
 
@@ -24,7 +24,9 @@ use super::{FileMessage, FileSummary, FileTopic, MessageSource};
 /// The largest record the reader will buffer. A damaged length field can claim exabytes; nothing
 /// larger than the file itself (or, for a compressed chunk, a generous 256 MiB) can be genuine.
 fn record_limit(file_len: u64) -> usize {
-    usize::try_from(file_len).unwrap_or(usize::MAX).max(256 << 20)
+    usize::try_from(file_len)
+        .unwrap_or(usize::MAX)
+        .max(256 << 20)
 }
 
 pub(crate) struct McapFile {
@@ -37,12 +39,19 @@ pub(crate) struct McapFile {
 }
 
 fn io_err(path: &Path) -> impl FnOnce(std::io::Error) -> BagError + '_ {
-    move |source| BagError::Io { path: path.to_owned(), source }
+    move |source| BagError::Io {
+        path: path.to_owned(),
+        source,
+    }
 }
 
 fn mcap_err<'a>(path: &'a Path, context: &str) -> impl FnOnce(McapError) -> BagError + 'a {
     let context = context.to_owned();
-    move |source| BagError::Mcap { path: path.to_owned(), context, source }
+    move |source| BagError::Mcap {
+        path: path.to_owned(),
+        context,
+        source,
+    }
 }
 
 fn log_time_ns(path: &Path, log_time: u64) -> Result<i64, BagError> {
@@ -54,7 +63,9 @@ fn log_time_ns(path: &Path, log_time: u64) -> Result<i64, BagError> {
 
 fn read_summary(file: &mut File, file_len: u64) -> Result<Option<Summary>, McapError> {
     let mut reader = SummaryReader::new_with_options(
-        SummaryReaderOptions::default().with_file_size(file_len).with_record_length_limit(record_limit(file_len)),
+        SummaryReaderOptions::default()
+            .with_file_size(file_len)
+            .with_record_length_limit(record_limit(file_len)),
     );
     while let Some(event) = reader.next_event() {
         match event? {
@@ -74,9 +85,17 @@ fn read_summary(file: &mut File, file_len: u64) -> Result<Option<Summary>, McapE
 fn topic_of(channel: &mcap::Channel<'_>) -> FileTopic {
     FileTopic {
         name: channel.topic.clone(),
-        type_name: channel.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default(),
+        type_name: channel
+            .schema
+            .as_ref()
+            .map(|s| s.name.clone())
+            .unwrap_or_default(),
         serialization_format: channel.message_encoding.clone(),
-        offered_qos: channel.metadata.get("offered_qos_profiles").cloned().unwrap_or_default(),
+        offered_qos: channel
+            .metadata
+            .get("offered_qos_profiles")
+            .cloned()
+            .unwrap_or_default(),
         message_count: 0,
     }
 }
@@ -122,7 +141,11 @@ type OnMessage<'a> = dyn FnMut(u16, &ChannelInfo, u64, &[u8]) -> Result<(), BagE
 
 impl Linker {
     /// Handles one record; `Ok(false)` means the data section ended.
-    fn record(&mut self, record: Record<'_>, on_message: &mut OnMessage<'_>) -> Result<bool, String> {
+    fn record(
+        &mut self,
+        record: Record<'_>,
+        on_message: &mut OnMessage<'_>,
+    ) -> Result<bool, String> {
         match record {
             Record::Schema { header, .. } => {
                 self.schemas.insert(header.id, header.name);
@@ -130,7 +153,11 @@ impl Linker {
             Record::Channel(c) => {
                 let type_name = self.schemas.get(&c.schema_id).cloned().unwrap_or_default();
                 let info = ChannelInfo {
-                    offered_qos: c.metadata.get("offered_qos_profiles").cloned().unwrap_or_default(),
+                    offered_qos: c
+                        .metadata
+                        .get("offered_qos_profiles")
+                        .cloned()
+                        .unwrap_or_default(),
                     topic: c.topic,
                     type_name,
                     encoding: c.message_encoding,
@@ -144,7 +171,8 @@ impl Linker {
                         header.sequence, header.channel_id
                     ));
                 };
-                on_message(header.channel_id, channel, header.log_time, &data).map_err(|e| e.to_string())?;
+                on_message(header.channel_id, channel, header.log_time, &data)
+                    .map_err(|e| e.to_string())?;
             }
             Record::DataEnd(_) => return Ok(false),
             _ => {}
@@ -162,11 +190,16 @@ impl Linker {
     ) -> Result<(), String> {
         // The claimed size bounds what is decoded; a damaged one must not let that exceed the limit.
         let claimed = header.uncompressed_size;
-        if claimed > limit as u64 || (header.compression.is_empty() && claimed != data.len() as u64) {
+        if claimed > limit as u64 || (header.compression.is_empty() && claimed != data.len() as u64)
+        {
             return Err(format!(
                 "chunk claims {claimed} uncompressed bytes for {} stored ({} compression)",
                 data.len(),
-                if header.compression.is_empty() { "no" } else { &header.compression }
+                if header.compression.is_empty() {
+                    "no"
+                } else {
+                    &header.compression
+                }
             ));
         }
         let records = match header.compression.as_str() {
@@ -174,7 +207,10 @@ impl Linker {
             name => {
                 let out = decompress(name, data, claimed as usize, false)?;
                 if out.len() as u64 != claimed {
-                    return Err(format!("chunk decompresses to {} bytes, not the {claimed} it claims", out.len()));
+                    return Err(format!(
+                        "chunk decompresses to {} bytes, not the {claimed} it claims",
+                        out.len()
+                    ));
                 }
                 std::borrow::Cow::Owned(out)
             }
@@ -198,7 +234,9 @@ impl Linker {
 /// yields what precedes the cut instead of an error (for salvaging the chunk a killed recorder left).
 fn decompress(name: &str, data: &[u8], cap: usize, partial: bool) -> Result<Vec<u8>, String> {
     let mut reader: Box<dyn Read + '_> = match name {
-        "zstd" => Box::new(zstd::stream::read::Decoder::with_buffer(data).map_err(|e| e.to_string())?),
+        "zstd" => {
+            Box::new(zstd::stream::read::Decoder::with_buffer(data).map_err(|e| e.to_string())?)
+        }
         "lz4" => Box::new(lz4::Decoder::new(data).map_err(|e| e.to_string())?),
         other => return Err(format!("unsupported chunk compression `{other}`")),
     };
@@ -214,7 +252,9 @@ fn decompress(name: &str, data: &[u8], cap: usize, partial: bool) -> Result<Vec<
         }
     }
     if out.len() > cap && !partial {
-        return Err(format!("chunk decompresses to more than the {cap} bytes it claims"));
+        return Err(format!(
+            "chunk decompresses to more than the {cap} bytes it claims"
+        ));
     }
     out.truncate(cap);
     Ok(out)
@@ -223,7 +263,11 @@ fn decompress(name: &str, data: &[u8], cap: usize, partial: bool) -> Result<Vec<
 /// Reads the data section from the start, calling `on_message` for each complete message in file
 /// order. Records are walked one by one so the offset of any damage is known exactly; a chunk that was
 /// cut off is decoded as far as its bytes go, since a killed recorder typically leaves one behind.
-fn linear_pass(path: &Path, file_len: u64, on_message: &mut OnMessage<'_>) -> Result<Option<Damage>, BagError> {
+fn linear_pass(
+    path: &Path,
+    file_len: u64,
+    on_message: &mut OnMessage<'_>,
+) -> Result<Option<Damage>, BagError> {
     let mut file = BufReader::with_capacity(1 << 16, File::open(path).map_err(io_err(path))?);
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
@@ -234,7 +278,11 @@ fn linear_pass(path: &Path, file_len: u64, on_message: &mut OnMessage<'_>) -> Re
     let mut linker = Linker::default();
     // The reader checks the 8 magic bytes before the first record.
     let mut offset = mcap::MAGIC.len() as u64;
-    let damage = |record_offset: u64, error: String| Damage { record_offset, salvaged: 0, error };
+    let damage = |record_offset: u64, error: String| Damage {
+        record_offset,
+        salvaged: 0,
+        error,
+    };
     while let Some(event) = reader.next_event() {
         let (opcode, data) = match event {
             Ok(LinearReadEvent::ReadRequest(n)) => {
@@ -244,7 +292,10 @@ fn linear_pass(path: &Path, file_len: u64, on_message: &mut OnMessage<'_>) -> Re
             }
             Ok(LinearReadEvent::Record { opcode, data }) => (opcode, data),
             Err(McapError::BadMagic) => {
-                return Ok(Some(damage(0, "the file does not start with the MCAP magic".into())))
+                return Ok(Some(damage(
+                    0,
+                    "the file does not start with the MCAP magic".into(),
+                )))
             }
             Err(McapError::UnexpectedEof) => {
                 let mut d = damage(offset, "the file ends in the middle of a record".into());
@@ -255,9 +306,9 @@ fn linear_pass(path: &Path, file_len: u64, on_message: &mut OnMessage<'_>) -> Re
         };
         let record_len = 9 + data.len() as u64;
         let result = match mcap::parse_record(opcode, data) {
-            Ok(Record::Chunk { header, data }) => {
-                linker.chunk(header, &data, record_limit(file_len), on_message).map(|()| true)
-            }
+            Ok(Record::Chunk { header, data }) => linker
+                .chunk(header, &data, record_limit(file_len), on_message)
+                .map(|()| true),
             Ok(record) => linker.record(record, on_message),
             Err(e) => Err(e.to_string()),
         };
@@ -282,7 +333,9 @@ fn salvage_cut_chunk(
     let mut file = File::open(path).map_err(io_err(path))?;
     file.seek(SeekFrom::Start(offset)).map_err(io_err(path))?;
     let mut tail = Vec::new();
-    file.take(record_limit(0) as u64).read_to_end(&mut tail).map_err(io_err(path))?;
+    file.take(record_limit(0) as u64)
+        .read_to_end(&mut tail)
+        .map_err(io_err(path))?;
     let Some(records) = cut_chunk_records(&tail) else {
         return Ok(0);
     };
@@ -314,7 +367,9 @@ fn cut_chunk_records(tail: &[u8]) -> Option<Vec<u8>> {
     // Record length, message start/end time, uncompressed size, uncompressed CRC.
     take(&mut buf, 8 + 8 + 8 + 8 + 4)?;
     let name_len = u32::from_le_bytes(take(&mut buf, 4)?.try_into().ok()?) as usize;
-    let compression = std::str::from_utf8(take(&mut buf, name_len)?).ok()?.to_owned();
+    let compression = std::str::from_utf8(take(&mut buf, name_len)?)
+        .ok()?
+        .to_owned();
     take(&mut buf, 8)?; // compressed size
     match compression.as_str() {
         "" => Some(buf.to_vec()),
@@ -328,7 +383,10 @@ impl McapFile {
         let file_len = file.metadata().map_err(io_err(path))?.len();
         // A file cut inside the magic is a (hopeless) truncated MCAP; anything else is not MCAP at all.
         let mut head = Vec::with_capacity(mcap::MAGIC.len());
-        (&mut file).take(mcap::MAGIC.len() as u64).read_to_end(&mut head).map_err(io_err(path))?;
+        (&mut file)
+            .take(mcap::MAGIC.len() as u64)
+            .read_to_end(&mut head)
+            .map_err(io_err(path))?;
         if !mcap::MAGIC.starts_with(&head) {
             return Err(BagError::Corrupt {
                 path: path.to_owned(),
@@ -351,7 +409,10 @@ impl McapFile {
             let t = log_time_ns(path, log_time)?;
             start = Some(start.map_or(t, |s| s.min(t)));
             end = Some(end.map_or(t, |e| e.max(t)));
-            topics.entry(id).or_insert_with(|| channel.topic()).message_count += 1;
+            topics
+                .entry(id)
+                .or_insert_with(|| channel.topic())
+                .message_count += 1;
             count += 1;
             Ok(())
         })?;
@@ -390,9 +451,21 @@ impl McapFile {
             }),
             (None, None) => {}
         }
-        let summary =
-            FileSummary { topics: merge_same_topic(topics.into_values()), start_ns: start, end_ns: end, warnings };
-        Ok((Self { path: path.to_owned(), file_len, summary: None, damaged }, summary))
+        let summary = FileSummary {
+            topics: merge_same_topic(topics.into_values()),
+            start_ns: start,
+            end_ns: end,
+            warnings,
+        };
+        Ok((
+            Self {
+                path: path.to_owned(),
+                file_len,
+                summary: None,
+                damaged,
+            },
+            summary,
+        ))
     }
 
     fn indexed(path: &Path, file_len: u64, summary: Summary) -> (Self, FileSummary) {
@@ -400,22 +473,39 @@ impl McapFile {
         let mut topics = BTreeMap::new();
         for (id, channel) in &summary.channels {
             let mut t = topic_of(channel);
-            t.message_count = stats.and_then(|s| s.channel_message_counts.get(id)).copied().unwrap_or(0);
+            t.message_count = stats
+                .and_then(|s| s.channel_message_counts.get(id))
+                .copied()
+                .unwrap_or(0);
             topics.insert(*id, t);
         }
-        let span = stats
-            .filter(|s| s.message_count > 0)
-            .map(|s| (i64::try_from(s.message_start_time).ok(), i64::try_from(s.message_end_time).ok()));
+        let span = stats.filter(|s| s.message_count > 0).map(|s| {
+            (
+                i64::try_from(s.message_start_time).ok(),
+                i64::try_from(s.message_end_time).ok(),
+            )
+        });
         let file_summary = FileSummary {
             topics: merge_same_topic(topics.into_values()),
             start_ns: span.and_then(|s| s.0),
             end_ns: span.and_then(|s| s.1),
             warnings: Vec::new(),
         };
-        (Self { path: path.to_owned(), file_len, summary: Some(Arc::new(summary)), damaged: false }, file_summary)
+        (
+            Self {
+                path: path.to_owned(),
+                file_len,
+                summary: Some(Arc::new(summary)),
+                damaged: false,
+            },
+            file_summary,
+        )
     }
 
-    pub(crate) fn source(&self, wanted: &HashMap<String, usize>) -> Result<Box<dyn MessageSource>, BagError> {
+    pub(crate) fn source(
+        &self,
+        wanted: &HashMap<String, usize>,
+    ) -> Result<Box<dyn MessageSource>, BagError> {
         match &self.summary {
             Some(summary) => {
                 let options = IndexedReaderOptions::new()
@@ -423,8 +513,11 @@ impl McapFile {
                     .with_record_length_limit(record_limit(self.file_len));
                 let reader = IndexedReader::new_with_options(summary, options)
                     .map_err(mcap_err(&self.path, "reading the chunk indexes"))?;
-                let channel_topic =
-                    summary.channels.iter().filter_map(|(id, c)| wanted.get(&c.topic).map(|&ix| (*id, ix))).collect();
+                let channel_topic = summary
+                    .channels
+                    .iter()
+                    .filter_map(|(id, c)| wanted.get(&c.topic).map(|&ix| (*id, ix)))
+                    .collect();
                 Ok(Box::new(IndexedSource {
                     path: self.path.clone(),
                     file: File::open(&self.path).map_err(io_err(&self.path))?,
@@ -438,27 +531,37 @@ impl McapFile {
                 // No index to sort by: gather the wanted messages and order them by log time. A stable
                 // sort keeps file order for equal stamps, matching what the indexed path yields.
                 let mut messages = Vec::new();
-                let damage = linear_pass(&self.path, self.file_len, &mut |_, channel, log_time, data| {
-                    if let Some(&topic) = wanted.get(&channel.topic) {
-                        messages.push(FileMessage {
-                            topic,
-                            log_time_ns: log_time_ns(&self.path, log_time)?,
-                            data: data.to_vec(),
-                        });
-                    }
-                    Ok(())
-                })?;
+                let damage = linear_pass(
+                    &self.path,
+                    self.file_len,
+                    &mut |_, channel, log_time, data| {
+                        if let Some(&topic) = wanted.get(&channel.topic) {
+                            messages.push(FileMessage {
+                                topic,
+                                log_time_ns: log_time_ns(&self.path, log_time)?,
+                                data: data.to_vec(),
+                            });
+                        }
+                        Ok(())
+                    },
+                )?;
                 messages.sort_by_key(|m| m.log_time_ns);
                 let trailing_error = match damage {
                     // Already reported by `warnings()` when the bag was opened.
                     Some(_) if self.damaged => None,
                     Some(d) => Some(BagError::Corrupt {
                         path: self.path.clone(),
-                        reason: format!("the record at byte {} is unreadable ({})", d.record_offset, d.error),
+                        reason: format!(
+                            "the record at byte {} is unreadable ({})",
+                            d.record_offset, d.error
+                        ),
                     }),
                     None => None,
                 };
-                Ok(Box::new(VecSource { messages: messages.into_iter(), trailing_error }))
+                Ok(Box::new(VecSource {
+                    messages: messages.into_iter(),
+                    trailing_error,
+                }))
             }
         }
     }
@@ -493,12 +596,19 @@ impl IndexedSource {
             };
             match event.map_err(mcap_err(&self.path, "reading messages"))? {
                 IndexedReadEvent::ReadChunkRequest { offset, length } => {
-                    self.file.seek(SeekFrom::Start(offset)).map_err(io_err(&self.path))?;
+                    self.file
+                        .seek(SeekFrom::Start(offset))
+                        .map_err(io_err(&self.path))?;
                     self.buf.resize(length, 0);
-                    self.file.read_exact(&mut self.buf).map_err(io_err(&self.path))?;
+                    self.file
+                        .read_exact(&mut self.buf)
+                        .map_err(io_err(&self.path))?;
                     self.reader
                         .insert_chunk_record_data(offset, &self.buf)
-                        .map_err(mcap_err(&self.path, &format!("decoding the chunk at byte {offset}")))?;
+                        .map_err(mcap_err(
+                            &self.path,
+                            &format!("decoding the chunk at byte {offset}"),
+                        ))?;
                 }
                 IndexedReadEvent::Message { header, data } => {
                     let Some(&topic) = self.channel_topic.get(&header.channel_id) else {

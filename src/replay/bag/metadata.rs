@@ -76,13 +76,18 @@ impl TopicMetadata {
 
 /// Reads and validates `path` (a metadata.yaml).
 pub(crate) fn read(path: &Path) -> Result<Metadata, BagError> {
-    let text = std::fs::read_to_string(path).map_err(|source| BagError::Io { path: path.to_owned(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| BagError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
     parse(&text, path)
 }
 
 pub(crate) fn parse(text: &str, path: &Path) -> Result<Metadata, BagError> {
-    let root: Root = serde_yaml_ng::from_str(text)
-        .map_err(|e| BagError::Metadata { path: path.to_owned(), reason: e.to_string() })?;
+    let root: Root = serde_yaml_ng::from_str(text).map_err(|e| BagError::Metadata {
+        path: path.to_owned(),
+        reason: e.to_string(),
+    })?;
     let meta = root.rosbag2_bagfile_information;
     if meta.relative_file_paths.is_empty() {
         return Err(BagError::Metadata {
@@ -90,7 +95,11 @@ pub(crate) fn parse(text: &str, path: &Path) -> Result<Metadata, BagError> {
             reason: "`relative_file_paths` lists no storage files".into(),
         });
     }
-    if let Some(bad) = meta.relative_file_paths.iter().find(|p| p.is_empty() || p.contains('\0')) {
+    if let Some(bad) = meta
+        .relative_file_paths
+        .iter()
+        .find(|p| p.is_empty() || p.contains('\0'))
+    {
         return Err(BagError::Metadata {
             path: path.to_owned(),
             reason: format!("`relative_file_paths` holds an invalid entry {bad:?}"),
@@ -110,16 +119,31 @@ mod tests {
             name: /scan\n        type: sensor_msgs/msg/LaserScan\n        serialization_format: cdr\n        \
             offered_qos_profiles: \"- depth: 0\\n\"\n      message_count: 3\n";
         let m = parse(humble, Path::new("m.yaml")).unwrap();
-        assert_eq!(m.topics_with_message_count[0].topic_metadata.offered_qos_raw(), "- depth: 0\n");
+        assert_eq!(
+            m.topics_with_message_count[0]
+                .topic_metadata
+                .offered_qos_raw(),
+            "- depth: 0\n"
+        );
         let jazzy = humble.replace("\"- depth: 0\\n\"", "\n          - depth: 0");
         let m = parse(&jazzy, Path::new("m.yaml")).unwrap();
-        assert_eq!(m.topics_with_message_count[0].topic_metadata.offered_qos_raw(), "- depth: 0\n");
+        assert_eq!(
+            m.topics_with_message_count[0]
+                .topic_metadata
+                .offered_qos_raw(),
+            "- depth: 0\n"
+        );
     }
 
     #[test]
     fn empty_file_list_is_an_error_naming_the_file() {
         let text = "rosbag2_bagfile_information:\n  version: 5\n  storage_identifier: sqlite3\n";
-        let err = parse(text, Path::new("/x/metadata.yaml")).unwrap_err().to_string();
-        assert!(err.contains("/x/metadata.yaml") && err.contains("relative_file_paths"), "{err}");
+        let err = parse(text, Path::new("/x/metadata.yaml"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("/x/metadata.yaml") && err.contains("relative_file_paths"),
+            "{err}"
+        );
     }
 }

@@ -100,14 +100,22 @@ impl Storage {
     /// Recognises a bare file by its first bytes, not its extension.
     fn sniff(path: &Path) -> Result<Self, BagError> {
         let mut head = [0u8; 16];
-        let mut file = std::fs::File::open(path).map_err(|source| BagError::Open { path: path.to_owned(), source })?;
+        let mut file = std::fs::File::open(path).map_err(|source| BagError::Open {
+            path: path.to_owned(),
+            source,
+        })?;
         let mut filled = 0;
         while filled < head.len() {
             match file.read(&mut head[filled..]) {
                 Ok(0) => break,
                 Ok(n) => filled += n,
                 Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-                Err(source) => return Err(BagError::Io { path: path.to_owned(), source }),
+                Err(source) => {
+                    return Err(BagError::Io {
+                        path: path.to_owned(),
+                        source,
+                    })
+                }
             }
         }
         let head = &head[..filled];
@@ -116,7 +124,9 @@ impl Storage {
         } else if head.starts_with(mcap::MAGIC) {
             Ok(Storage::Mcap)
         } else {
-            Err(BagError::UnknownFormat { path: path.to_owned() })
+            Err(BagError::UnknownFormat {
+                path: path.to_owned(),
+            })
         }
     }
 }
@@ -209,7 +219,10 @@ impl Bag {
     /// so a corrupt or missing split fails now, not midway through a replay.
     pub fn open(path: impl AsRef<Path>) -> Result<Bag, BagError> {
         let path = path.as_ref();
-        let meta = std::fs::metadata(path).map_err(|source| BagError::Open { path: path.to_owned(), source })?;
+        let meta = std::fs::metadata(path).map_err(|source| BagError::Open {
+            path: path.to_owned(),
+            source,
+        })?;
         if meta.is_dir() {
             Self::open_dir(path)
         } else {
@@ -238,7 +251,9 @@ impl Bag {
     fn open_dir(dir: &Path) -> Result<Bag, BagError> {
         let meta_path = dir.join("metadata.yaml");
         if !meta_path.is_file() {
-            return Err(BagError::NoMetadata { dir: dir.to_owned() });
+            return Err(BagError::NoMetadata {
+                dir: dir.to_owned(),
+            });
         }
         let meta = metadata::read(&meta_path)?;
         let mut warnings = Vec::new();
@@ -264,7 +279,12 @@ impl Bag {
         let storage = match meta.storage_identifier.as_str() {
             "sqlite3" => Storage::Sqlite3,
             "mcap" => Storage::Mcap,
-            other => return Err(BagError::UnsupportedStorage { path: meta_path, storage_id: other.to_owned() }),
+            other => {
+                return Err(BagError::UnsupportedStorage {
+                    path: meta_path,
+                    storage_id: other.to_owned(),
+                })
+            }
         };
 
         // Topics in metadata order; the counts are replaced by what the files actually hold.
@@ -285,7 +305,10 @@ impl Bag {
         for rel in &meta.relative_file_paths {
             let path = dir.join(rel);
             if !path.is_file() {
-                return Err(BagError::MissingFile { path, metadata: meta_path });
+                return Err(BagError::MissingFile {
+                    path,
+                    metadata: meta_path,
+                });
             }
             let (file, summary) = StorageFile::open(&path, storage)?;
             for ft in summary.topics {
@@ -295,7 +318,10 @@ impl Bag {
                         warnings.push(BagWarning {
                             path: path.clone(),
                             byte_offset: None,
-                            message: format!("topic `{}` is in the file but not in metadata.yaml", ft.name),
+                            message: format!(
+                                "topic `{}` is in the file but not in metadata.yaml",
+                                ft.name
+                            ),
                         });
                         topics.push(topic_info(ft));
                     }
@@ -308,7 +334,10 @@ impl Bag {
             file_paths.push(path);
         }
         for t in &meta.topics_with_message_count {
-            let actual = topics.iter().find(|x| x.name == t.topic_metadata.name).map_or(0, |x| x.message_count);
+            let actual = topics
+                .iter()
+                .find(|x| x.name == t.topic_metadata.name)
+                .map_or(0, |x| x.message_count);
             if actual != t.message_count {
                 warnings.push(BagWarning {
                     path: meta_path.clone(),
@@ -373,7 +402,10 @@ impl Bag {
 
     /// Every topic of ROS type `type_name` (e.g. `sensor_msgs/msg/LaserScan`), in topic order.
     pub fn find_topic_by_type(&self, type_name: &str) -> Vec<&TopicInfo> {
-        self.topics.iter().filter(|t| t.type_name == type_name).collect()
+        self.topics
+            .iter()
+            .filter(|t| t.type_name == type_name)
+            .collect()
     }
 
     /// Total number of messages over all topics.
@@ -409,14 +441,24 @@ impl Bag {
     /// error, since anything after it could no longer be guaranteed to be in order.
     pub fn messages(&self, selection: &TopicSelection) -> Result<Messages, BagError> {
         let wanted: HashMap<String, usize> = match selection {
-            TopicSelection::All => self.topics.iter().enumerate().map(|(i, t)| (t.name.clone(), i)).collect(),
+            TopicSelection::All => self
+                .topics
+                .iter()
+                .enumerate()
+                .map(|(i, t)| (t.name.clone(), i))
+                .collect(),
             TopicSelection::Topics(names) => {
                 let mut wanted = HashMap::new();
                 for name in names {
                     let Some(i) = self.topics.iter().position(|t| &t.name == name) else {
                         return Err(BagError::UnknownTopic {
                             topic: name.clone(),
-                            available: self.topics.iter().map(|t| t.name.as_str()).collect::<Vec<_>>().join(", "),
+                            available: self
+                                .topics
+                                .iter()
+                                .map(|t| t.name.as_str())
+                                .collect::<Vec<_>>()
+                                .join(", "),
                         });
                     };
                     wanted.insert(name.clone(), i);
@@ -424,7 +466,11 @@ impl Bag {
                 wanted
             }
         };
-        let sources = self.files.iter().map(|f| f.source(&wanted)).collect::<Result<Vec<_>, _>>()?;
+        let sources = self
+            .files
+            .iter()
+            .map(|f| f.source(&wanted))
+            .collect::<Result<Vec<_>, _>>()?;
         Ok(Messages {
             heads: sources.iter().map(|_| None).collect(),
             live: vec![true; sources.len()],
@@ -493,7 +539,9 @@ impl Iterator for Messages {
         let mut best: Option<usize> = None;
         for (i, head) in self.heads.iter().enumerate() {
             if let Some(m) = head {
-                if best.is_none_or(|b| m.log_time_ns < self.heads[b].as_ref().map_or(i64::MAX, |x| x.log_time_ns)) {
+                if best.is_none_or(|b| {
+                    m.log_time_ns < self.heads[b].as_ref().map_or(i64::MAX, |x| x.log_time_ns)
+                }) {
                     best = Some(i);
                 }
             }

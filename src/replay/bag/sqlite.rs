@@ -25,7 +25,9 @@ pub(crate) struct SqliteFile {
 /// locks and never creates `-journal`/`-wal`/`-shm` files next to the bag.
 fn connect(path: &Path) -> Result<Connection, BagError> {
     let uri = format!("file:{}?mode=ro&immutable=1", uri_escape(path));
-    let flags = OpenFlags::SQLITE_OPEN_READ_ONLY | OpenFlags::SQLITE_OPEN_URI | OpenFlags::SQLITE_OPEN_NO_MUTEX;
+    let flags = OpenFlags::SQLITE_OPEN_READ_ONLY
+        | OpenFlags::SQLITE_OPEN_URI
+        | OpenFlags::SQLITE_OPEN_NO_MUTEX;
     Connection::open_with_flags(uri, flags).map_err(|source| BagError::Sqlite {
         path: path.to_owned(),
         context: "opening the database".into(),
@@ -50,7 +52,11 @@ fn uri_escape(path: &Path) -> String {
 
 fn sql_err<'a>(path: &'a Path, context: &str) -> impl FnOnce(rusqlite::Error) -> BagError + 'a {
     let context = context.to_owned();
-    move |source| BagError::Sqlite { path: path.to_owned(), context, source }
+    move |source| BagError::Sqlite {
+        path: path.to_owned(),
+        context,
+        source,
+    }
 }
 
 impl SqliteFile {
@@ -89,7 +95,8 @@ impl SqliteFile {
                 })
                 .map_err(sql_err(path, "reading the topics table"))?;
             for row in rows {
-                let (id, name, type_name, fmt, qos) = row.map_err(sql_err(path, "reading the topics table"))?;
+                let (id, name, type_name, fmt, qos) =
+                    row.map_err(sql_err(path, "reading the topics table"))?;
                 topic_names.insert(id, name.clone());
                 topics.push((
                     id,
@@ -117,7 +124,9 @@ impl SqliteFile {
             let Some((_, topic)) = topics.iter_mut().find(|(tid, _)| *tid == id) else {
                 return Err(BagError::Corrupt {
                     path: path.to_owned(),
-                    reason: format!("{count} messages reference topic_id {id}, which the topics table lacks"),
+                    reason: format!(
+                        "{count} messages reference topic_id {id}, which the topics table lacks"
+                    ),
                 });
             };
             topic.message_count = u64::try_from(count).unwrap_or(0);
@@ -135,7 +144,9 @@ impl SqliteFile {
             warnings.push(BagWarning {
                 path: path.to_owned(),
                 byte_offset: None,
-                message: "the messages table has no timestamp index; reading in time order will be slow".into(),
+                message:
+                    "the messages table has no timestamp index; reading in time order will be slow"
+                        .into(),
             });
         }
         let summary = FileSummary {
@@ -144,15 +155,27 @@ impl SqliteFile {
             end_ns: end,
             warnings,
         };
-        Ok((Self { path: path.to_owned(), topic_names }, summary))
+        Ok((
+            Self {
+                path: path.to_owned(),
+                topic_names,
+            },
+            summary,
+        ))
     }
 
     /// A log-time-ordered stream of this file's messages on the topics in `wanted` (topic name → bag
     /// topic index).
-    pub(crate) fn source(&self, wanted: &HashMap<String, usize>) -> Result<Box<dyn MessageSource>, BagError> {
+    pub(crate) fn source(
+        &self,
+        wanted: &HashMap<String, usize>,
+    ) -> Result<Box<dyn MessageSource>, BagError> {
         let conn = connect(&self.path)?;
-        let mut ids: Vec<(i64, usize)> =
-            self.topic_names.iter().filter_map(|(id, name)| wanted.get(name).map(|&ix| (*id, ix))).collect();
+        let mut ids: Vec<(i64, usize)> = self
+            .topic_names
+            .iter()
+            .filter_map(|(id, name)| wanted.get(name).map(|&ix| (*id, ix)))
+            .collect();
         ids.sort_unstable();
         let filter = if ids.len() == self.topic_names.len() {
             String::new()
@@ -198,15 +221,22 @@ struct SqliteSource {
 impl SqliteSource {
     fn fetch_page(&mut self) -> Result<(), BagError> {
         let ctx = "reading messages";
-        let mut stmt = self.conn.prepare_cached(&self.sql).map_err(sql_err(&self.path, ctx))?;
-        let mut rows = stmt.query(rusqlite::params![self.cursor.0, self.cursor.1]).map_err(sql_err(&self.path, ctx))?;
+        let mut stmt = self
+            .conn
+            .prepare_cached(&self.sql)
+            .map_err(sql_err(&self.path, ctx))?;
+        let mut rows = stmt
+            .query(rusqlite::params![self.cursor.0, self.cursor.1])
+            .map_err(sql_err(&self.path, ctx))?;
         let mut n = 0;
         while let Some(r) = rows.next().map_err(sql_err(&self.path, ctx))? {
             n += 1;
             let id: i64 = r.get(0).map_err(sql_err(&self.path, ctx))?;
             let topic_id: i64 = r.get(1).map_err(sql_err(&self.path, ctx))?;
             let ts: i64 = r.get(2).map_err(sql_err(&self.path, ctx))?;
-            let data: Vec<u8> = r.get(3).map_err(sql_err(&self.path, &format!("reading message row id {id}")))?;
+            let data: Vec<u8> = r
+                .get(3)
+                .map_err(sql_err(&self.path, &format!("reading message row id {id}")))?;
             self.cursor = (ts, id);
             let Some(&topic) = self.topic_index.get(&topic_id) else {
                 return Err(BagError::Corrupt {
@@ -214,7 +244,11 @@ impl SqliteSource {
                     reason: format!("message row id {id} references unknown topic_id {topic_id}"),
                 });
             };
-            self.page.push_back(FileMessage { topic, log_time_ns: ts, data });
+            self.page.push_back(FileMessage {
+                topic,
+                log_time_ns: ts,
+                data,
+            });
         }
         if n < PAGE_ROWS {
             self.exhausted = true;
