@@ -418,3 +418,12 @@ fn a_message_that_does_not_decode_is_an_error_naming_topic_and_index() {
     let msg = e.to_string();
     assert!(msg.contains("/scan") && msg.contains("#2") && msg.contains("--scan-topic"), "{msg}");
 }
+
+/// Not a check: writes a paper-sized random actor (184→256→256→128→2) to `$DFPS_BENCH_MODEL` so the replay
+/// speed in docs/performance.md is measured with real inference cost before a trained model exists.
+#[test]
+#[ignore = "helper for the benchmark in docs/performance.md"]
+fn write_bench_model() {
+    let path = std::env::var("DFPS_BENCH_MODEL").expect("set DFPS_BENCH_MODEL=/path/model.safetensors");
+    common::random_model(0).save(Path::new(&path)).unwrap();
+}
