@@ -555,7 +555,6 @@ pub fn run_with(
         tick(start + k * period_ns, &mut planner, recorded, &mut mcap)?;
         k += 1;
     }
-    drop(tick);
     if let Some(b) = bar {
         b.finish_and_clear();
     }
