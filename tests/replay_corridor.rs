@@ -397,26 +397,39 @@ fn a_missing_model_says_how_to_get_one_and_bad_overrides_name_the_candidates() {
     assert!(e.contains("nav_msgs/msg/Odometry"), "{e}");
 }
 
+/// A bare MCAP with `/scan` messages `(log time ns, payload)`.
+fn scan_mcap(path: &Path, msgs: &[(u64, Vec<u8>)]) {
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(fs::File::create(path).unwrap())).unwrap();
+    let s = w.add_schema("sensor_msgs/msg/LaserScan", "ros2msg", b"").unwrap();
+    let ch = w.add_channel(s, "/scan", "cdr", &Default::default()).unwrap();
+    for (k, (t, data)) in msgs.iter().enumerate() {
+        let h = mcap::records::MessageHeader { channel_id: ch, sequence: k as u32, log_time: *t, publish_time: *t };
+        w.write_to_known_channel(&h, data).unwrap();
+    }
+    w.finish().unwrap();
+}
+
 #[test]
 fn a_message_that_does_not_decode_is_an_error_naming_topic_and_index() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("bad.mcap");
-    {
-        let mut w = mcap::Writer::new(std::io::BufWriter::new(fs::File::create(&path).unwrap())).unwrap();
-        let s = w.add_schema("sensor_msgs/msg/LaserScan", "ros2msg", b"").unwrap();
-        let ch = w.add_channel(s, "/scan", "cdr", &Default::default()).unwrap();
-        let good = msg_bridge::msgs::encode(&common::open_scan(common::t(1.0)));
-        for (k, data) in [good.clone(), good, vec![0, 1, 0, 0, 7]].iter().enumerate() {
-            let t = 1_000_000_000 + k as u64 * 100_000_000;
-            let h = mcap::records::MessageHeader { channel_id: ch, sequence: k as u32, log_time: t, publish_time: t };
-            w.write_to_known_channel(&h, data).unwrap();
-        }
-        w.finish().unwrap();
-    }
+    let good = msg_bridge::msgs::encode(&common::open_scan(common::t(1.0)));
+    scan_mcap(&path, &[(1_000_000_000, good.clone()), (1_100_000_000, good), (1_200_000_000, vec![0, 1, 0, 0, 7])]);
     let e = run(&path, &model(), &ReplayOptions::default()).unwrap_err();
     assert!(matches!(e, ReplayError::Decode { index: 2, .. }), "{e:?}");
     let msg = e.to_string();
     assert!(msg.contains("/scan") && msg.contains("#2") && msg.contains("--scan-topic"), "{msg}");
+}
+
+#[test]
+fn a_mis_stamped_message_a_month_away_is_an_error_not_a_billion_ticks() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("far.mcap");
+    let good = msg_bridge::msgs::encode(&common::open_scan(common::t(1.0)));
+    scan_mcap(&path, &[(1_000_000_000, good.clone()), (1_000_000_000 + 30 * 86_400 * 1_000_000_000, good)]);
+    let e = run(&path, &model(), &ReplayOptions::default()).unwrap_err();
+    assert!(matches!(e, ReplayError::TooLong { .. }), "{e:?}");
+    assert!(e.to_string().contains("mis-stamped"), "{e}");
 }
 
 /// Not a check: writes a paper-sized random actor (184→256→256→128→2) to `$DFPS_BENCH_MODEL` so the replay

@@ -36,6 +36,9 @@ pub const TWIST_TYPE: &str = "geometry_msgs/msg/Twist";
 /// Recorded velocity command, stamped (Nav2 Jazzy `enable_stamped_cmd_vel`).
 pub const TWIST_STAMPED_TYPE: &str = "geometry_msgs/msg/TwistStamped";
 
+/// Most ticks one replay runs: 10 million (about 11.6 days of bag time at 10 Hz).
+pub const MAX_TICKS: i64 = 10_000_000;
+
 /// How to replay a bag.
 #[derive(Debug, Clone)]
 pub struct ReplayOptions {
@@ -130,6 +133,19 @@ pub enum ReplayError {
     /// The bag has no messages, so there is no bag time to replay on.
     #[error("{0}: the bag holds no messages, nothing to replay")]
     Empty(PathBuf),
+    /// The bag's messages span more ticks than a replay will run.
+    #[error(
+        "{path}: messages span {span_s:.0} s, {ticks} ticks at the control rate (limit {MAX_TICKS}); a message \
+         is probably mis-stamped: check `ros2 bag info`, or replay a cut of the bag"
+    )]
+    TooLong {
+        /// The bag.
+        path: PathBuf,
+        /// First to last log time, s.
+        span_s: f64,
+        /// Ticks it would take.
+        ticks: i64,
+    },
     /// A replay option is out of range.
     #[error("invalid replay option: {0}")]
     Option(String),
@@ -430,6 +446,16 @@ pub fn run_with(
         (Some(s), Some(e)) if bag.message_count() > 0 => (s, e),
         _ => return Err(ReplayError::Empty(bag_path.to_owned())),
     };
+    let period_ns = (1e9 / opts.control_rate_hz).round() as i64;
+    // A damaged or mis-stamped message far from the rest would otherwise ask for billions of ticks.
+    let n_ticks = (end - start) / period_ns + 1;
+    if n_ticks > MAX_TICKS {
+        return Err(ReplayError::TooLong {
+            path: bag_path.to_owned(),
+            span_s: (end - start) as f64 * 1e-9,
+            ticks: n_ticks,
+        });
+    }
     let (role_of, role_names) = roles(&bag, opts)?;
     let mut planner = Planner::new(model.clone(), opts.planner.clone())?;
     let global = opts.planner.global_frame.clone();
@@ -447,10 +473,9 @@ pub fn run_with(
     let topics = bag.topics();
     let mut counts = vec![0u64; topics.len()];
     let mut decoded = vec![0u64; topics.len()];
-    let period_ns = (1e9 / opts.control_rate_hz).round() as i64;
     let mut k: i64 = 0;
     let mut recorded: Option<[f64; 2]> = None;
-    let mut ticks: Vec<TickRecord> = Vec::with_capacity(((end - start) / period_ns + 1).max(0) as usize);
+    let mut ticks: Vec<TickRecord> = Vec::with_capacity(n_ticks.max(0) as usize);
     let mut plans_received = 0u64;
     let mut plan_rejections = Vec::new();
     let mut plans_rejected = 0u64;
