@@ -107,7 +107,7 @@ pub enum ReplayError {
     },
     /// No model at the given path.
     #[error(
-        "no policy model at {path}: train one with `dfps-nav train` (it exports models/dfps_nav.safetensors) \
+        "no policy model at {path}: train one with `dfps-nav train` \
          or pass --model PATH"
     )]
     ModelMissing {
