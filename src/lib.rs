@@ -4,6 +4,10 @@
 
 pub mod sim;
 
+/// The ROS 2 local-planner node (DDS plumbing around the planner core).
+#[cfg(feature = "node")]
+pub mod node;
+
 #[cfg(feature = "train")]
 pub mod rl;
 

@@ -25,12 +25,50 @@ enum Command {
     Bench(BenchCommand),
     /// Draw a generated scene (obstacles, traps, start, goal, LiDAR rays) as SVG.
     Render(RenderArgs),
+    /// Run the ROS 2 local-planner node (same code as the `local_planner` binary); takes ROS arguments,
+    /// e.g. `dfps-nav node --ros-args --params-file launch_docs/config/local_planner.yaml`.
+    #[cfg(feature = "node")]
+    Node(NodeArgs),
+}
+
+#[cfg(feature = "node")]
+#[derive(clap::Args)]
+struct NodeArgs {
+    /// ROS arguments (`--ros-args -p name:=value --params-file FILE -r from:=to …`), passed through.
+    #[arg(trailing_var_arg = true, allow_hyphen_values = true, num_args = 0..)]
+    ros_args: Vec<String>,
 }
 
 #[derive(Subcommand)]
 enum BenchCommand {
     /// Simulator env-steps per second with random actions, LiDAR on, all obstacles.
     Sim(BenchSimArgs),
+    /// ROS node timing over DDS loopback: scan→cmd_vel latency, 10 Hz period jitter, CPU and RSS.
+    #[cfg(feature = "node")]
+    Node(BenchNodeArgs),
+}
+
+#[cfg(feature = "node")]
+#[derive(clap::Args)]
+struct BenchNodeArgs {
+    /// Scan-triggered control steps timed for the scan→cmd_vel latency (in-process, DDS loopback).
+    #[arg(long, default_value_t = 5000)]
+    ticks: usize,
+    /// Rate of the synthetic scans during the latency phase, Hz.
+    #[arg(long, default_value_t = 200.0)]
+    scan_hz: f64,
+    /// Seconds of the 10 Hz phase (period jitter, CPU, RSS of a separate node process).
+    #[arg(long, default_value_t = 60.0)]
+    jitter_secs: f64,
+    /// Policy model; default: a randomly initialised actor written to a temp file.
+    #[arg(long)]
+    model: Option<PathBuf>,
+    /// DDS domain for the benchmark's participants (loopback only).
+    #[arg(long, default_value_t = 90)]
+    domain: u16,
+    /// Print one JSON object instead of a sentence.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args)]
@@ -88,6 +126,27 @@ fn load_sim_config(path: Option<&PathBuf>) -> Result<SimConfig, String> {
 
 fn run(cli: Cli) -> Result<(), String> {
     match cli.command {
+        #[cfg(feature = "node")]
+        Command::Node(a) => {
+            dfps_nav::node::run::run_main(a.ros_args, dfps_nav::node::planner_api::load_planner)
+                .map_err(|e| e.to_string())?;
+        }
+        #[cfg(feature = "node")]
+        Command::Bench(BenchCommand::Node(a)) => {
+            let cfg = dfps_nav::node::bench::BenchConfig {
+                ticks: a.ticks,
+                scan_hz: a.scan_hz,
+                jitter_secs: a.jitter_secs,
+                model: a.model,
+                domain: a.domain,
+            };
+            let r = dfps_nav::node::bench::run(&cfg).map_err(|e| e.to_string())?;
+            if a.json {
+                println!("{}", serde_json::to_string(&r).map_err(|e| e.to_string())?);
+            } else {
+                println!("{}", r.summary());
+            }
+        }
         Command::Bench(BenchCommand::Sim(a)) => {
             let cfg = load_sim_config(a.sim_config.as_ref())?;
             let r = sim::bench::run(&cfg, a.scenario, a.envs, a.steps, a.seed).map_err(|e| e.to_string())?;

@@ -1,0 +1,39 @@
+# Parameters of the DFPS-Nav local planner (node `dfps_nav_local_planner`).
+# Every value below is the built-in default; edit what differs on your robot.
+# Load with: ros2 run dfps_nav local_planner --ros-args --params-file <this file>
+dfps_nav_local_planner:
+  ros__parameters:
+    # Policy model (.safetensors). Empty: share/dfps_nav/models/dfps_nav_policy.safetensors of the install.
+    model_path: ""
+    # Control loop rate in Hz. The policy was trained at 10 Hz (dt = 0.1 s); other rates change its dynamics.
+    control_frequency: 10.0
+    # Speed limit in m/s; at most 0.5 (the policy's v_max). Nav2 speed_limit messages lower it further.
+    max_speed: 0.5
+    # Per-axis acceleration limit in m/s^2.
+    max_accel: 1.0
+    # Distance along the global plan to the local goal fed to the policy, m (LiDAR range is 1 m).
+    lookahead_distance: 0.8
+    # The goal counts as reached within this distance, m (Nav2's default goal checker uses 0.25).
+    xy_goal_tolerance: 0.25
+    # A scan older than this stops the robot, s. With a 10 Hz loop the zero twist follows within
+    # scan_timeout + 0.1 s.
+    scan_timeout: 0.2
+    # Odometry older than this stops the robot, s.
+    odom_timeout: 0.25
+    # Robot radius and extra clearance, m.
+    robot_radius: 0.2
+    footprint_inflation: 0.05
+    # Frames.
+    base_frame: base_link
+    odom_frame: odom
+    global_frame: map
+    # Follow /clock (simulation).
+    use_sim_time: false
+    # Publish geometry_msgs/TwistStamped on cmd_vel (Nav2 Jazzy's enable_stamped_cmd_vel) instead of Twist.
+    enable_stamped_cmd_vel: false
+    # follow_path: abort with NO_VALID_CONTROL / TF_ERROR after this long without a valid command, s.
+    failure_tolerance: 0.5
+    # follow_path: abort with CONTROLLER_TIMED_OUT if the goal is not reached in this time (0 = never), s.
+    goal_timeout: 0.0
+    # FollowPath action message layout: jazzy (also iron, kilted, rolling) or humble.
+    nav2_distro: jazzy

@@ -1,0 +1,40 @@
+# Nav2 params overlay: run Nav2 without its controller_server and let dfps_nav_local_planner serve
+# `follow_path`. Pass it after your normal Nav2 params file (later files override earlier ones), and start
+# Nav2 with a launch file that does not start controller_server (see launch_docs/README.md).
+
+# The lifecycle manager must not wait for a controller_server that is not running.
+lifecycle_manager_navigation:
+  ros__parameters:
+    autostart: true
+    node_names:
+      - smoother_server
+      - planner_server
+      - behavior_server
+      - velocity_smoother
+      - collision_monitor
+      - bt_navigator
+      - waypoint_follower
+
+# bt_navigator's FollowPath BT node calls the `follow_path` action, which this node serves; the
+# controller_id / goal_checker_id it sends are accepted and ignored (there is one policy).
+bt_navigator:
+  ros__parameters:
+    # Nav2's default FollowPath server timeout; the node answers goals immediately.
+    default_server_timeout: 20
+
+# Nav2's velocity_smoother subscribes `cmd_vel_nav` (the controller's output) and feeds collision_monitor:
+# remap the node's cmd_vel there (`-r cmd_vel:=cmd_vel_nav`) to keep both safety stages.
+velocity_smoother:
+  ros__parameters:
+    max_velocity: [0.5, 0.5, 0.0]
+    min_velocity: [-0.5, -0.5, 0.0]
+    max_accel: [1.0, 1.0, 0.0]
+    max_decel: [-1.0, -1.0, 0.0]
+
+dfps_nav_local_planner:
+  ros__parameters:
+    base_frame: base_link
+    odom_frame: odom
+    global_frame: map
+    xy_goal_tolerance: 0.25
+    nav2_distro: jazzy

@@ -1,0 +1,337 @@
+//! `dfps-nav bench node`: the node's timing and footprint over DDS loopback.
+//!
+//! Two phases, both with the real planner and a synthetic robot ([`super::harness`]) on a loopback-only
+//! DDS domain:
+//!
+//! 1. **Latency, in-process.** The node runs on its own thread in scan-triggered mode
+//!    ([`RunOptions::tick_on_scan`]) while the harness publishes 360-beam scans at `scan_hz`; for each
+//!    scan the node records the time from taking the sample off the DDS reader to `cmd_vel` having been
+//!    written (decode → `on_scan` → `step` → CDR encode → DDS write). The node's own 10 Hz timer keeps
+//!    running alongside and its tick times give the in-process period jitter under that load.
+//! 2. **10 Hz, separate process.** The node runs as a child process (`dfps-nav node`, the code
+//!    `local_planner` runs) with scans at 10 Hz; the harness timestamps every `cmd_vel` on arrival (period
+//!    jitter as a base controller sees it, DDS delivery included) and reads the child's CPU time and RSS
+//!    from `/proc`, so those numbers are the node's alone, not the harness's. Ends with SIGINT and checks
+//!    that a final zero twist arrives and the process exits 0.
+
+use super::harness::{self, World};
+use super::planner_api::PlannerCore;
+use super::run::{block_on_local, run as run_node, NodeError, NodeSetup, RunOptions};
+use super::Wire;
+use msg_bridge::msgs;
+use serde::Serialize;
+use std::cell::RefCell;
+use std::path::PathBuf;
+use std::rc::Rc;
+use std::time::{Duration, Instant};
+
+/// Benchmark settings.
+#[derive(Debug, Clone)]
+pub struct BenchConfig {
+    /// Scan-triggered ticks to time in phase 1.
+    pub ticks: usize,
+    /// Scan rate in phase 1, Hz.
+    pub scan_hz: f64,
+    /// Length of phase 2, s.
+    pub jitter_secs: f64,
+    /// Model file (the caller creates a random one when the user gave none).
+    pub model: Option<PathBuf>,
+    /// DDS domain.
+    pub domain: u16,
+}
+
+/// Benchmark results (all times measured on this machine, see the field docs for what each covers).
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchResult {
+    /// Scan-triggered ticks timed.
+    pub ticks: usize,
+    /// Scans published in phase 1 (best effort: a few may be dropped under load).
+    pub scans_published: usize,
+    /// Median scan-taken → cmd_vel-written, µs.
+    pub tick_latency_us_p50: f64,
+    /// 99th percentile of the same, µs (target ≤ 1,000).
+    pub tick_latency_us_p99: f64,
+    /// Maximum, µs.
+    pub tick_latency_us_max: f64,
+    /// Timer ticks in phase 1.
+    pub inprocess_timer_ticks: usize,
+    /// p99 of |period − 100 ms| of the node's own 10 Hz timer in phase 1 (under `scan_hz` load), ms.
+    pub inprocess_period_jitter_ms_p99: f64,
+    /// `cmd_vel` messages timed in phase 2.
+    pub cmd_vel_received: usize,
+    /// Mean `cmd_vel` rate in phase 2, Hz.
+    pub cmd_vel_hz: f64,
+    /// p99 of |inter-arrival − 100 ms| of `cmd_vel` in phase 2 (node process, DDS delivery included), ms
+    /// (target ≤ 5).
+    pub period_jitter_ms_p99: f64,
+    /// Resident set of the node process at the end of phase 2, MB (target ≤ 30).
+    pub rss_mb: f64,
+    /// Peak resident set of the node process, MB.
+    pub rss_peak_mb: f64,
+    /// CPU time of the node process over phase 2 / wall time, in % of one core.
+    pub cpu_percent_one_core: f64,
+    /// The node exited 0 after SIGINT and a final zero twist arrived.
+    pub clean_shutdown: bool,
+}
+
+impl BenchResult {
+    /// One-paragraph human summary.
+    pub fn summary(&self) -> String {
+        format!(
+            "scan→cmd_vel latency over {} ticks: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; in-process 10 Hz timer \
+             jitter p99 {:.2} ms; node process at 10 Hz: cmd_vel {:.2} Hz, period jitter p99 {:.2} ms, RSS {:.1} MB \
+             (peak {:.1}), CPU {:.2}% of one core, clean shutdown: {}",
+            self.ticks,
+            self.tick_latency_us_p50,
+            self.tick_latency_us_p99,
+            self.tick_latency_us_max,
+            self.inprocess_period_jitter_ms_p99,
+            self.cmd_vel_hz,
+            self.period_jitter_ms_p99,
+            self.rss_mb,
+            self.rss_peak_mb,
+            self.cpu_percent_one_core,
+            self.clean_shutdown
+        )
+    }
+}
+
+/// Why the benchmark failed.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    /// DDS or node failure.
+    #[error(transparent)]
+    Node(#[from] NodeError),
+    /// Something the benchmark needs did not happen.
+    #[error("bench node: {0}")]
+    Failed(String),
+}
+
+/// `q`-quantile (0..=1) of `v` (sorted copy, nearest rank).
+pub fn quantile(v: &[f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut s = v.to_vec();
+    s.sort_by(f64::total_cmp);
+    let i = ((q * s.len() as f64).ceil() as usize).clamp(1, s.len()) - 1;
+    s[i]
+}
+
+/// |Δt − period| of consecutive timestamps, ms.
+fn jitter_ms(times_s: &[f64], period_s: f64) -> Vec<f64> {
+    times_s.windows(2).map(|w| ((w[1] - w[0]) - period_s).abs() * 1e3).collect()
+}
+
+/// Run both phases. `make` builds the planner for phase 1; `node_exe` + `node_args` start the phase-2
+/// node process (normally the `dfps-nav` executable with `node`).
+pub fn run_with<P, F>(cfg: &BenchConfig, make: F, node_exe: PathBuf, node_args: Vec<String>) -> Result<BenchResult, BenchError>
+where
+    P: PlannerCore + Send + 'static,
+    F: FnOnce(&NodeSetup) -> Result<P, String>,
+{
+    let model = cfg.model.clone().ok_or_else(|| BenchError::Failed("no model file given".into()))?;
+    let model_arg = format!("model_path:={}", model.display());
+    let setup = NodeSetup::from_args_and_env(["--ros-args", "-p", model_arg.as_str()], harness::dds(cfg.domain))?;
+    let planner = make(&setup).map_err(NodeError::Planner)?;
+
+    // ---- phase 1: in-process latency ----
+    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
+    let node_setup = setup.clone();
+    let node = std::thread::spawn(move || {
+        let opts = RunOptions { tick_on_scan: true, record_timing: true };
+        block_on_local(run_node(&node_setup, planner, opts, async {
+            let _ = stop_rx.await;
+        }))
+    });
+    let scans_published = block_on_local(phase1_harness(cfg))??;
+    let _ = stop_tx.send(());
+    let stats = node.join().map_err(|_| BenchError::Failed("the node thread panicked".into()))???;
+    let skip = stats.scan_to_cmd_us.len().saturating_sub(cfg.ticks);
+    let lat = &stats.scan_to_cmd_us[skip..];
+    if lat.len() < cfg.ticks {
+        return Err(BenchError::Failed(format!(
+            "only {} of {} scans reached the node; lower --scan-hz",
+            lat.len(),
+            cfg.ticks
+        )));
+    }
+    let timer_jitter = jitter_ms(&stats.tick_times_s, 0.1);
+
+    // ---- phase 2: node process at 10 Hz ----
+    let p2 = block_on_local(phase2(cfg, node_exe, node_args, &model))??;
+
+    Ok(BenchResult {
+        ticks: lat.len(),
+        scans_published,
+        tick_latency_us_p50: quantile(lat, 0.5),
+        tick_latency_us_p99: quantile(lat, 0.99),
+        tick_latency_us_max: quantile(lat, 1.0),
+        inprocess_timer_ticks: stats.tick_times_s.len(),
+        inprocess_period_jitter_ms_p99: quantile(&timer_jitter, 0.99),
+        cmd_vel_received: p2.arrivals,
+        cmd_vel_hz: p2.hz,
+        period_jitter_ms_p99: p2.jitter_p99,
+        rss_mb: p2.rss_mb,
+        rss_peak_mb: p2.rss_peak_mb,
+        cpu_percent_one_core: p2.cpu_percent,
+        clean_shutdown: p2.clean,
+    })
+}
+
+/// Publish the robot and a plan until the node drives, then `ticks` (+10 %) scans at `scan_hz`.
+async fn phase1_harness(cfg: &BenchConfig) -> Result<usize, BenchError> {
+    let mut h = harness::harness_node(cfg.domain, "bench_harness")?;
+    let world = Rc::new(RefCell::new(World { scans_on: false, ..Default::default() }));
+    harness::spawn_robot_at(&mut h, Rc::clone(&world), 50.0)?;
+    let cmd = harness::record_cmd_vel(&mut h, "/cmd_vel")?;
+    let plan_pub = harness::publisher::<msgs::Path>(&mut h, "/plan", harness::qos(true, false, 1))?;
+    // Scans come from the robot task at 50 Hz until the node drives; then from the timed loop below.
+    world.borrow_mut().scans_on = true;
+    wait_for_commands(&plan_pub, &cmd, Duration::from_secs(30)).await?;
+    world.borrow_mut().scans_on = false;
+    let scan_pub = harness::publisher::<msgs::LaserScan>(&mut h, "/scan", harness::qos(false, false, 5))?;
+    tokio::time::sleep(Duration::from_millis(500)).await;
+    let n = cfg.ticks + cfg.ticks / 10 + 10;
+    let mut iv = tokio::time::interval(Duration::from_secs_f64(1.0 / cfg.scan_hz));
+    iv.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let scan = harness::scan_msg(360, 3.0);
+    for _ in 0..n {
+        iv.tick().await;
+        let mut s = scan.clone();
+        s.header.stamp = harness::wall_stamp();
+        scan_pub
+            .publish(Wire(s))
+            .map_err(|e| BenchError::Failed(format!("scan publish failed: {e:?}")))?;
+    }
+    tokio::time::sleep(Duration::from_millis(300)).await;
+    Ok(n)
+}
+
+async fn wait_for_commands(
+    plan_pub: &ros2_client::Publisher<Wire<msgs::Path>>,
+    cmd: &harness::CmdLog,
+    timeout: Duration,
+) -> Result<(), BenchError> {
+    let end = Instant::now() + timeout;
+    while Instant::now() < end {
+        let _ = plan_pub.publish(Wire(harness::straight_path([2.0, 0.0])));
+        if harness::wait_until(Duration::from_millis(500), || cmd.borrow().len() >= 3).await {
+            return Ok(());
+        }
+    }
+    Err(BenchError::Failed(format!("no cmd_vel from the node within {} s", timeout.as_secs())))
+}
+
+struct Phase2 {
+    arrivals: usize,
+    hz: f64,
+    jitter_p99: f64,
+    rss_mb: f64,
+    rss_peak_mb: f64,
+    cpu_percent: f64,
+    clean: bool,
+}
+
+/// CPU seconds (user + system) of process `pid`.
+fn cpu_seconds(pid: u32) -> Option<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the parenthesised command name; utime and stime are fields 14 and 15 (1-based).
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / clock_ticks_per_second())
+}
+
+fn clock_ticks_per_second() -> f64 {
+    std::process::Command::new("getconf")
+        .arg("CLK_TCK")
+        .output()
+        .ok()
+        .and_then(|o| String::from_utf8_lossy(&o.stdout).trim().parse().ok())
+        .unwrap_or(100.0)
+}
+
+/// `VmRSS` and `VmHWM` of `pid`, MB.
+fn rss_mb(pid: u32) -> Option<(f64, f64)> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let kb = |key: &str| -> Option<f64> {
+        s.lines().find(|l| l.starts_with(key))?.split_whitespace().nth(1)?.parse::<f64>().ok()
+    };
+    Some((kb("VmRSS:")? / 1024.0, kb("VmHWM:")? / 1024.0))
+}
+
+async fn phase2(cfg: &BenchConfig, exe: PathBuf, mut args: Vec<String>, model: &std::path::Path) -> Result<Phase2, BenchError> {
+    let domain = cfg.domain + 1;
+    let mut h = harness::harness_node(domain, "bench_harness_10hz")?;
+    let world = Rc::new(RefCell::new(World::default()));
+    harness::spawn_robot_at(&mut h, Rc::clone(&world), 10.0)?;
+    let cmd = harness::record_cmd_vel(&mut h, "/cmd_vel")?;
+    let plan_pub = harness::publisher::<msgs::Path>(&mut h, "/plan", harness::qos(true, false, 1))?;
+    args.extend(["--ros-args".to_string(), "-p".to_string(), format!("model_path:={}", model.display())]);
+    let mut child = std::process::Command::new(&exe)
+        .args(&args)
+        .env("ROS_DOMAIN_ID", domain.to_string())
+        .env("ROS_LOCALHOST_ONLY", "1")
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .env("RUST_LOG", "warn")
+        .spawn()
+        .map_err(|e| BenchError::Failed(format!("cannot start {}: {e}", exe.display())))?;
+    let pid = child.id();
+    let r = async {
+        wait_for_commands(&plan_pub, &cmd, Duration::from_secs(30)).await?;
+        tokio::time::sleep(Duration::from_secs(1)).await;
+        let cpu0 = cpu_seconds(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc stat".into()))?;
+        let t0 = Instant::now();
+        let n0 = cmd.borrow().len();
+        tokio::time::sleep(Duration::from_secs_f64(cfg.jitter_secs)).await;
+        let wall = t0.elapsed().as_secs_f64();
+        let cpu1 = cpu_seconds(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc stat".into()))?;
+        let (rss, peak) = rss_mb(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc status".into()))?;
+        let times: Vec<f64> = cmd.borrow()[n0..].iter().map(|(t, _)| t.duration_since(t0).as_secs_f64()).collect();
+        Ok::<_, BenchError>((times, wall, (cpu1 - cpu0) / wall * 100.0, rss, peak))
+    }
+    .await;
+    // SIGINT, as Ctrl-C or `ros2 launch` would send.
+    let n_before = cmd.borrow().len();
+    let _ = std::process::Command::new("kill").args(["-INT", &pid.to_string()]).status();
+    let status = tokio::task::spawn_blocking(move || child.wait())
+        .await
+        .map_err(|e| BenchError::Failed(format!("waiting for the node: {e}")))?
+        .map_err(|e| BenchError::Failed(format!("waiting for the node: {e}")))?;
+    harness::wait_until(Duration::from_secs(1), || cmd.borrow().len() > n_before).await;
+    let final_zero = cmd.borrow().last().is_some_and(|(_, v)| *v == [0.0, 0.0]) && cmd.borrow().len() > n_before;
+    let (times, wall, cpu, rss, peak) = r?;
+    let jit = jitter_ms(&times, 0.1);
+    Ok(Phase2 {
+        arrivals: times.len(),
+        hz: times.len() as f64 / wall,
+        jitter_p99: quantile(&jit, 0.99),
+        rss_mb: rss,
+        rss_peak_mb: peak,
+        cpu_percent: cpu,
+        clean: status.success() && final_zero,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_and_jitter() {
+        let v: Vec<f64> = (1..=100).map(f64::from).collect();
+        assert_eq!(quantile(&v, 0.5), 50.0);
+        assert_eq!(quantile(&v, 0.99), 99.0);
+        assert_eq!(quantile(&v, 1.0), 100.0);
+        assert!(quantile(&[], 0.5).is_nan());
+        let j = jitter_ms(&[0.0, 0.1, 0.205, 0.3], 0.1);
+        assert!((j[0]).abs() < 1e-9 && (j[1] - 5.0).abs() < 1e-6 && (j[2] - 5.0).abs() < 1e-6);
+    }
+}
+
+/// `dfps-nav bench node`: both phases with the real planner; phase 2 runs this executable as `… node`.
+pub fn run(cfg: &BenchConfig) -> Result<BenchResult, BenchError> {
+    let exe = std::env::current_exe().map_err(|e| BenchError::Failed(format!("cannot find this executable: {e}")))?;
+    run_with(cfg, super::planner_api::load_planner, exe, vec!["node".into()])
+}

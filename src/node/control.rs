@@ -1,0 +1,418 @@
+//! The node's control logic without DDS: which goal is active, what to publish each tick, when an action
+//! goal succeeds or fails and with which Nav2 error code, and which log lines to print.
+//!
+//! Kept free of I/O so the safety rules ("every stop publishes zero", "a stale scan stops the robot",
+//! "a new goal preempts the old one") are unit-tested directly; the async runtime in `run.rs` only moves
+//! messages between DDS and this state machine.
+
+use super::planner_api::{Decision, PlannerCore, StopReason};
+use msg_bridge::msgs::{self, FollowPathResult};
+
+/// How a `follow_path` goal ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum GoalEnd {
+    /// Within `xy_goal_tolerance` of the path's end.
+    Succeeded,
+    /// Cancelled by the client; the robot has been stopped.
+    Canceled,
+    /// Failed; `code` is a `nav2_msgs/action/FollowPath` result error code.
+    Aborted {
+        /// One of the [`FollowPathResult`] constants.
+        code: u16,
+        /// Human-readable reason.
+        message: String,
+    },
+}
+
+/// A finished goal to report to the action client.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Finished<H> {
+    /// The goal handle.
+    pub goal: H,
+    /// How it ended.
+    pub end: GoalEnd,
+}
+
+/// What one tick asks the runtime to publish.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TickOutput<H> {
+    /// Velocity for `cmd_vel` in `base_frame` (m/s); `Some([0, 0])` is an explicit stop; `None` publishes
+    /// nothing (idle: no plan and the stop has already been sent, so teleop or a mux can take over).
+    pub cmd_vel: Option<[f32; 2]>,
+    /// Local goal in `base_frame` for RViz.
+    pub local_goal: Option<[f64; 2]>,
+    /// `follow_path` feedback `(goal, distance_to_goal, speed)`.
+    pub feedback: Option<(H, f32, f32)>,
+    /// A goal that finished this tick.
+    pub finished: Option<Finished<H>>,
+    /// A line to log (only when the stop reason or mode changed).
+    pub log: Option<String>,
+}
+
+#[derive(Debug, Clone)]
+enum Mode<H> {
+    /// No goal, or the last one ended.
+    Idle,
+    /// Following a path received on the `plan` topic.
+    Topic,
+    /// Executing a `follow_path` goal.
+    Action {
+        goal: H,
+        started: f64,
+        /// Since when the planner has produced no valid control (stale inputs, TF, invalid input).
+        failing_since: Option<f64>,
+    },
+}
+
+/// Limits that decide when an action goal fails.
+#[derive(Debug, Clone, Copy)]
+pub struct GoalLimits {
+    /// Seconds without valid control before a goal is aborted.
+    pub failure_tolerance: f64,
+    /// Seconds before an unfinished goal is aborted (0: never).
+    pub goal_timeout: f64,
+}
+
+/// The control state machine.
+#[derive(Debug)]
+pub struct Controller<H> {
+    mode: Mode<H>,
+    limits: GoalLimits,
+    /// A zero twist must still be published (after a stop, cancel or goal end) before going silent.
+    owe_stop: bool,
+    last_status: String,
+}
+
+impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
+    /// Idle controller.
+    pub fn new(limits: GoalLimits) -> Self {
+        Self { mode: Mode::Idle, limits, owe_stop: false, last_status: String::new() }
+    }
+
+    /// The active action goal, if any.
+    pub fn active_goal(&self) -> Option<H> {
+        match self.mode {
+            Mode::Action { goal, .. } => Some(goal),
+            _ => None,
+        }
+    }
+
+    /// Whether a plan (topic or action) is being followed.
+    pub fn is_active(&self) -> bool {
+        !matches!(self.mode, Mode::Idle)
+    }
+
+    /// A path arrived on the `plan` topic. Ignored while an action goal runs (the action owns the robot);
+    /// an empty path clears the plan and stops the robot.
+    pub fn on_plan_topic(&mut self, planner: &mut impl PlannerCore, path: msgs::Path) -> Option<String> {
+        if matches!(self.mode, Mode::Action { .. }) {
+            return Some("ignoring a path on `plan` while a follow_path goal is active".into());
+        }
+        if path.poses.is_empty() {
+            planner.clear_plan();
+            if matches!(self.mode, Mode::Topic) {
+                self.owe_stop = true;
+            }
+            self.mode = Mode::Idle;
+            return Some("empty path on `plan`: stopping".into());
+        }
+        match planner.set_plan(path) {
+            Ok(()) => {
+                self.mode = Mode::Topic;
+                None
+            }
+            Err(e) => {
+                planner.clear_plan();
+                if matches!(self.mode, Mode::Topic) {
+                    self.owe_stop = true;
+                }
+                self.mode = Mode::Idle;
+                Some(format!("rejected path on `plan`: {e}"))
+            }
+        }
+    }
+
+    /// A new `follow_path` goal (already accepted). Returns the goals that end because of it: the preempted
+    /// previous goal (aborted, as Nav2's action server does) and, if the path is unusable, the new goal
+    /// itself with `INVALID_PATH`.
+    pub fn on_new_goal(
+        &mut self,
+        planner: &mut impl PlannerCore,
+        goal: H,
+        path: msgs::Path,
+        now: f64,
+    ) -> Vec<Finished<H>> {
+        let mut ended = Vec::new();
+        if let Mode::Action { goal: old, .. } = self.mode {
+            if old != goal {
+                ended.push(Finished {
+                    goal: old,
+                    end: GoalEnd::Aborted { code: FollowPathResult::NONE, message: "preempted by a new goal".into() },
+                });
+            }
+        }
+        let res = if path.poses.is_empty() { Err("the path has no poses".to_string()) } else { planner.set_plan(path) };
+        match res {
+            Ok(()) => self.mode = Mode::Action { goal, started: now, failing_since: None },
+            Err(e) => {
+                planner.clear_plan();
+                self.owe_stop |= self.is_active();
+                self.mode = Mode::Idle;
+                ended.push(Finished {
+                    goal,
+                    end: GoalEnd::Aborted { code: FollowPathResult::INVALID_PATH, message: format!("invalid path: {e}") },
+                });
+            }
+        }
+        ended
+    }
+
+    /// The client cancelled `goal`. Returns the finished goal when it was the active one.
+    pub fn on_cancel(&mut self, planner: &mut impl PlannerCore, goal: H) -> Option<Finished<H>> {
+        match self.mode {
+            Mode::Action { goal: g, .. } if g == goal => {
+                planner.clear_plan();
+                self.mode = Mode::Idle;
+                self.owe_stop = true;
+                Some(Finished { goal, end: GoalEnd::Canceled })
+            }
+            _ => None,
+        }
+    }
+
+    /// Shutting down: end the active goal (aborted) and owe a final stop.
+    pub fn on_shutdown(&mut self, planner: &mut impl PlannerCore) -> Option<Finished<H>> {
+        let ended = self.active_goal().map(|goal| Finished {
+            goal,
+            end: GoalEnd::Aborted { code: FollowPathResult::UNKNOWN, message: "local planner shutting down".into() },
+        });
+        planner.clear_plan();
+        self.mode = Mode::Idle;
+        self.owe_stop = true;
+        ended
+    }
+
+    /// One control tick at ROS time `now`.
+    pub fn tick(&mut self, planner: &mut impl PlannerCore, now: f64) -> TickOutput<H> {
+        let mut out = TickOutput { cmd_vel: None, local_goal: None, feedback: None, finished: None, log: None };
+        if matches!(self.mode, Mode::Idle) {
+            if std::mem::take(&mut self.owe_stop) {
+                out.cmd_vel = Some([0.0, 0.0]);
+            }
+            self.status(&mut out, "idle: waiting for a path on `plan` or a follow_path goal".into());
+            return out;
+        }
+        let decision = planner.step(now);
+        match decision {
+            Decision::Drive(cmd) => {
+                let v = cmd.velocity;
+                // Defence in depth: the planner clamps already; a non-finite command must never reach a motor.
+                out.cmd_vel = Some(if v[0].is_finite() && v[1].is_finite() { v } else { [0.0, 0.0] });
+                out.local_goal = Some(cmd.local_goal);
+                self.status(&mut out, "driving".into());
+                if let Mode::Action { goal, started, ref mut failing_since } = self.mode {
+                    *failing_since = None;
+                    out.feedback = Some((goal, cmd.distance_to_goal as f32, cmd.speed));
+                    if self.limits.goal_timeout > 0.0 && now - started > self.limits.goal_timeout {
+                        out.finished = Some(Finished {
+                            goal,
+                            end: GoalEnd::Aborted {
+                                code: FollowPathResult::CONTROLLER_TIMED_OUT,
+                                message: format!("goal not reached within goal_timeout = {} s", self.limits.goal_timeout),
+                            },
+                        });
+                    }
+                }
+            }
+            Decision::Stop(reason) => {
+                out.cmd_vel = Some([0.0, 0.0]);
+                self.status(&mut out, format!("stopped: {reason}"));
+                match (&mut self.mode, &reason) {
+                    (Mode::Topic, StopReason::GoalReached) => {
+                        planner.clear_plan();
+                        self.mode = Mode::Idle;
+                    }
+                    (Mode::Action { goal, .. }, StopReason::GoalReached) => {
+                        out.finished = Some(Finished { goal: *goal, end: GoalEnd::Succeeded });
+                        out.feedback = Some((*goal, 0.0, 0.0));
+                    }
+                    (Mode::Action { goal, started, failing_since }, r) => {
+                        let since = *failing_since.get_or_insert(now);
+                        let code = match r {
+                            StopReason::Tf(_) => FollowPathResult::TF_ERROR,
+                            StopReason::NoPlan => FollowPathResult::INVALID_PATH,
+                            _ => FollowPathResult::NO_VALID_CONTROL,
+                        };
+                        if now - since >= self.limits.failure_tolerance {
+                            out.finished = Some(Finished {
+                                goal: *goal,
+                                end: GoalEnd::Aborted {
+                                    code,
+                                    message: format!(
+                                        "no valid control for {:.2} s (failure_tolerance = {} s): {r}",
+                                        now - since,
+                                        self.limits.failure_tolerance
+                                    ),
+                                },
+                            });
+                        } else if self.limits.goal_timeout > 0.0 && now - *started > self.limits.goal_timeout {
+                            out.finished = Some(Finished {
+                                goal: *goal,
+                                end: GoalEnd::Aborted {
+                                    code: FollowPathResult::CONTROLLER_TIMED_OUT,
+                                    message: format!("goal not reached within goal_timeout = {} s", self.limits.goal_timeout),
+                                },
+                            });
+                        }
+                    }
+                    _ => {}
+                }
+            }
+        }
+        if out.finished.is_some() {
+            planner.clear_plan();
+            self.mode = Mode::Idle;
+            // The zero is published this tick already when stopping; a success while driving (timeout) or
+            // any end still owes one explicit zero if this tick drove.
+            self.owe_stop = out.cmd_vel != Some([0.0, 0.0]);
+            if self.owe_stop {
+                out.cmd_vel = Some([0.0, 0.0]);
+                self.owe_stop = false;
+            }
+        }
+        out
+    }
+
+    fn status(&mut self, out: &mut TickOutput<H>, s: String) {
+        if s != self.last_status {
+            out.log = Some(s.clone());
+            self.last_status = s;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::node::planner_api::Command;
+
+    /// A planner that returns a scripted decision.
+    #[derive(Default)]
+    struct Scripted {
+        next: Option<Decision>,
+        plan: bool,
+        reject: bool,
+    }
+    impl PlannerCore for Scripted {
+        fn set_plan(&mut self, _p: msgs::Path) -> Result<(), String> {
+            if self.reject {
+                return Err("frame mismatch".into());
+            }
+            self.plan = true;
+            Ok(())
+        }
+        fn clear_plan(&mut self) {
+            self.plan = false;
+        }
+        fn on_scan(&mut self, _: &msgs::LaserScan, _: f64) {}
+        fn on_odom(&mut self, _: &msgs::Odometry, _: f64) {}
+        fn on_tf(&mut self, _: &msgs::TFMessage, _: bool) {}
+        fn on_speed_limit(&mut self, _: &msgs::SpeedLimit) {}
+        fn step(&mut self, _now: f64) -> Decision {
+            if !self.plan {
+                return Decision::Stop(StopReason::NoPlan);
+            }
+            self.next.clone().unwrap_or(Decision::Stop(StopReason::NoPlan))
+        }
+    }
+
+    fn drive(v: f32) -> Decision {
+        Decision::Drive(Command { velocity: [v, 0.0], local_goal: [1.0, 0.0], distance_to_goal: 2.0, speed: v })
+    }
+
+    fn path() -> msgs::Path {
+        msgs::Path { poses: vec![msgs::PoseStamped::default()], ..Default::default() }
+    }
+
+    const LIM: GoalLimits = GoalLimits { failure_tolerance: 0.3, goal_timeout: 0.0 };
+
+    #[test]
+    fn topic_mode_drives_then_stops_once_at_goal() {
+        let mut p = Scripted { next: Some(drive(0.3)), ..Default::default() };
+        let mut c = Controller::<u32>::new(LIM);
+        assert_eq!(c.tick(&mut p, 0.0).cmd_vel, None, "idle publishes nothing");
+        c.on_plan_topic(&mut p, path());
+        assert_eq!(c.tick(&mut p, 0.1).cmd_vel, Some([0.3, 0.0]));
+        p.next = Some(Decision::Stop(StopReason::GoalReached));
+        let o = c.tick(&mut p, 0.2);
+        assert_eq!(o.cmd_vel, Some([0.0, 0.0]));
+        assert!(o.log.unwrap().contains("stopped"));
+        assert!(!c.is_active());
+        assert_eq!(c.tick(&mut p, 0.3).cmd_vel, None, "after the stop the node goes silent");
+    }
+
+    #[test]
+    fn stale_scan_stops_every_tick_and_aborts_goal_after_tolerance() {
+        let mut p = Scripted { next: Some(Decision::Stop(StopReason::StaleScan)), ..Default::default() };
+        let mut c = Controller::<u32>::new(LIM);
+        assert!(c.on_new_goal(&mut p, 7, path(), 0.0).is_empty());
+        let o1 = c.tick(&mut p, 0.1);
+        assert_eq!(o1.cmd_vel, Some([0.0, 0.0]));
+        assert!(o1.finished.is_none() && o1.log.is_some());
+        let o2 = c.tick(&mut p, 0.2);
+        assert_eq!(o2.cmd_vel, Some([0.0, 0.0]));
+        assert!(o2.log.is_none(), "the same fault is logged once");
+        let o3 = c.tick(&mut p, 0.45);
+        let f = o3.finished.unwrap();
+        assert_eq!(f.goal, 7);
+        assert!(matches!(f.end, GoalEnd::Aborted { code: FollowPathResult::NO_VALID_CONTROL, .. }));
+    }
+
+    #[test]
+    fn tf_fault_maps_to_tf_error_and_goal_success() {
+        let mut p = Scripted { next: Some(Decision::Stop(StopReason::Tf("no map->odom".into()))), ..Default::default() };
+        let mut c = Controller::<u32>::new(GoalLimits { failure_tolerance: 0.0, goal_timeout: 0.0 });
+        c.on_new_goal(&mut p, 1, path(), 0.0);
+        let f = c.tick(&mut p, 0.1).finished.unwrap();
+        assert!(matches!(f.end, GoalEnd::Aborted { code: FollowPathResult::TF_ERROR, .. }));
+        c.on_new_goal(&mut p, 2, path(), 1.0);
+        p.next = Some(Decision::Stop(StopReason::GoalReached));
+        let o = c.tick(&mut p, 1.1);
+        assert_eq!(o.finished, Some(Finished { goal: 2, end: GoalEnd::Succeeded }));
+        assert_eq!(o.cmd_vel, Some([0.0, 0.0]));
+    }
+
+    #[test]
+    fn preempt_cancel_invalid_path_and_timeout() {
+        let mut p = Scripted { next: Some(drive(0.2)), ..Default::default() };
+        let mut c = Controller::<u32>::new(GoalLimits { failure_tolerance: 0.3, goal_timeout: 5.0 });
+        c.on_new_goal(&mut p, 1, path(), 0.0);
+        let ended = c.on_new_goal(&mut p, 2, path(), 0.5);
+        assert_eq!(ended.len(), 1);
+        assert_eq!(ended[0].goal, 1);
+        assert_eq!(c.active_goal(), Some(2));
+        // A topic path does not steal the robot from the action.
+        assert!(c.on_plan_topic(&mut p, path()).is_some());
+        assert_eq!(c.active_goal(), Some(2));
+        assert_eq!(c.on_cancel(&mut p, 1), None, "cancel of a finished goal changes nothing");
+        assert_eq!(c.on_cancel(&mut p, 2).unwrap().end, GoalEnd::Canceled);
+        assert_eq!(c.tick(&mut p, 0.6).cmd_vel, Some([0.0, 0.0]), "cancel publishes a stop");
+        p.reject = true;
+        let ended = c.on_new_goal(&mut p, 3, path(), 1.0);
+        assert!(matches!(ended[0].end, GoalEnd::Aborted { code: FollowPathResult::INVALID_PATH, .. }));
+        p.reject = false;
+        c.on_new_goal(&mut p, 4, path(), 1.0);
+        assert!(c.tick(&mut p, 2.0).finished.is_none());
+        let o = c.tick(&mut p, 6.5);
+        assert!(matches!(o.finished.unwrap().end, GoalEnd::Aborted { code: FollowPathResult::CONTROLLER_TIMED_OUT, .. }));
+        assert_eq!(o.cmd_vel, Some([0.0, 0.0]), "a timed-out goal stops the robot in the same tick");
+    }
+
+    #[test]
+    fn non_finite_command_becomes_zero() {
+        let mut p = Scripted { next: Some(drive(f32::NAN)), ..Default::default() };
+        let mut c = Controller::<u32>::new(LIM);
+        c.on_plan_topic(&mut p, path());
+        assert_eq!(c.tick(&mut p, 0.1).cmd_vel, Some([0.0, 0.0]));
+    }
+}

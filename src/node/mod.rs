@@ -1,0 +1,36 @@
+//! The ROS 2 local-planner node: `ros2 run dfps_nav local_planner`, a drop-in for Nav2's controller server.
+//!
+//! Built on [ros2-client](https://crates.io/crates/ros2-client) (RustDDS) on a single-threaded tokio
+//! runtime. The pieces:
+//!
+//! - [`args`]: the ROS command line (`--ros-args`, `-p`, `--params-file`, `-r`, `__node:=`, `__ns:=`).
+//! - [`params`]: typed, validated, documented parameters.
+//! - [`dds_env`]: `ROS_DOMAIN_ID`, `ROS_LOCALHOST_ONLY`, `ROS_AUTOMATIC_DISCOVERY_RANGE`.
+//! - [`qos`]: the QoS of every topic, chosen to match Nav2's and the usual drivers' endpoints.
+//! - [`control`]: goal handling and the per-tick safety rules, free of I/O.
+//! - [`run`]: the async node itself (subscriptions, 10 Hz loop, `follow_path` action server, signals).
+
+pub mod args;
+pub mod bench;
+pub mod control;
+pub mod dds_env;
+pub mod harness;
+pub mod params;
+pub mod planner_api;
+mod planner_shim;
+pub mod qos;
+pub mod run;
+
+use serde::{Deserialize, Serialize};
+
+/// A `msg_bridge` message type as a ros2-client message.
+///
+/// ros2-client (de)serialises any `serde` type with RustDDS's CDR adapter, which is the same plain-CDR
+/// encoding `msg_bridge::msgs` is written for; ros2-client only requires its own marker trait
+/// [`ros2_client::Message`], which the orphan rule does not let this crate implement on `msg_bridge`'s
+/// types directly. `#[serde(transparent)]` makes the wrapper invisible on the wire.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct Wire<T>(pub T);
+
+impl<T: msg_bridge::msgs::RosMessage> ros2_client::Message for Wire<T> {}

@@ -1,0 +1,328 @@
+//! The node's ROS parameters: names, types, defaults, documentation and validation.
+//!
+//! Every parameter is declared on the ROS node (so `ros2 param list/get/describe` work through the standard
+//! parameter services) and read once at start-up. Invalid values stop the node before it opens any DDS
+//! entity, with a message naming the parameter, the bad value and where it came from — a robot that starts
+//! with `max_speed: 5.0` from a typo must not move.
+//!
+//! Changing a parameter at run time through `ros2 param set` is refused with a reason ("restart the
+//! node"): the planner is built from these values once, and silently accepting a value that has no effect
+//! would be worse than refusing it.
+
+use super::args::{ParamSource, ParamValue};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+
+/// Hard speed limit of the policy (paper: v_max = 0.5 m/s); `max_speed` may only lower it.
+pub const POLICY_MAX_SPEED: f64 = 0.5;
+
+/// Name of the model file the package installs under `share/dfps_nav/models/`.
+pub const SHIPPED_MODEL_FILE: &str = "dfps_nav_policy.safetensors";
+
+/// Typed values of all parameters.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NodeParams {
+    /// Policy model (safetensors). Empty: the model shipped with the package.
+    pub model_path: String,
+    /// Control loop rate, Hz.
+    pub control_frequency: f64,
+    /// Speed limit, m/s, `0 < max_speed ≤ 0.5`.
+    pub max_speed: f64,
+    /// Per-axis acceleration limit, m/s².
+    pub max_accel: f64,
+    /// Distance along the plan to the local goal, m.
+    pub lookahead_distance: f64,
+    /// Goal reached within this distance, m.
+    pub xy_goal_tolerance: f64,
+    /// A scan older than this stops the robot, s.
+    pub scan_timeout: f64,
+    /// Odometry older than this stops the robot, s.
+    pub odom_timeout: f64,
+    /// Robot radius, m.
+    pub robot_radius: f64,
+    /// Extra clearance added to the footprint, m.
+    pub footprint_inflation: f64,
+    /// Robot body frame.
+    pub base_frame: String,
+    /// Odometry frame.
+    pub odom_frame: String,
+    /// Frame of the global plan.
+    pub global_frame: String,
+    /// Follow `/clock` instead of the wall clock.
+    pub use_sim_time: bool,
+    /// Publish `geometry_msgs/TwistStamped` instead of `Twist` on `cmd_vel`.
+    pub enable_stamped_cmd_vel: bool,
+    /// A `follow_path` goal that sees no valid control for this long is aborted, s.
+    pub failure_tolerance: f64,
+    /// A `follow_path` goal not reached within this time is aborted (0: no limit), s.
+    pub goal_timeout: f64,
+    /// FollowPath action layout: `jazzy` (default; also Iron, Kilted) or `humble`.
+    pub nav2_distro: String,
+}
+
+impl Default for NodeParams {
+    fn default() -> Self {
+        Self {
+            model_path: String::new(),
+            control_frequency: 10.0,
+            max_speed: POLICY_MAX_SPEED,
+            max_accel: 1.0,
+            lookahead_distance: 0.8,
+            xy_goal_tolerance: 0.25,
+            scan_timeout: 0.2,
+            odom_timeout: 0.25,
+            robot_radius: 0.2,
+            footprint_inflation: 0.05,
+            base_frame: "base_link".into(),
+            odom_frame: "odom".into(),
+            global_frame: "map".into(),
+            use_sim_time: false,
+            enable_stamped_cmd_vel: false,
+            failure_tolerance: 0.5,
+            goal_timeout: 0.0,
+            nav2_distro: "jazzy".into(),
+        }
+    }
+}
+
+/// One parameter's declaration: name, documentation, default (as a [`ParamValue`]).
+#[derive(Debug, Clone)]
+pub struct ParamSpec {
+    /// ROS parameter name.
+    pub name: &'static str,
+    /// What it does and its unit.
+    pub doc: &'static str,
+    /// Default value (its variant is the parameter's type).
+    pub default: ParamValue,
+}
+
+/// Why the parameters cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ParamError {
+    /// Wrong type.
+    #[error("parameter `{name}` must be a {expected}, but {source_} gives {value} ({got}); fix it there")]
+    WrongType {
+        /// Parameter.
+        name: String,
+        /// Expected type.
+        expected: &'static str,
+        /// Given type.
+        got: &'static str,
+        /// Given value.
+        value: String,
+        /// Where it came from.
+        source_: ParamSource,
+    },
+    /// Out of range or otherwise unusable.
+    #[error("parameter `{name}` = {value} (from {source_}) is invalid: {reason}")]
+    Invalid {
+        /// Parameter.
+        name: String,
+        /// Given value.
+        value: String,
+        /// What is wrong and what is allowed.
+        reason: String,
+        /// Where it came from.
+        source_: ParamSource,
+    },
+}
+
+impl NodeParams {
+    /// Declarations of every parameter, in the order `ros2 param list` shows them.
+    pub fn specs() -> Vec<ParamSpec> {
+        let d = NodeParams::default();
+        let f = ParamValue::Double;
+        let s = |v: &str| ParamValue::Str(v.to_string());
+        vec![
+            ParamSpec { name: "model_path", doc: "policy model (.safetensors); empty = the model installed with the package", default: s(&d.model_path) },
+            ParamSpec { name: "control_frequency", doc: "control loop rate in Hz (the policy was trained at 10 Hz)", default: f(d.control_frequency) },
+            ParamSpec { name: "max_speed", doc: "speed limit in m/s, 0 < max_speed <= 0.5 (the policy's v_max)", default: f(d.max_speed) },
+            ParamSpec { name: "max_accel", doc: "per-axis acceleration limit in m/s^2 (<= the model's a_max)", default: f(d.max_accel) },
+            ParamSpec { name: "lookahead_distance", doc: "distance along the plan to the local goal, m", default: f(d.lookahead_distance) },
+            ParamSpec { name: "xy_goal_tolerance", doc: "goal reached within this distance, m", default: f(d.xy_goal_tolerance) },
+            ParamSpec { name: "scan_timeout", doc: "a LaserScan older than this stops the robot, s", default: f(d.scan_timeout) },
+            ParamSpec { name: "odom_timeout", doc: "odometry older than this stops the robot, s", default: f(d.odom_timeout) },
+            ParamSpec { name: "robot_radius", doc: "robot radius, m", default: f(d.robot_radius) },
+            ParamSpec { name: "footprint_inflation", doc: "clearance added to robot_radius, m", default: f(d.footprint_inflation) },
+            ParamSpec { name: "base_frame", doc: "robot body frame", default: s(&d.base_frame) },
+            ParamSpec { name: "odom_frame", doc: "odometry frame", default: s(&d.odom_frame) },
+            ParamSpec { name: "global_frame", doc: "frame of the global plan", default: s(&d.global_frame) },
+            ParamSpec { name: "use_sim_time", doc: "follow /clock instead of the wall clock", default: ParamValue::Bool(d.use_sim_time) },
+            ParamSpec { name: "enable_stamped_cmd_vel", doc: "publish TwistStamped instead of Twist on cmd_vel", default: ParamValue::Bool(d.enable_stamped_cmd_vel) },
+            ParamSpec { name: "failure_tolerance", doc: "follow_path aborts after this long without valid control, s", default: f(d.failure_tolerance) },
+            ParamSpec { name: "goal_timeout", doc: "follow_path aborts if the goal is not reached in this time (0 = no limit), s", default: f(d.goal_timeout) },
+            ParamSpec { name: "nav2_distro", doc: "FollowPath action layout: jazzy (also iron, kilted) or humble", default: s(&d.nav2_distro) },
+        ]
+    }
+
+    /// Build from resolved values (see [`super::args::RosArgs::resolve_params`]). Unknown names are
+    /// returned as warnings (a shared params file may hold other nodes' keys under `/**`), wrong types and
+    /// out-of-range values are errors.
+    pub fn from_values(values: &BTreeMap<String, (ParamValue, ParamSource)>) -> Result<(NodeParams, Vec<String>), ParamError> {
+        let mut p = NodeParams::default();
+        let mut warnings = Vec::new();
+        for (name, (v, src)) in values {
+            let wrong = |expected: &'static str| ParamError::WrongType {
+                name: name.clone(),
+                expected,
+                got: v.type_name(),
+                value: v.to_string(),
+                source_: src.clone(),
+            };
+            let as_f64 = || match v {
+                ParamValue::Double(d) => Ok(*d),
+                // rclcpp would refuse an integer for a double parameter; accepting `max_speed: 1` is kinder.
+                ParamValue::Int(i) => Ok(*i as f64),
+                _ => Err(wrong("double")),
+            };
+            let as_str = || match v {
+                ParamValue::Str(s) => Ok(s.clone()),
+                _ => Err(wrong("string")),
+            };
+            let as_bool = || match v {
+                ParamValue::Bool(b) => Ok(*b),
+                _ => Err(wrong("bool")),
+            };
+            match name.as_str() {
+                "model_path" => p.model_path = as_str()?,
+                "control_frequency" => p.control_frequency = as_f64()?,
+                "max_speed" => p.max_speed = as_f64()?,
+                "max_accel" => p.max_accel = as_f64()?,
+                "lookahead_distance" => p.lookahead_distance = as_f64()?,
+                "xy_goal_tolerance" => p.xy_goal_tolerance = as_f64()?,
+                "scan_timeout" => p.scan_timeout = as_f64()?,
+                "odom_timeout" => p.odom_timeout = as_f64()?,
+                "robot_radius" => p.robot_radius = as_f64()?,
+                "footprint_inflation" => p.footprint_inflation = as_f64()?,
+                "base_frame" => p.base_frame = as_str()?,
+                "odom_frame" => p.odom_frame = as_str()?,
+                "global_frame" => p.global_frame = as_str()?,
+                "use_sim_time" => p.use_sim_time = as_bool()?,
+                "enable_stamped_cmd_vel" => p.enable_stamped_cmd_vel = as_bool()?,
+                "failure_tolerance" => p.failure_tolerance = as_f64()?,
+                "goal_timeout" => p.goal_timeout = as_f64()?,
+                "nav2_distro" => p.nav2_distro = as_str()?.to_ascii_lowercase(),
+                other => warnings.push(format!("parameter `{other}` (from {src}) is not a parameter of this node; ignored")),
+            }
+        }
+        p.validate(values)?;
+        Ok((p, warnings))
+    }
+
+    fn validate(&self, values: &BTreeMap<String, (ParamValue, ParamSource)>) -> Result<(), ParamError> {
+        let bad = |name: &str, value: String, reason: &str| ParamError::Invalid {
+            name: name.to_string(),
+            value,
+            reason: reason.to_string(),
+            source_: values.get(name).map(|(_, s)| s.clone()).unwrap_or(ParamSource::Default),
+        };
+        let pos = |name: &str, v: f64, max: f64, unit: &str| {
+            if v.is_finite() && v > 0.0 && v <= max {
+                Ok(())
+            } else {
+                Err(bad(name, v.to_string(), &format!("must be > 0 and <= {max} {unit}")))
+            }
+        };
+        let nonneg = |name: &str, v: f64, max: f64, unit: &str| {
+            if v.is_finite() && (0.0..=max).contains(&v) {
+                Ok(())
+            } else {
+                Err(bad(name, v.to_string(), &format!("must be >= 0 and <= {max} {unit}")))
+            }
+        };
+        pos("control_frequency", self.control_frequency, 50.0, "Hz")?;
+        pos("max_speed", self.max_speed, POLICY_MAX_SPEED, "m/s (the policy was trained with v_max = 0.5 m/s)")?;
+        pos("max_accel", self.max_accel, 10.0, "m/s^2")?;
+        pos("lookahead_distance", self.lookahead_distance, 10.0, "m")?;
+        pos("xy_goal_tolerance", self.xy_goal_tolerance, 5.0, "m")?;
+        pos("scan_timeout", self.scan_timeout, 10.0, "s")?;
+        pos("odom_timeout", self.odom_timeout, 10.0, "s")?;
+        pos("robot_radius", self.robot_radius, 5.0, "m")?;
+        nonneg("footprint_inflation", self.footprint_inflation, 5.0, "m")?;
+        nonneg("failure_tolerance", self.failure_tolerance, 60.0, "s")?;
+        nonneg("goal_timeout", self.goal_timeout, 86_400.0, "s")?;
+        for (name, v) in [("base_frame", &self.base_frame), ("odom_frame", &self.odom_frame), ("global_frame", &self.global_frame)] {
+            if v.is_empty() || v.starts_with('/') {
+                return Err(bad(name, format!("{v:?}"), "must be a non-empty tf2 frame id without a leading '/'"));
+            }
+        }
+        if !matches!(self.nav2_distro.as_str(), "jazzy" | "iron" | "kilted" | "rolling" | "humble") {
+            return Err(bad("nav2_distro", format!("{:?}", self.nav2_distro), "must be one of humble, iron, jazzy, kilted, rolling"));
+        }
+        Ok(())
+    }
+
+    /// Whether the FollowPath action uses Humble's message layout.
+    pub fn humble_action(&self) -> bool {
+        self.nav2_distro == "humble"
+    }
+
+    /// The model file to load: `model_path` if set, else the shipped model found next to the executable
+    /// in an ament install (`<prefix>/lib/dfps_nav/local_planner` → `<prefix>/share/dfps_nav/models/`), in
+    /// `$AMENT_PREFIX_PATH`, or in `./models/` of a source checkout.
+    pub fn resolve_model_path(&self) -> PathBuf {
+        if !self.model_path.is_empty() {
+            return PathBuf::from(&self.model_path);
+        }
+        let mut candidates = Vec::new();
+        if let Ok(exe) = std::env::current_exe() {
+            if let Some(prefix) = exe.parent().and_then(|p| p.parent()).and_then(|p| p.parent()) {
+                candidates.push(prefix.join("share/dfps_nav/models").join(SHIPPED_MODEL_FILE));
+            }
+        }
+        if let Ok(paths) = std::env::var("AMENT_PREFIX_PATH") {
+            for p in paths.split(':').filter(|p| !p.is_empty()) {
+                candidates.push(PathBuf::from(p).join("share/dfps_nav/models").join(SHIPPED_MODEL_FILE));
+            }
+        }
+        candidates.push(PathBuf::from("models").join(SHIPPED_MODEL_FILE));
+        candidates.iter().find(|c| c.is_file()).cloned().unwrap_or_else(|| candidates.pop().unwrap_or_default())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn vals(items: &[(&str, ParamValue)]) -> BTreeMap<String, (ParamValue, ParamSource)> {
+        items.iter().map(|(k, v)| (k.to_string(), (v.clone(), ParamSource::CommandLine))).collect()
+    }
+
+    #[test]
+    fn defaults_are_valid_and_cover_every_spec() {
+        let (p, w) = NodeParams::from_values(&BTreeMap::new()).unwrap();
+        assert_eq!(p, NodeParams::default());
+        assert!(w.is_empty());
+        // Every declared name is accepted by from_values (no spec without a reader).
+        let all: BTreeMap<_, _> =
+            NodeParams::specs().into_iter().map(|s| (s.name.to_string(), (s.default, ParamSource::Default))).collect();
+        let (p2, w2) = NodeParams::from_values(&all).unwrap();
+        assert!(w2.is_empty(), "{w2:?}");
+        assert_eq!(p2, NodeParams::default());
+    }
+
+    #[test]
+    fn speed_above_policy_limit_is_rejected_naming_the_param() {
+        let e = NodeParams::from_values(&vals(&[("max_speed", ParamValue::Double(0.8))])).unwrap_err();
+        let msg = e.to_string();
+        assert!(msg.contains("max_speed") && msg.contains("0.8") && msg.contains("-p"), "{msg}");
+    }
+
+    #[test]
+    fn wrong_type_and_bad_frame_are_rejected() {
+        let e = NodeParams::from_values(&vals(&[("use_sim_time", ParamValue::Str("yes".into()))])).unwrap_err();
+        assert!(matches!(e, ParamError::WrongType { .. }), "{e}");
+        let e = NodeParams::from_values(&vals(&[("base_frame", ParamValue::Str("/base".into()))])).unwrap_err();
+        assert!(e.to_string().contains("base_frame"), "{e}");
+        let e = NodeParams::from_values(&vals(&[("scan_timeout", ParamValue::Double(-1.0))])).unwrap_err();
+        assert!(e.to_string().contains("scan_timeout"), "{e}");
+    }
+
+    #[test]
+    fn integers_coerce_and_unknown_names_warn() {
+        let (p, w) = NodeParams::from_values(&vals(&[("control_frequency", ParamValue::Int(20)), ("bogus", ParamValue::Int(1))]))
+            .unwrap();
+        assert_eq!(p.control_frequency, 20.0);
+        assert_eq!(w.len(), 1);
+    }
+}

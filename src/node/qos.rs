@@ -1,0 +1,74 @@
+//! QoS of every endpoint, and why. DDS only connects a reader and a writer whose QoS are compatible:
+//! a reliable reader never matches a best-effort writer, and a transient-local reader never matches a
+//! volatile writer. Each reader here asks for the least it needs so it matches every publisher it will
+//! meet in a Nav2 system; each writer offers what its usual readers demand.
+//!
+//! | endpoint            | reliability | durability      | history | matches                                   |
+//! |---------------------|-------------|-----------------|---------|-------------------------------------------|
+//! | `scan` (reader)     | best effort | volatile        | last 5  | SensorDataQoS drivers *and* reliable ones |
+//! | `odom` (reader)     | best effort | volatile        | last 10 | reliable (Nav2/robot_localization) and best-effort (micro-ROS) odometry |
+//! | `plan` (reader)     | reliable    | volatile        | last 1  | Nav2 planner_server's `plan` (reliable, volatile) |
+//! | `/tf` (reader)      | reliable    | volatile        | last 100| tf2 `TransformBroadcaster` (reliable, volatile, 100) |
+//! | `/tf_static` (reader)| reliable   | transient local | last 100| tf2 `StaticTransformBroadcaster` (reliable, transient local): a late joiner gets the latched transforms |
+//! | `speed_limit` (reader)| reliable  | volatile        | last 10 | Nav2 speed filter (`QoS(10)`)             |
+//! | `cmd_vel` (writer)  | reliable    | volatile        | last 1  | base controllers (default reliable readers) and best-effort readers |
+//! | `local_goal` (writer)| reliable   | volatile        | last 1  | RViz (either reliability)                 |
+
+use ros2_client::qos::{Durability, History, QosProfile, Reliability, WhenFull};
+use std::time::Duration;
+
+/// A reliable writer blocks at most this long when its history is full; with keep-last histories it never
+/// is, but a stuck reader must never stall the control loop.
+const MAX_BLOCK: WhenFull = WhenFull::Wait(Duration::from_millis(5));
+
+const fn reader(reliable: bool, durability: Durability, depth: usize) -> QosProfile {
+    let base = QosProfile::subscription_default().durability(durability).history(History::KeepLast { depth });
+    if reliable {
+        base.reliability(Reliability::Reliable { when_full: MAX_BLOCK })
+    } else {
+        base.reliability(Reliability::BestEffort)
+    }
+}
+
+/// `scan`: rclcpp's `SensorDataQoS` (best effort, volatile, keep last 5).
+pub const SCAN: QosProfile = reader(false, Durability::Volatile, 5);
+/// `odom`: best effort so that both reliable and best-effort publishers match; a lost sample is replaced
+/// by the next one 20–50 ms later.
+pub const ODOM: QosProfile = reader(false, Durability::Volatile, 10);
+/// `plan`: reliable volatile, as Nav2 publishes it (a transient-local reader would not match).
+pub const PLAN: QosProfile = reader(true, Durability::Volatile, 1);
+/// `/tf`: tf2's dynamic listener QoS.
+pub const TF: QosProfile = reader(true, Durability::Volatile, 100);
+/// `/tf_static`: tf2's static listener QoS; transient local so a node started after the static
+/// broadcaster still receives the transforms.
+pub const TF_STATIC: QosProfile = reader(true, Durability::TransientLocal, 100);
+/// `speed_limit`: Nav2's `QoS(10)`.
+pub const SPEED_LIMIT: QosProfile = reader(true, Durability::Volatile, 10);
+/// `cmd_vel` and `local_goal`: reliable (base controllers subscribe reliable, which a best-effort writer
+/// would not match), volatile, keep last 1.
+pub const COMMAND: QosProfile = reader(true, Durability::Volatile, 1);
+
+/// The `follow_path` action's endpoints, as rclcpp's action defaults: services reliable volatile, feedback
+/// reliable volatile, status reliable transient local (action clients read status transient local).
+pub fn action_server() -> ros2_client::action::ActionServerQosPolicies {
+    let service = reader(true, Durability::Volatile, 10);
+    ros2_client::action::ActionServerQosPolicies {
+        goal_service: service.clone(),
+        result_service: service.clone(),
+        cancel_service: service,
+        feedback_publisher: reader(true, Durability::Volatile, 10),
+        status_publisher: reader(true, Durability::TransientLocal, 1),
+    }
+}
+
+/// Client-side counterpart of [`action_server`], for tests and tools.
+pub fn action_client() -> ros2_client::action::ActionClientQosPolicies {
+    let service = reader(true, Durability::Volatile, 10);
+    ros2_client::action::ActionClientQosPolicies {
+        goal_service: service.clone(),
+        result_service: service.clone(),
+        cancel_service: service,
+        feedback_subscription: reader(true, Durability::Volatile, 10),
+        status_subscription: reader(true, Durability::TransientLocal, 1),
+    }
+}

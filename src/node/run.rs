@@ -1,0 +1,741 @@
+//! The async node: DDS entities, the control loop, the `follow_path` action server and shutdown.
+//!
+//! Everything runs on one thread (a tokio current-thread runtime with a `LocalSet`): the control loop owns
+//! the planner and handles each incoming message as it arrives, so no locks are needed and a tick always
+//! sees the freshest inputs. Side tasks only do what may block on a remote peer: accepting goals,
+//! answering cancel requests and delivering results (a result is sent only after the client asks for it).
+
+use super::args::{self, RosArgs, RosArgsError};
+use super::control::{Controller, Finished, GoalEnd, GoalLimits, TickOutput};
+use super::dds_env::{DdsEnv, DdsEnvError};
+use super::params::{NodeParams, ParamError};
+use super::planner_api::PlannerCore;
+use super::{qos, Wire};
+use futures::{FutureExt, StreamExt};
+use log::{debug, error, info, warn};
+use msg_bridge::msgs::{self, RosMessage};
+use ros2_client::action::{AsyncActionServer, ExecutingGoalHandle, GoalEndStatus, GoalId};
+use ros2_client::{ActionTypeName, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue, ServiceMapping};
+use std::cell::RefCell;
+use std::collections::BTreeMap;
+use std::future::Future;
+use std::rc::Rc;
+use std::time::{Duration, Instant};
+use tokio::sync::mpsc;
+
+/// Default node name, as in `ros2 node list`.
+pub const DEFAULT_NODE_NAME: &str = "dfps_nav_local_planner";
+
+/// Why the node could not start or had to stop.
+#[derive(Debug, thiserror::Error)]
+pub enum NodeError {
+    /// Bad command line.
+    #[error(transparent)]
+    Args(#[from] RosArgsError),
+    /// Bad parameter.
+    #[error(transparent)]
+    Param(#[from] ParamError),
+    /// Bad DDS environment or participant failure.
+    #[error(transparent)]
+    Dds(#[from] DdsEnvError),
+    /// A name (node, namespace, topic) ROS would not accept.
+    #[error("invalid ROS name {name:?}: {reason}; names use letters, digits and '_', separated by '/'")]
+    Name {
+        /// The name.
+        name: String,
+        /// ros2-client's complaint.
+        reason: String,
+    },
+    /// A DDS entity could not be created.
+    #[error("cannot create {what}: {reason}")]
+    Create {
+        /// Which entity.
+        what: String,
+        /// ros2-client's error.
+        reason: String,
+    },
+    /// The planner could not be built (model file, config).
+    #[error("cannot build the planner: {0}")]
+    Planner(String),
+    /// The async runtime could not start.
+    #[error("cannot start the async runtime: {0}")]
+    Runtime(#[from] std::io::Error),
+}
+
+/// Fully qualified topic names after remapping.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Topics {
+    /// `scan`.
+    pub scan: String,
+    /// `odom`.
+    pub odom: String,
+    /// `plan`.
+    pub plan: String,
+    /// `/tf`.
+    pub tf: String,
+    /// `/tf_static`.
+    pub tf_static: String,
+    /// `speed_limit`.
+    pub speed_limit: String,
+    /// `cmd_vel`.
+    pub cmd_vel: String,
+    /// `local_goal`.
+    pub local_goal: String,
+    /// The `follow_path` action.
+    pub follow_path: String,
+}
+
+/// Everything the node needs to start, resolved from the command line, params files and environment.
+#[derive(Debug, Clone)]
+pub struct NodeSetup {
+    /// Node name.
+    pub name: String,
+    /// Namespace, `/`-prefixed.
+    pub namespace: String,
+    /// Parameters.
+    pub params: NodeParams,
+    /// Topic names.
+    pub topics: Topics,
+    /// DDS domain and range.
+    pub dds: DdsEnv,
+    /// Warnings to log at start (ignored arguments, unknown parameters).
+    pub warnings: Vec<String>,
+    /// Arguments that were not ROS arguments.
+    pub user_args: Vec<String>,
+}
+
+impl NodeSetup {
+    /// Resolve from command-line arguments (without the program name) and the process environment.
+    pub fn from_args<I, S>(argv: I) -> Result<NodeSetup, NodeError>
+    where
+        I: IntoIterator<Item = S>,
+        S: Into<String>,
+    {
+        Self::from_args_and_env(argv, DdsEnv::from_env()?)
+    }
+
+    /// [`NodeSetup::from_args`] with explicit DDS settings.
+    pub fn from_args_and_env<I, S>(argv: I, dds: DdsEnv) -> Result<NodeSetup, NodeError>
+    where
+        I: IntoIterator<Item = S>,
+        S: Into<String>,
+    {
+        let ra = RosArgs::parse(argv)?;
+        let name = ra.node_name.clone().unwrap_or_else(|| DEFAULT_NODE_NAME.to_string());
+        let namespace = args::normalise_namespace(ra.namespace.as_deref().unwrap_or("/"));
+        NodeName::new(&namespace, &name)
+            .map_err(|e| NodeError::Name { name: args::fully_qualified(&name, &namespace), reason: format!("{e:?}") })?;
+        let values = ra.resolve_params(&name, &namespace)?;
+        let (params, pwarn) = NodeParams::from_values(&values)?;
+        let t = |topic: &str| ra.remap_topic(topic, &name, &namespace);
+        let topics = Topics {
+            scan: t("scan"),
+            odom: t("odom"),
+            plan: t("plan"),
+            tf: t("/tf"),
+            tf_static: t("/tf_static"),
+            speed_limit: t("speed_limit"),
+            cmd_vel: t("cmd_vel"),
+            local_goal: t("local_goal"),
+            follow_path: t("follow_path"),
+        };
+        let mut warnings = ra.warnings.clone();
+        warnings.extend(pwarn);
+        warnings.extend(dds.warnings.iter().cloned());
+        if (params.control_frequency - 10.0).abs() > 1e-9 {
+            warnings.push(format!(
+                "control_frequency = {} Hz, but the policy was trained at 10 Hz; its dynamics assume dt = 0.1 s",
+                params.control_frequency
+            ));
+        }
+        Ok(NodeSetup { name, namespace, params, topics, dds, warnings, user_args: ra.user_args })
+    }
+}
+
+/// Options of [`run`] that are not ROS parameters (used by tests and `dfps-nav bench node`).
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Run a control step right after every scan instead of on the timer (the timer still runs, so
+    /// staleness is still detected). Used by the latency benchmark.
+    pub tick_on_scan: bool,
+    /// Record per-tick timings into [`RunStats`].
+    pub record_timing: bool,
+}
+
+/// What happened during a run (returned when the node stops).
+#[derive(Debug, Clone, Default)]
+pub struct RunStats {
+    /// Control ticks executed.
+    pub ticks: u64,
+    /// `cmd_vel` messages published.
+    pub cmd_vel_published: u64,
+    /// Scans received.
+    pub scans: u64,
+    /// With `record_timing`: monotonic start time of every timer tick, seconds since the run started.
+    pub tick_times_s: Vec<f64>,
+    /// With `record_timing`: for every scan-triggered tick, microseconds from the scan sample being taken
+    /// from the DDS reader to `cmd_vel` having been written.
+    pub scan_to_cmd_us: Vec<f64>,
+}
+
+/// The two `nav2_msgs/action/FollowPath` layouts.
+pub trait FollowPathLayout: 'static {
+    /// Goal message.
+    type Goal: ros2_client::Message + Clone + 'static;
+    /// Result message.
+    type Result: ros2_client::Message + Clone + 'static;
+    /// The path of a goal.
+    fn path(goal: Self::Goal) -> msgs::Path;
+    /// A result with a Nav2 error code.
+    fn result(code: u16, message: &str) -> Self::Result;
+}
+
+/// Jazzy (and Iron/Kilted) layout: the result carries `error_code` and `error_msg`.
+pub struct Jazzy;
+impl FollowPathLayout for Jazzy {
+    type Goal = Wire<msgs::FollowPathGoal>;
+    type Result = Wire<msgs::FollowPathResult>;
+    fn path(goal: Self::Goal) -> msgs::Path {
+        goal.0.path
+    }
+    fn result(code: u16, message: &str) -> Self::Result {
+        Wire(msgs::FollowPathResult { result: msgs::Empty::default(), error_code: code, error_msg: message.to_string() })
+    }
+}
+
+/// Humble layout: no `progress_checker_id`; the result is empty, failures show only as ABORTED.
+pub struct Humble;
+impl FollowPathLayout for Humble {
+    type Goal = Wire<msgs::FollowPathGoalHumble>;
+    type Result = Wire<msgs::FollowPathResultHumble>;
+    fn path(goal: Self::Goal) -> msgs::Path {
+        goal.0.path
+    }
+    fn result(_code: u16, _message: &str) -> Self::Result {
+        Wire(msgs::FollowPathResultHumble::default())
+    }
+}
+
+type Feedback = Wire<msgs::FollowPathFeedback>;
+
+enum ActionEvent<G> {
+    Goal { handle: ExecutingGoalHandle<G>, path: msgs::Path },
+    Cancel(Vec<GoalId>),
+}
+
+enum CmdVelPub {
+    Plain(ros2_client::Publisher<Wire<msgs::Twist>>),
+    Stamped(ros2_client::Publisher<Wire<msgs::TwistStamped>>),
+}
+
+fn type_name<T: RosMessage>() -> MessageTypeName {
+    // "pkg/msg/Type" → ("pkg", "Type")
+    let mut it = T::TYPE_NAME.split('/');
+    let pkg = it.next().unwrap_or_default();
+    let ty = it.last().unwrap_or_default();
+    MessageTypeName::new(pkg, ty)
+}
+
+fn ros_name(full: &str) -> Result<Name, NodeError> {
+    Name::parse(full).map_err(|e| NodeError::Name { name: full.to_string(), reason: format!("{e:?}") })
+}
+
+fn create<T>(what: &str, r: Result<T, impl std::fmt::Debug>) -> Result<T, NodeError> {
+    r.map_err(|e| NodeError::Create { what: what.to_string(), reason: format!("{e:?}") })
+}
+
+pub(crate) fn subscribe<T: RosMessage + 'static>(
+    node: &mut Node,
+    topic: &str,
+    qos: ros2_client::QosProfile,
+) -> Result<ros2_client::Subscription<Wire<T>>, NodeError> {
+    let t = create(&format!("topic {topic}"), node.create_topic(&ros_name(topic)?, type_name::<T>(), &qos))?;
+    create(&format!("subscription to {topic}"), node.create_subscription::<Wire<T>>(&t, Some(qos)))
+}
+
+pub(crate) fn publisher<T: RosMessage + 'static>(
+    node: &mut Node,
+    topic: &str,
+    qos: ros2_client::QosProfile,
+) -> Result<ros2_client::Publisher<Wire<T>>, NodeError> {
+    let t = create(&format!("topic {topic}"), node.create_topic(&ros_name(topic)?, type_name::<T>(), &qos))?;
+    create(&format!("publisher on {topic}"), node.create_publisher::<Wire<T>>(&t, Some(qos)))
+}
+
+/// Declare every parameter on the ROS node with its start-up value; run-time changes are refused.
+fn node_options(p: &NodeParams) -> NodeOptions {
+    let values = current_values(p);
+    let mut o = NodeOptions::new().enable_rosout(false).start_parameter_services(true);
+    for (k, v) in &values {
+        o = o.declare_parameter(k, v.clone());
+    }
+    let initial = values.clone();
+    o.parameter_validator(Box::new(move |name: &str, value: &ParameterValue| match initial.get(name) {
+        Some(v) if v == value => Ok(()),
+        Some(_) => Err(format!(
+            "{name} is read once at start-up; set it in the params file or with `-p {name}:=…` and restart the node"
+        )),
+        None => Err(format!("{name} is not a parameter of this node")),
+    }))
+}
+
+fn current_values(p: &NodeParams) -> BTreeMap<String, ParameterValue> {
+    use ParameterValue::{Boolean as B, Double as D, String as S};
+    [
+        ("model_path", S(p.model_path.clone())),
+        ("control_frequency", D(p.control_frequency)),
+        ("max_speed", D(p.max_speed)),
+        ("max_accel", D(p.max_accel)),
+        ("lookahead_distance", D(p.lookahead_distance)),
+        ("xy_goal_tolerance", D(p.xy_goal_tolerance)),
+        ("scan_timeout", D(p.scan_timeout)),
+        ("odom_timeout", D(p.odom_timeout)),
+        ("robot_radius", D(p.robot_radius)),
+        ("footprint_inflation", D(p.footprint_inflation)),
+        ("base_frame", S(p.base_frame.clone())),
+        ("odom_frame", S(p.odom_frame.clone())),
+        ("global_frame", S(p.global_frame.clone())),
+        ("use_sim_time", B(p.use_sim_time)),
+        ("enable_stamped_cmd_vel", B(p.enable_stamped_cmd_vel)),
+        ("failure_tolerance", D(p.failure_tolerance)),
+        ("goal_timeout", D(p.goal_timeout)),
+        ("nav2_distro", S(p.nav2_distro.clone())),
+    ]
+    .into_iter()
+    .map(|(k, v)| (k.to_string(), v))
+    .collect()
+}
+
+/// Logs a receive error once per distinct message per topic, so a mistyped publisher cannot flood the log.
+#[derive(Default)]
+struct Throttle(BTreeMap<&'static str, String>);
+impl Throttle {
+    fn report(&mut self, topic: &'static str, msg: String) {
+        if self.0.get(topic) != Some(&msg) {
+            warn!("{topic}: {msg}");
+            self.0.insert(topic, msg);
+        }
+    }
+}
+
+/// Run the node until `shutdown` resolves, then publish a final zero twist and return.
+///
+/// Must be called inside a `tokio::task::LocalSet` on a current-thread runtime (see [`run_blocking`]).
+pub async fn run<P: PlannerCore>(
+    setup: &NodeSetup,
+    planner: P,
+    opts: RunOptions,
+    shutdown: impl Future<Output = ()>,
+) -> Result<RunStats, NodeError> {
+    let ctx = setup.dds.context()?;
+    if setup.params.humble_action() {
+        run_with::<P, Humble>(&ctx, setup, planner, opts, shutdown).await
+    } else {
+        run_with::<P, Jazzy>(&ctx, setup, planner, opts, shutdown).await
+    }
+}
+
+async fn run_with<P: PlannerCore, L: FollowPathLayout>(
+    ctx: &ros2_client::Context,
+    setup: &NodeSetup,
+    mut planner: P,
+    opts: RunOptions,
+    shutdown: impl Future<Output = ()>,
+) -> Result<RunStats, NodeError> {
+    let p = &setup.params;
+    let tp = &setup.topics;
+    let node_name = NodeName::new(&setup.namespace, &setup.name)
+        .map_err(|e| NodeError::Name { name: setup.name.clone(), reason: format!("{e:?}") })?;
+    let mut node = create("the ROS node", ctx.new_node(node_name, node_options(p)))?;
+
+    let scan_sub = subscribe::<msgs::LaserScan>(&mut node, &tp.scan, qos::SCAN)?;
+    let odom_sub = subscribe::<msgs::Odometry>(&mut node, &tp.odom, qos::ODOM)?;
+    let plan_sub = subscribe::<msgs::Path>(&mut node, &tp.plan, qos::PLAN)?;
+    let tf_sub = subscribe::<msgs::TFMessage>(&mut node, &tp.tf, qos::TF)?;
+    let tf_static_sub = subscribe::<msgs::TFMessage>(&mut node, &tp.tf_static, qos::TF_STATIC)?;
+    let limit_sub = subscribe::<msgs::SpeedLimit>(&mut node, &tp.speed_limit, qos::SPEED_LIMIT)?;
+    let cmd_pub = if p.enable_stamped_cmd_vel {
+        CmdVelPub::Stamped(publisher::<msgs::TwistStamped>(&mut node, &tp.cmd_vel, qos::COMMAND)?)
+    } else {
+        CmdVelPub::Plain(publisher::<msgs::Twist>(&mut node, &tp.cmd_vel, qos::COMMAND)?)
+    };
+    let goal_pub = publisher::<msgs::PoseStamped>(&mut node, &tp.local_goal, qos::COMMAND)?;
+    let server = create(
+        &format!("action server {}", tp.follow_path),
+        node.create_action_server::<L::Goal, L::Result, Feedback>(
+            ServiceMapping::Enhanced,
+            &ros_name(&tp.follow_path)?,
+            &ActionTypeName::new("nav2_msgs", "FollowPath"),
+            qos::action_server(),
+        ),
+    )?;
+    let server = Rc::new(AsyncActionServer::new(server));
+    let spinner = create("the node spinner", node.spinner())?;
+    tokio::task::spawn_local(async move {
+        if let Err(e) = spinner.spin().await {
+            error!("ROS spinner stopped: {e:?}");
+        }
+    });
+
+    // Goal reception: accept every well-formed goal at once (as Nav2's controller server does) and hand
+    // it to the control loop, which preempts the previous one.
+    let (ev_tx, mut ev_rx) = mpsc::unbounded_channel::<ActionEvent<L::Goal>>();
+    {
+        let server = Rc::clone(&server);
+        let tx = ev_tx.clone();
+        tokio::task::spawn_local(async move {
+            loop {
+                let h = match server.receive_new_goal().await {
+                    Ok(h) => h,
+                    Err(e) => {
+                        warn!("follow_path: receiving a goal failed: {e:?}");
+                        continue;
+                    }
+                };
+                let Some(goal) = server.get_new_goal(h.clone()) else { continue };
+                let accepted = match server.accept_goal(h).await {
+                    Ok(a) => a,
+                    Err(e) => {
+                        warn!("follow_path: accepting a goal failed: {e:?}");
+                        continue;
+                    }
+                };
+                match server.start_executing_goal(accepted).await {
+                    Ok(handle) => {
+                        if tx.send(ActionEvent::Goal { handle, path: L::path(goal) }).is_err() {
+                            break;
+                        }
+                    }
+                    Err(e) => warn!("follow_path: starting a goal failed: {e:?}"),
+                }
+            }
+        });
+    }
+    {
+        let server = Rc::clone(&server);
+        let tx = ev_tx.clone();
+        tokio::task::spawn_local(async move {
+            loop {
+                match server.receive_cancel_request().await {
+                    Ok(c) => {
+                        let goals: Vec<GoalId> = c.goals().collect();
+                        if let Err(e) = server.respond_to_cancel_requests(&c, goals.iter().copied()).await {
+                            warn!("follow_path: answering a cancel request failed: {e:?}");
+                        }
+                        if tx.send(ActionEvent::Cancel(goals)).is_err() {
+                            break;
+                        }
+                    }
+                    Err(e) => warn!("follow_path: receiving a cancel request failed: {e:?}"),
+                }
+            }
+        });
+    }
+    // Results go out one at a time: ros2-client's send_result_response waits for the client's
+    // get_result request, and concurrent waits could swallow each other's requests.
+    let (res_tx, mut res_rx) = mpsc::unbounded_channel::<(ExecutingGoalHandle<L::Goal>, GoalEnd)>();
+    let results_done = {
+        let server = Rc::clone(&server);
+        tokio::task::spawn_local(async move {
+            while let Some((handle, end)) = res_rx.recv().await {
+                let (status, result) = match &end {
+                    GoalEnd::Succeeded => (GoalEndStatus::Succeeded, L::result(msgs::FollowPathResult::NONE, "")),
+                    GoalEnd::Canceled => (GoalEndStatus::Canceled, L::result(msgs::FollowPathResult::NONE, "canceled")),
+                    GoalEnd::Aborted { code, message } => (GoalEndStatus::Aborted, L::result(*code, message)),
+                };
+                let send = server.send_result_response(handle, status, result);
+                match tokio::time::timeout(Duration::from_secs(10), send).await {
+                    Ok(Ok(())) => debug!("follow_path: result {end:?} delivered"),
+                    Ok(Err(e)) => warn!("follow_path: sending the result failed: {e:?}"),
+                    Err(_) => warn!("follow_path: the client did not ask for the result within 10 s; dropped"),
+                }
+            }
+        })
+    };
+
+    for w in &setup.warnings {
+        warn!("{w}");
+    }
+    info!(
+        "{} on domain {} ({}): scan={} odom={} plan={} cmd_vel={}{} action={} ({}), {} Hz",
+        args::fully_qualified(&setup.name, &setup.namespace),
+        setup.dds.domain_id,
+        if setup.dds.localhost_only() { "localhost only" } else { "all interfaces" },
+        tp.scan,
+        tp.odom,
+        tp.plan,
+        tp.cmd_vel,
+        if p.enable_stamped_cmd_vel { " (TwistStamped)" } else { "" },
+        tp.follow_path,
+        p.nav2_distro,
+        p.control_frequency
+    );
+
+    let mut ctl = Controller::<u64>::new(GoalLimits { failure_tolerance: p.failure_tolerance, goal_timeout: p.goal_timeout });
+    let mut goals: Vec<(u64, ExecutingGoalHandle<L::Goal>)> = Vec::new();
+    let mut next_key = 0u64;
+    let mut stats = RunStats::default();
+    let mut throttle = Throttle::default();
+    let start = Instant::now();
+    let now_s = |node: &Node| node.time_now().to_nanos() as f64 * 1e-9;
+    let publish = RefCell::new(Publisher { cmd: cmd_pub, goal: goal_pub, base_frame: p.base_frame.clone() });
+
+    let mut interval = tokio::time::interval(Duration::from_secs_f64(1.0 / p.control_frequency));
+    interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    let scan_stream = scan_sub.async_stream();
+    let odom_stream = odom_sub.async_stream();
+    let plan_stream = plan_sub.async_stream();
+    let tf_stream = tf_sub.async_stream();
+    let tf_static_stream = tf_static_sub.async_stream();
+    let limit_stream = limit_sub.async_stream();
+    futures::pin_mut!(scan_stream, odom_stream, plan_stream, tf_stream, tf_static_stream, limit_stream);
+    let shutdown = shutdown.fuse();
+    futures::pin_mut!(shutdown);
+
+    // Apply one tick's output: publish, forward feedback and results.
+    let apply = |out: TickOutput<u64>,
+                 goals: &mut Vec<(u64, ExecutingGoalHandle<L::Goal>)>,
+                 stats: &mut RunStats,
+                 now: f64|
+     -> Option<(ExecutingGoalHandle<L::Goal>, f32, f32)> {
+        if let Some(l) = out.log {
+            info!("{l}");
+        }
+        if let Some(v) = out.cmd_vel {
+            if publish.borrow().cmd_vel(v, now) {
+                stats.cmd_vel_published += 1;
+            }
+        }
+        if let Some(g) = out.local_goal {
+            publish.borrow().local_goal(g, now);
+        }
+        let fb = out.feedback.and_then(|(k, d, s)| goals.iter().find(|(gk, _)| *gk == k).map(|(_, h)| (h.clone(), d, s)));
+        if let Some(f) = out.finished {
+            finish(goals, &res_tx, f);
+        }
+        fb
+    };
+
+    loop {
+        let mut scan_tick = None;
+        tokio::select! {
+            biased;
+            _ = &mut shutdown => break,
+            _ = interval.tick() => {
+                let now = now_s(&node);
+                if opts.record_timing {
+                    stats.tick_times_s.push(start.elapsed().as_secs_f64());
+                }
+                stats.ticks += 1;
+                let out = ctl.tick(&mut planner, now);
+                if let Some((h, d, s)) = apply(out, &mut goals, &mut stats, now) {
+                    let fb = Wire(msgs::FollowPathFeedback { distance_to_goal: d, speed: s });
+                    if let Err(e) = server.publish_feedback(h, fb).await {
+                        debug!("follow_path: feedback not sent: {e:?}");
+                    }
+                }
+            }
+            Some(r) = scan_stream.next() => match r {
+                Ok((Wire(scan), _)) => {
+                    let taken = Instant::now();
+                    stats.scans += 1;
+                    planner.on_scan(&scan, now_s(&node));
+                    if opts.tick_on_scan {
+                        scan_tick = Some(taken);
+                    }
+                }
+                Err(e) => throttle.report("scan", format!("{e:?}")),
+            },
+            Some(r) = odom_stream.next() => match r {
+                Ok((Wire(odom), _)) => planner.on_odom(&odom, now_s(&node)),
+                Err(e) => throttle.report("odom", format!("{e:?}")),
+            },
+            Some(r) = tf_stream.next() => match r {
+                Ok((Wire(tf), _)) => planner.on_tf(&tf, false),
+                Err(e) => throttle.report("tf", format!("{e:?}")),
+            },
+            Some(r) = tf_static_stream.next() => match r {
+                Ok((Wire(tf), _)) => planner.on_tf(&tf, true),
+                Err(e) => throttle.report("tf_static", format!("{e:?}")),
+            },
+            Some(r) = limit_stream.next() => match r {
+                Ok((Wire(l), _)) => planner.on_speed_limit(&l),
+                Err(e) => throttle.report("speed_limit", format!("{e:?}")),
+            },
+            Some(r) = plan_stream.next() => match r {
+                Ok((Wire(path), _)) => {
+                    if let Some(l) = ctl.on_plan_topic(&mut planner, path) {
+                        info!("{l}");
+                    }
+                }
+                Err(e) => throttle.report("plan", format!("{e:?}")),
+            },
+            Some(ev) = ev_rx.recv() => match ev {
+                ActionEvent::Goal { handle, path } => {
+                    let key = next_key;
+                    next_key += 1;
+                    info!("follow_path: new goal {:?} with {} poses", handle.goal_id(), path.poses.len());
+                    goals.push((key, handle));
+                    for f in ctl.on_new_goal(&mut planner, key, path, now_s(&node)) {
+                        info!("follow_path: goal ended: {:?}", f.end);
+                        finish(&mut goals, &res_tx, f);
+                    }
+                }
+                ActionEvent::Cancel(ids) => {
+                    for id in ids {
+                        if let Some(key) = goals.iter().find(|(_, h)| h.goal_id() == id).map(|(k, _)| *k) {
+                            if let Some(f) = ctl.on_cancel(&mut planner, key) {
+                                info!("follow_path: goal {id:?} canceled; stopping");
+                                finish(&mut goals, &res_tx, f);
+                            }
+                        }
+                    }
+                    // Stop now rather than at the next tick.
+                    let now = now_s(&node);
+                    let out = ctl.tick(&mut planner, now);
+                    apply(out, &mut goals, &mut stats, now);
+                }
+            },
+        }
+        if let Some(taken) = scan_tick {
+            let now = now_s(&node);
+            stats.ticks += 1;
+            let out = ctl.tick(&mut planner, now);
+            apply(out, &mut goals, &mut stats, now);
+            if opts.record_timing {
+                stats.scan_to_cmd_us.push(taken.elapsed().as_secs_f64() * 1e6);
+            }
+        }
+    }
+
+    // Shutdown: end any goal, then the final zero twist.
+    if let Some(f) = ctl.on_shutdown(&mut planner) {
+        finish(&mut goals, &res_tx, f);
+    }
+    let now = now_s(&node);
+    if publish.borrow().cmd_vel([0.0, 0.0], now) {
+        stats.cmd_vel_published += 1;
+    }
+    info!("shutting down: published a final zero twist on {}", tp.cmd_vel);
+    drop(res_tx);
+    // Give a pending result (for the aborted goal) a moment to reach its client.
+    let _ = tokio::time::timeout(Duration::from_millis(500), results_done).await;
+    // Let the reliable writer deliver the final stop before the participant goes away.
+    tokio::time::sleep(Duration::from_millis(100)).await;
+    Ok(stats)
+}
+
+fn finish<G: Clone>(
+    goals: &mut Vec<(u64, ExecutingGoalHandle<G>)>,
+    res_tx: &mpsc::UnboundedSender<(ExecutingGoalHandle<G>, GoalEnd)>,
+    f: Finished<u64>,
+) {
+    if let Some(i) = goals.iter().position(|(k, _)| *k == f.goal) {
+        let (_, h) = goals.swap_remove(i);
+        let _ = res_tx.send((h, f.end));
+    }
+}
+
+struct Publisher {
+    cmd: CmdVelPub,
+    goal: ros2_client::Publisher<Wire<msgs::PoseStamped>>,
+    base_frame: String,
+}
+
+impl Publisher {
+    /// Publish a body-frame velocity; returns whether the write succeeded (failures are logged).
+    fn cmd_vel(&self, v: [f32; 2], now: f64) -> bool {
+        let twist = msgs::Twist {
+            linear: msgs::Vector3 { x: v[0] as f64, y: v[1] as f64, z: 0.0 },
+            angular: msgs::Vector3::default(),
+        };
+        let r = match &self.cmd {
+            CmdVelPub::Plain(p) => p.publish(Wire(twist)).map_err(|e| format!("{e:?}")),
+            CmdVelPub::Stamped(p) => p
+                .publish(Wire(msgs::TwistStamped { header: self.header(now), twist }))
+                .map_err(|e| format!("{e:?}")),
+        };
+        match r {
+            Ok(()) => true,
+            Err(e) => {
+                warn!("cmd_vel: write failed: {e}");
+                false
+            }
+        }
+    }
+
+    fn local_goal(&self, g: [f64; 2], now: f64) {
+        let msg = msgs::PoseStamped {
+            header: self.header(now),
+            pose: msgs::Pose { position: msgs::Point { x: g[0], y: g[1], z: 0.0 }, orientation: msgs::Quaternion::IDENTITY },
+        };
+        if let Err(e) = self.goal.publish(Wire(msg)) {
+            debug!("local_goal: write failed: {e:?}");
+        }
+    }
+
+    fn header(&self, now: f64) -> msgs::Header {
+        msgs::Header::new(msgs::Time::from_nanos((now * 1e9) as i64), self.base_frame.clone())
+    }
+}
+
+/// A future that resolves on Ctrl-C (SIGINT) or SIGTERM (what `ros2 launch` and systemd send).
+pub async fn shutdown_signal() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = tokio::signal::ctrl_c() => {}
+                    _ = term.recv() => {}
+                }
+            }
+            Err(e) => {
+                warn!("cannot install a SIGTERM handler ({e}); only Ctrl-C stops the node cleanly");
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+    info!("signal received");
+}
+
+/// Build the single-threaded runtime and run `f` in a `LocalSet` to completion.
+pub fn block_on_local<F: Future>(f: F) -> Result<F::Output, NodeError> {
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+    let local = tokio::task::LocalSet::new();
+    Ok(local.block_on(&rt, f))
+}
+
+/// Set up logging, resolve the command line, build the planner with `make`, and run until SIGINT/SIGTERM.
+pub fn run_main<P, F>(argv: Vec<String>, make: F) -> Result<RunStats, NodeError>
+where
+    P: PlannerCore,
+    F: FnOnce(&NodeSetup) -> Result<P, String>,
+{
+    let _ = env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).try_init();
+    let setup = NodeSetup::from_args(argv)?;
+    let planner = make(&setup).map_err(NodeError::Planner)?;
+    let stats = block_on_local(run(&setup, planner, RunOptions::default(), shutdown_signal()))??;
+    info!("stopped after {} ticks, {} cmd_vel messages", stats.ticks, stats.cmd_vel_published);
+    Ok(stats)
+}
+
+/// Entry point of the `local_planner` binary: [`run_main`], errors printed as one line, exit code 1.
+pub fn main_with<P, F>(argv: Vec<String>, make: F) -> std::process::ExitCode
+where
+    P: PlannerCore,
+    F: FnOnce(&NodeSetup) -> Result<P, String>,
+{
+    match run_main(argv, make) {
+        Ok(_) => std::process::ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,283 @@
+//! The node's DDS plumbing end to end over loopback, with a scripted planner in the same process: topic
+//! names and QoS match a ROS-style harness (reliable `cmd_vel`, best-effort `scan`, transient-local
+//! `/tf_static` received as a late joiner), the 10 Hz loop, stop-on-stale-scan, topic mode, and the whole
+//! `follow_path` action (feedback, success, cancel, invalid path, failure, preemption) with Jazzy error
+//! codes. The planner here is a deterministic stand-in so the test checks the node, not a policy; the real
+//! binary with the real planner is exercised in `node_binary.rs`.
+//!
+//! Each test runs inside `unshare -rn` (own network namespace, loopback only) on its own ROS_DOMAIN_ID.
+
+mod node_support;
+
+use dfps_nav::node::planner_api::{Command, Decision, PlannerCore, StopReason};
+use dfps_nav::node::run::{block_on_local, run, NodeSetup, RunOptions, RunStats};
+use dfps_nav::node::Wire;
+use msg_bridge::msgs::{self, FollowPathResult};
+use node_support::*;
+use ros2_client::action::GoalStatusEnum;
+use ros2_client::{ActionTypeName, Name, ServiceMapping};
+use std::cell::RefCell;
+use std::rc::Rc;
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// What the stand-in planner saw, for assertions from the test thread.
+#[derive(Debug, Default)]
+struct Seen {
+    static_tf: bool,
+    scan_beams: usize,
+    speed_limit: Option<f64>,
+}
+
+/// Drives straight at the plan's last pose at 0.3 m/s (map = odom), stops on a scan older than 0.2 s,
+/// succeeds within 0.1 m. Enough behaviour to exercise every branch of the node.
+struct StandIn {
+    seen: Arc<Mutex<Seen>>,
+    goal: Option<[f64; 2]>,
+    pose: [f64; 2],
+    last_scan: f64,
+}
+
+impl PlannerCore for StandIn {
+    fn set_plan(&mut self, path: msgs::Path) -> Result<(), String> {
+        let last = path.poses.last().ok_or("empty")?;
+        self.goal = Some([last.pose.position.x, last.pose.position.y]);
+        Ok(())
+    }
+    fn clear_plan(&mut self) {
+        self.goal = None;
+    }
+    fn on_scan(&mut self, scan: &msgs::LaserScan, now: f64) {
+        self.last_scan = now;
+        self.seen.lock().unwrap().scan_beams = scan.ranges.len();
+    }
+    fn on_odom(&mut self, odom: &msgs::Odometry, _now: f64) {
+        self.pose = [odom.pose.pose.position.x, odom.pose.pose.position.y];
+    }
+    fn on_tf(&mut self, tf: &msgs::TFMessage, is_static: bool) {
+        if is_static && tf.transforms.iter().any(|t| t.child_frame_id == "laser") {
+            self.seen.lock().unwrap().static_tf = true;
+        }
+    }
+    fn on_speed_limit(&mut self, lim: &msgs::SpeedLimit) {
+        self.seen.lock().unwrap().speed_limit = Some(lim.speed_limit);
+    }
+    fn step(&mut self, now: f64) -> Decision {
+        let Some(g) = self.goal else { return Decision::Stop(StopReason::NoPlan) };
+        if now - self.last_scan > 0.2 {
+            return Decision::Stop(StopReason::StaleScan);
+        }
+        let d = [g[0] - self.pose[0], g[1] - self.pose[1]];
+        let dist = d[0].hypot(d[1]);
+        if dist < 0.1 {
+            return Decision::Stop(StopReason::GoalReached);
+        }
+        let s = 0.3 / dist;
+        Decision::Drive(Command {
+            velocity: [(d[0] * s) as f32, (d[1] * s) as f32],
+            local_goal: d,
+            distance_to_goal: dist,
+            speed: 0.3,
+        })
+    }
+}
+
+/// Start the node on its own thread; returns the shutdown trigger and the join handle.
+fn start_node(
+    setup: NodeSetup,
+    seen: Arc<Mutex<Seen>>,
+) -> (tokio::sync::oneshot::Sender<()>, std::thread::JoinHandle<RunStats>) {
+    let (tx, rx) = tokio::sync::oneshot::channel::<()>();
+    let h = std::thread::spawn(move || {
+        let planner = StandIn { seen, goal: None, pose: [0.0, 0.0], last_scan: f64::NEG_INFINITY };
+        block_on_local(run(&setup, planner, RunOptions::default(), async {
+            let _ = rx.await;
+        }))
+        .unwrap()
+        .unwrap()
+    });
+    (tx, h)
+}
+
+#[test]
+fn node_topic_mode_rate_speed_direction_and_stale_scan_stop() {
+    const DOMAIN: u16 = 61;
+    if !enter_netns("node_topic_mode_rate_speed_direction_and_stale_scan_stop", DOMAIN) {
+        return;
+    }
+    let seen = Arc::new(Mutex::new(Seen::default()));
+    let setup = NodeSetup::from_args_and_env(["--ros-args", "-r", "cmd_vel:=/robot/cmd_vel"], dds(DOMAIN)).unwrap();
+    assert_eq!(setup.topics.cmd_vel, "/robot/cmd_vel");
+    block_on_local(async {
+        let mut h = harness_node(DOMAIN, "harness").unwrap();
+        let world = Rc::new(RefCell::new(World::default()));
+        // The robot (with its latched /tf_static) is up before the planner starts.
+        spawn_robot(&mut h, Rc::clone(&world)).unwrap();
+        let cmd = record_cmd_vel(&mut h, "/robot/cmd_vel").unwrap();
+        let plan_pub = publisher::<msgs::Path>(&mut h, "/plan", qos(true, false, 1)).unwrap();
+        let limit_pub = publisher::<msgs::SpeedLimit>(&mut h, "/speed_limit", qos(true, false, 10)).unwrap();
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let (stop, join) = start_node(setup, Arc::clone(&seen));
+
+        // `plan` is volatile: republish until the node has matched and starts driving.
+        let started = {
+            let end = Instant::now() + Duration::from_secs(20);
+            loop {
+                let _ = plan_pub.publish(Wire(straight_path([2.0, 0.0])));
+                let _ = limit_pub.publish(Wire(msgs::SpeedLimit { speed_limit: 42.0, percentage: true, ..Default::default() }));
+                if wait_until(Duration::from_millis(500), || cmd.borrow().iter().any(|(_, v)| norm(*v) > 0.0)).await {
+                    break true;
+                }
+                if Instant::now() > end {
+                    break false;
+                }
+            }
+        };
+        assert!(started, "no non-zero cmd_vel within 20 s of starting the node");
+        let t0 = Instant::now();
+        tokio::time::sleep(Duration::from_secs(3)).await;
+        let window = between(&cmd, t0, Instant::now());
+        let hz = window.len() as f64 / t0.elapsed().as_secs_f64();
+        assert!((9.0..=11.0).contains(&hz), "cmd_vel at {hz:.2} Hz, expected 10 ± 1");
+        assert!(window.iter().all(|(_, v)| norm(*v) <= 0.5 + 1e-9), "a command exceeded 0.5 m/s");
+        assert!(window.iter().all(|(_, v)| v[0] > 0.25 && v[1].abs() < 1e-6), "commands must point at the goal (+x)");
+        {
+            let s = seen.lock().unwrap();
+            assert!(s.static_tf, "/tf_static (transient local) was not received by the late-joining node");
+            assert_eq!(s.scan_beams, 360);
+            assert_eq!(s.speed_limit, Some(42.0));
+        }
+
+        // Scan stops: a zero command within 0.3 s, and nothing but zeros afterwards.
+        world.borrow_mut().scans_on = false;
+        let t_stop = Instant::now();
+        tokio::time::sleep(Duration::from_millis(1000)).await;
+        let after = between(&cmd, t_stop, Instant::now());
+        let first_zero = after.iter().find(|(_, v)| norm(*v) == 0.0).map(|(t, _)| t.duration_since(t_stop));
+        assert!(first_zero.is_some_and(|d| d <= Duration::from_millis(300)), "zero cmd_vel after {first_zero:?}");
+        let zero_at = t_stop + first_zero.unwrap();
+        assert!(between(&cmd, zero_at, Instant::now()).iter().all(|(_, v)| norm(*v) == 0.0));
+        assert!(after.len() >= 5, "stopped robot must keep receiving zeros at the loop rate while a plan is active");
+
+        // Scans resume at the goal: one zero within 0.3 s, then the node goes quiet (plan finished).
+        {
+            let mut w = world.borrow_mut();
+            w.pose = [2.0, 0.0];
+            w.scans_on = true;
+        }
+        let t_goal = Instant::now();
+        tokio::time::sleep(Duration::from_millis(800)).await;
+        let after = between(&cmd, t_goal, Instant::now());
+        assert!(after.iter().all(|(_, v)| norm(*v) == 0.0), "no motion at the goal: {after:?}");
+        let last = cmd.borrow().last().cloned().unwrap();
+        assert_eq!(last.1, [0.0, 0.0]);
+
+        // Clean shutdown publishes a final zero twist.
+        let n_before = cmd.borrow().len();
+        stop.send(()).unwrap();
+        let stats = tokio::task::spawn_blocking(move || join.join().unwrap()).await.unwrap();
+        assert!(wait_until(Duration::from_secs(2), || cmd.borrow().len() > n_before).await, "no final twist");
+        assert_eq!(cmd.borrow().last().unwrap().1, [0.0, 0.0]);
+        assert!(stats.scans > 20, "{stats:?}");
+    })
+    .unwrap();
+}
+
+type Goal = Wire<msgs::FollowPathGoal>;
+type Res = Wire<msgs::FollowPathResult>;
+type Fb = Wire<msgs::FollowPathFeedback>;
+
+#[test]
+fn node_follow_path_action_succeeds_cancels_fails_and_preempts() {
+    const DOMAIN: u16 = 62;
+    if !enter_netns("node_follow_path_action_succeeds_cancels_fails_and_preempts", DOMAIN) {
+        return;
+    }
+    let seen = Arc::new(Mutex::new(Seen::default()));
+    let setup = NodeSetup::from_args_and_env(["--ros-args", "-p", "failure_tolerance:=0.3"], dds(DOMAIN)).unwrap();
+    block_on_local(async {
+        let mut h = harness_node(DOMAIN, "bt_navigator_stand_in").unwrap();
+        let world = Rc::new(RefCell::new(World::default()));
+        spawn_robot(&mut h, Rc::clone(&world)).unwrap();
+        let cmd = record_cmd_vel(&mut h, "/cmd_vel").unwrap();
+        let client = h
+            .create_action_client::<Goal, Res, Fb>(
+                ServiceMapping::Enhanced,
+                &Name::parse("/follow_path").unwrap(),
+                &ActionTypeName::new("nav2_msgs", "FollowPath"),
+                dfps_nav::node::qos::action_client(),
+            )
+            .unwrap();
+        let (stop, join) = start_node(setup, seen);
+        let waited = tokio::time::timeout(Duration::from_secs(20), client.goal_client().wait_for_service(&h)).await;
+        assert!(waited.is_ok(), "follow_path action server not discovered within 20 s");
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let goal = |to: [f64; 2]| Wire(msgs::FollowPathGoal { path: straight_path(to), ..Default::default() });
+        let send = |g: Goal| {
+            let c = &client;
+            async move { tokio::time::timeout(Duration::from_secs(10), c.async_send_goal(g)).await.unwrap().unwrap() }
+        };
+        let result = |id| {
+            let c = &client;
+            async move { tokio::time::timeout(Duration::from_secs(10), c.async_request_result(id)).await.unwrap().unwrap() }
+        };
+
+        // 1. Success: drives with feedback, succeeds once odometry is at the goal.
+        let (id, resp) = send(goal([2.0, 0.0])).await;
+        assert!(resp.accepted);
+        let fb = tokio::time::timeout(Duration::from_secs(5), futures::StreamExt::next(&mut Box::pin(client.feedback_stream(id))))
+            .await
+            .expect("feedback within 5 s")
+            .unwrap()
+            .unwrap();
+        assert!((fb.0.distance_to_goal - 2.0).abs() < 0.1 && (fb.0.speed - 0.3).abs() < 1e-6, "{fb:?}");
+        assert!(wait_until(Duration::from_secs(3), || cmd.borrow().iter().any(|(_, v)| v[0] > 0.25)).await);
+        world.borrow_mut().pose = [2.0, 0.0];
+        let (status, r) = result(id).await;
+        assert_eq!(status, GoalStatusEnum::Succeeded);
+        assert_eq!(r.0.error_code, FollowPathResult::NONE);
+        world.borrow_mut().pose = [0.0, 0.0];
+
+        // 2. Cancel stops the robot.
+        let (id, _) = send(goal([2.0, 0.0])).await;
+        assert!(wait_until(Duration::from_secs(3), || cmd.borrow().last().is_some_and(|(_, v)| v[0] > 0.25)).await);
+        let t_cancel = Instant::now();
+        let c = tokio::time::timeout(Duration::from_secs(5), client.async_cancel_goal(id, ros2_client::builtin_interfaces::Time::ZERO))
+            .await
+            .unwrap()
+            .unwrap();
+        assert_eq!(c.goals_canceling.len(), 1);
+        let (status, _) = result(id).await;
+        assert_eq!(status, GoalStatusEnum::Canceled);
+        assert!(wait_until(Duration::from_millis(300), || cmd.borrow().last().is_some_and(|(t, v)| *t > t_cancel && norm(*v) == 0.0)).await);
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        assert!(between(&cmd, t_cancel + Duration::from_millis(150), Instant::now()).iter().all(|(_, v)| norm(*v) == 0.0));
+
+        // 3. An empty path fails with INVALID_PATH.
+        let (id, _) = send(Wire(msgs::FollowPathGoal::default())).await;
+        let (status, r) = result(id).await;
+        assert_eq!((status, r.0.error_code), (GoalStatusEnum::Aborted, FollowPathResult::INVALID_PATH));
+
+        // 4. Losing the scan for longer than failure_tolerance fails with NO_VALID_CONTROL.
+        let (id, _) = send(goal([2.0, 0.0])).await;
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        world.borrow_mut().scans_on = false;
+        let (status, r) = result(id).await;
+        assert_eq!((status, r.0.error_code), (GoalStatusEnum::Aborted, FollowPathResult::NO_VALID_CONTROL), "{}", r.0.error_msg);
+        world.borrow_mut().scans_on = true;
+
+        // 5. A new goal preempts the running one.
+        let (old, _) = send(goal([2.0, 0.0])).await;
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        let (new, _) = send(goal([0.0, 2.0])).await;
+        let (status, _) = result(old).await;
+        assert_eq!(status, GoalStatusEnum::Aborted);
+        assert!(wait_until(Duration::from_secs(2), || cmd.borrow().last().is_some_and(|(_, v)| v[1] > 0.25)).await, "new goal (+y) not driven");
+        world.borrow_mut().pose = [0.0, 2.0];
+        assert_eq!(result(new).await.0, GoalStatusEnum::Succeeded);
+
+        stop.send(()).unwrap();
+        tokio::task::spawn_blocking(move || join.join().unwrap()).await.unwrap();
+    })
+    .unwrap();
+}

@@ -1,0 +1,47 @@
+//! Shared harness for the node's DDS tests: network-namespace isolation, a synthetic robot (scan, odom,
+//! TF, plan publishers) and a `cmd_vel` recorder.
+#![allow(dead_code)]
+
+pub use dfps_nav::node::harness::*;
+use std::process::Command;
+
+/// Set in the re-executed test process that runs inside the private network namespace.
+pub const NETNS_VAR: &str = "DFPS_NAV_TEST_IN_NETNS";
+
+/// Run the calling test inside `unshare -rn` (a private network namespace with only loopback), so no
+/// DDS packet can leave the machine and parallel tests or other engineers' runs cannot cross-talk.
+///
+/// Returns `true` when the caller should run the test body now (we are inside the namespace, or unshare is
+/// unavailable and the body runs with loopback-only settings), `false` when a child process already ran
+/// it successfully. Panics when the child failed.
+pub fn enter_netns(test_name: &str, domain: u16) -> bool {
+    std::env::set_var("ROS_DOMAIN_ID", domain.to_string());
+    std::env::set_var("ROS_LOCALHOST_ONLY", "1");
+    std::env::set_var("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
+    if std::env::var_os(NETNS_VAR).is_some() {
+        return true;
+    }
+    let usable = Command::new("unshare")
+        .args(["-rn", "sh", "-c", "ip link set lo up && ip link set lo multicast on"])
+        .status()
+        .map(|s| s.success())
+        .unwrap_or(false);
+    if !usable {
+        eprintln!("note: `unshare -rn` unavailable; running {test_name} on loopback-only DDS in the host namespace");
+        return true;
+    }
+    let exe = std::env::current_exe().expect("test executable path");
+    let status = Command::new("unshare")
+        .arg("-rn")
+        .arg("sh")
+        .arg("-c")
+        .arg("ip link set lo up && ip link set lo multicast on && exec \"$0\" \"$@\"")
+        .arg(&exe)
+        .args([test_name, "--exact", "--nocapture", "--test-threads=1"])
+        .env(NETNS_VAR, "1")
+        .status()
+        .expect("run the test inside unshare");
+    assert!(status.success(), "{test_name} failed inside the network namespace ({status})");
+    false
+}
+
