@@ -59,13 +59,14 @@ impl PlannerCore for StandIn {
             self.seen.lock().unwrap().static_tf = true;
         }
     }
-    fn on_speed_limit(&mut self, lim: &msgs::SpeedLimit) {
+    fn on_speed_limit(&mut self, lim: &msgs::SpeedLimit) -> Result<(), String> {
         self.seen.lock().unwrap().speed_limit = Some(lim.speed_limit);
+        Ok(())
     }
     fn step(&mut self, now: f64) -> Decision {
         let Some(g) = self.goal else { return Decision::Stop(StopReason::NoPlan) };
         if now - self.last_scan > 0.2 {
-            return Decision::Stop(StopReason::StaleScan);
+            return Decision::Stop(StopReason::StaleScan(now - self.last_scan));
         }
         let d = [g[0] - self.pose[0], g[1] - self.pose[1]];
         let dist = d[0].hypot(d[1]);
@@ -78,6 +79,8 @@ impl PlannerCore for StandIn {
             local_goal: d,
             distance_to_goal: dist,
             speed: 0.3,
+            action: [0.0, 0.0],
+            min_clearance: 1.0,
         })
     }
 }

@@ -3,26 +3,31 @@
 # Load with: ros2 run dfps_nav local_planner --ros-args --params-file <this file>
 dfps_nav_local_planner:
   ros__parameters:
-    # Policy model (.safetensors). Empty: share/dfps_nav/models/dfps_nav_policy.safetensors of the install.
+    # Policy model (.safetensors). Empty: share/dfps_nav/models/dfps_nav.safetensors of the install.
     model_path: ""
     # Control loop rate in Hz. The policy was trained at 10 Hz (dt = 0.1 s); other rates change its dynamics.
     control_frequency: 10.0
     # Speed limit in m/s; at most 0.5 (the policy's v_max). Nav2 speed_limit messages lower it further.
     max_speed: 0.5
-    # Per-axis acceleration limit in m/s^2.
+    # Per-axis acceleration limit in m/s^2; must equal the model's a_max (1.0), which the policy was
+    # trained with (the node refuses to start otherwise).
     max_accel: 1.0
-    # Distance along the global plan to the local goal fed to the policy, m (LiDAR range is 1 m).
+    # Distance along the global plan to the local goal fed to the policy, m (at most the model's LiDAR
+    # range, 1 m).
     lookahead_distance: 0.8
-    # The goal counts as reached within this distance, m (Nav2's default goal checker uses 0.25).
-    xy_goal_tolerance: 0.25
+    # The goal counts as reached within this distance of the path's end, m.
+    xy_goal_tolerance: 0.1
     # A scan older than this stops the robot, s. With a 10 Hz loop the zero twist follows within
     # scan_timeout + 0.1 s.
     scan_timeout: 0.2
     # Odometry older than this stops the robot, s.
-    odom_timeout: 0.25
-    # Robot radius and extra clearance, m.
-    robot_radius: 0.2
-    footprint_inflation: 0.05
+    odom_timeout: 0.3
+    # Every dynamic TF link used (map->odom->base_link) must be at most this old, s.
+    tf_timeout: 0.3
+    # Robot radius, m. With footprint_inflation every range is shortened by robot_radius - 0.05 m (the
+    # simulated robot's radius) so a larger robot keeps the clearance the policy learned.
+    robot_radius: 0.05
+    footprint_inflation: false
     # Frames.
     base_frame: base_link
     odom_frame: odom

@@ -36,5 +36,4 @@ dfps_nav_local_planner:
     base_frame: base_link
     odom_frame: odom
     global_frame: map
-    xy_goal_tolerance: 0.25
     nav2_distro: jazzy

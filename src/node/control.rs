@@ -240,7 +240,7 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                         let since = *failing_since.get_or_insert(now);
                         let code = match r {
                             StopReason::Tf(_) => FollowPathResult::TF_ERROR,
-                            StopReason::NoPlan => FollowPathResult::INVALID_PATH,
+                            StopReason::NoPlan | StopReason::InvalidPlan(_) => FollowPathResult::INVALID_PATH,
                             _ => FollowPathResult::NO_VALID_CONTROL,
                         };
                         if now - since >= self.limits.failure_tolerance {
@@ -317,7 +317,9 @@ mod tests {
         fn on_scan(&mut self, _: &msgs::LaserScan, _: f64) {}
         fn on_odom(&mut self, _: &msgs::Odometry, _: f64) {}
         fn on_tf(&mut self, _: &msgs::TFMessage, _: bool) {}
-        fn on_speed_limit(&mut self, _: &msgs::SpeedLimit) {}
+        fn on_speed_limit(&mut self, _: &msgs::SpeedLimit) -> Result<(), String> {
+            Ok(())
+        }
         fn step(&mut self, _now: f64) -> Decision {
             if !self.plan {
                 return Decision::Stop(StopReason::NoPlan);
@@ -327,7 +329,14 @@ mod tests {
     }
 
     fn drive(v: f32) -> Decision {
-        Decision::Drive(Command { velocity: [v, 0.0], local_goal: [1.0, 0.0], distance_to_goal: 2.0, speed: v })
+        Decision::Drive(Command {
+            velocity: [v, 0.0],
+            action: [0.0, 0.0],
+            local_goal: [1.0, 0.0],
+            distance_to_goal: 2.0,
+            speed: v,
+            min_clearance: 1.0,
+        })
     }
 
     fn path() -> msgs::Path {
@@ -353,7 +362,7 @@ mod tests {
 
     #[test]
     fn stale_scan_stops_every_tick_and_aborts_goal_after_tolerance() {
-        let mut p = Scripted { next: Some(Decision::Stop(StopReason::StaleScan)), ..Default::default() };
+        let mut p = Scripted { next: Some(Decision::Stop(StopReason::StaleScan(0.5))), ..Default::default() };
         let mut c = Controller::<u32>::new(LIM);
         assert!(c.on_new_goal(&mut p, 7, path(), 0.0).is_empty());
         let o1 = c.tick(&mut p, 0.1);

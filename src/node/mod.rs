@@ -17,7 +17,6 @@ pub mod dds_env;
 pub mod harness;
 pub mod params;
 pub mod planner_api;
-mod planner_shim;
 pub mod qos;
 pub mod run;
 

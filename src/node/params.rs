@@ -17,7 +17,7 @@ use std::path::PathBuf;
 pub const POLICY_MAX_SPEED: f64 = 0.5;
 
 /// Name of the model file the package installs under `share/dfps_nav/models/`.
-pub const SHIPPED_MODEL_FILE: &str = "dfps_nav_policy.safetensors";
+pub const SHIPPED_MODEL_FILE: &str = "dfps_nav.safetensors";
 
 /// Typed values of all parameters.
 #[derive(Debug, Clone, PartialEq)]
@@ -40,8 +40,11 @@ pub struct NodeParams {
     pub odom_timeout: f64,
     /// Robot radius, m.
     pub robot_radius: f64,
-    /// Extra clearance added to the footprint, m.
-    pub footprint_inflation: f64,
+    /// Shrink every range by `robot_radius − 0.05 m` (the simulated robot's radius), so a larger robot
+    /// keeps the clearance the policy learned.
+    pub footprint_inflation: bool,
+    /// Every dynamic TF link used (map→odom→base_link) must be at most this old, s.
+    pub tf_timeout: f64,
     /// Robot body frame.
     pub base_frame: String,
     /// Odometry frame.
@@ -61,21 +64,25 @@ pub struct NodeParams {
 }
 
 impl Default for NodeParams {
+    /// The planner core's defaults, except `scan_timeout`: 0.2 s (planner: 0.3 s) so that, with a 10 Hz
+    /// loop, the robot is commanded to stop within 0.3 s of the last scan.
     fn default() -> Self {
+        let pc = crate::planner::PlannerConfig::default();
         Self {
             model_path: String::new(),
             control_frequency: 10.0,
-            max_speed: POLICY_MAX_SPEED,
+            max_speed: pc.max_speed as f64,
             max_accel: 1.0,
-            lookahead_distance: 0.8,
-            xy_goal_tolerance: 0.25,
+            lookahead_distance: pc.lookahead_distance,
+            xy_goal_tolerance: pc.xy_goal_tolerance,
             scan_timeout: 0.2,
-            odom_timeout: 0.25,
-            robot_radius: 0.2,
-            footprint_inflation: 0.05,
-            base_frame: "base_link".into(),
-            odom_frame: "odom".into(),
-            global_frame: "map".into(),
+            odom_timeout: pc.odom_timeout,
+            robot_radius: pc.robot_radius as f64,
+            footprint_inflation: pc.footprint_inflation,
+            tf_timeout: pc.tf_timeout,
+            base_frame: pc.base_frame,
+            odom_frame: pc.odom_frame,
+            global_frame: pc.global_frame,
             use_sim_time: false,
             enable_stamped_cmd_vel: false,
             failure_tolerance: 0.5,
@@ -143,7 +150,8 @@ impl NodeParams {
             ParamSpec { name: "scan_timeout", doc: "a LaserScan older than this stops the robot, s", default: f(d.scan_timeout) },
             ParamSpec { name: "odom_timeout", doc: "odometry older than this stops the robot, s", default: f(d.odom_timeout) },
             ParamSpec { name: "robot_radius", doc: "robot radius, m", default: f(d.robot_radius) },
-            ParamSpec { name: "footprint_inflation", doc: "clearance added to robot_radius, m", default: f(d.footprint_inflation) },
+            ParamSpec { name: "footprint_inflation", doc: "shrink ranges by robot_radius - 0.05 m (the simulated robot's radius)", default: ParamValue::Bool(d.footprint_inflation) },
+            ParamSpec { name: "tf_timeout", doc: "every dynamic TF link used must be at most this old, s", default: f(d.tf_timeout) },
             ParamSpec { name: "base_frame", doc: "robot body frame", default: s(&d.base_frame) },
             ParamSpec { name: "odom_frame", doc: "odometry frame", default: s(&d.odom_frame) },
             ParamSpec { name: "global_frame", doc: "frame of the global plan", default: s(&d.global_frame) },
@@ -193,7 +201,8 @@ impl NodeParams {
                 "scan_timeout" => p.scan_timeout = as_f64()?,
                 "odom_timeout" => p.odom_timeout = as_f64()?,
                 "robot_radius" => p.robot_radius = as_f64()?,
-                "footprint_inflation" => p.footprint_inflation = as_f64()?,
+                "footprint_inflation" => p.footprint_inflation = as_bool()?,
+                "tf_timeout" => p.tf_timeout = as_f64()?,
                 "base_frame" => p.base_frame = as_str()?,
                 "odom_frame" => p.odom_frame = as_str()?,
                 "global_frame" => p.global_frame = as_str()?,
@@ -238,7 +247,7 @@ impl NodeParams {
         pos("scan_timeout", self.scan_timeout, 10.0, "s")?;
         pos("odom_timeout", self.odom_timeout, 10.0, "s")?;
         pos("robot_radius", self.robot_radius, 5.0, "m")?;
-        nonneg("footprint_inflation", self.footprint_inflation, 5.0, "m")?;
+        pos("tf_timeout", self.tf_timeout, 10.0, "s")?;
         nonneg("failure_tolerance", self.failure_tolerance, 60.0, "s")?;
         nonneg("goal_timeout", self.goal_timeout, 86_400.0, "s")?;
         for (name, v) in [("base_frame", &self.base_frame), ("odom_frame", &self.odom_frame), ("global_frame", &self.global_frame)] {

@@ -2,12 +2,14 @@
 //!
 //! The node drives the planner only through [`PlannerCore`], so its DDS plumbing and safety logic can be
 //! tested with a scripted planner, and the real [`crate::planner::Planner`] plugs in through the impl
-//! at the bottom of this file.
+//! below. Times are ROS time in seconds (`f64`), converted to `msgs::Time` at this boundary.
 
+use super::params::NodeParams;
+use super::run::NodeSetup;
+use crate::planner::{Planner, PlannerConfig};
 use msg_bridge::msgs;
 
-// TODO(merge): `pub use crate::planner::{Command, Decision, StopReason};`
-pub use super::planner_shim::{Command, Decision, StopReason};
+pub use crate::planner::{Command, Decision, StopReason};
 
 /// What the node needs from a planner (the Nav2 controller-plugin calls, in ROS-free form).
 pub trait PlannerCore {
@@ -22,56 +24,78 @@ pub trait PlannerCore {
     fn on_odom(&mut self, odom: &msgs::Odometry, now: f64);
     /// New transforms from `/tf` (`is_static == false`) or `/tf_static`.
     fn on_tf(&mut self, tf: &msgs::TFMessage, is_static: bool);
-    /// A Nav2 speed limit.
-    fn on_speed_limit(&mut self, lim: &msgs::SpeedLimit);
+    /// A Nav2 speed limit; an error says why it was ignored.
+    fn on_speed_limit(&mut self, lim: &msgs::SpeedLimit) -> Result<(), String>;
+    /// Malformed transforms skipped since the last call (the node logs them, throttled).
+    fn take_tf_errors(&mut self) -> Vec<String> {
+        Vec::new()
+    }
     /// One control step at ROS time `now` (Nav2 `computeVelocityCommands`).
     fn step(&mut self, now: f64) -> Decision;
 }
 
-/* TODO(merge): enable once src/planner lands
-impl PlannerCore for crate::planner::Planner {
+fn ros_time(now: f64) -> msgs::Time {
+    msgs::Time::from_nanos((now * 1e9).round() as i64)
+}
+
+impl PlannerCore for Planner {
     fn set_plan(&mut self, path: msgs::Path) -> Result<(), String> {
-        crate::planner::Planner::set_plan(self, path).map_err(|e| e.to_string())
+        Planner::set_plan(self, path).map_err(|e| e.to_string())
     }
     fn clear_plan(&mut self) {
-        crate::planner::Planner::clear_plan(self)
+        Planner::clear_plan(self)
     }
     fn on_scan(&mut self, scan: &msgs::LaserScan, now: f64) {
-        crate::planner::Planner::on_scan(self, scan, now)
+        Planner::on_scan(self, scan, ros_time(now))
     }
     fn on_odom(&mut self, odom: &msgs::Odometry, now: f64) {
-        crate::planner::Planner::on_odom(self, odom, now)
+        Planner::on_odom(self, odom, ros_time(now))
     }
     fn on_tf(&mut self, tf: &msgs::TFMessage, is_static: bool) {
-        crate::planner::Planner::on_tf(self, tf, is_static)
+        Planner::on_tf(self, tf, is_static)
     }
-    fn on_speed_limit(&mut self, lim: &msgs::SpeedLimit) {
-        crate::planner::Planner::on_speed_limit(self, lim)
+    fn on_speed_limit(&mut self, lim: &msgs::SpeedLimit) -> Result<(), String> {
+        Planner::on_speed_limit(self, lim)
+    }
+    fn take_tf_errors(&mut self) -> Vec<String> {
+        Planner::take_tf_errors(self)
     }
     fn step(&mut self, now: f64) -> Decision {
-        crate::planner::Planner::step(self, now)
+        Planner::step(self, ros_time(now))
     }
 }
-*/
 
-/// Build the real planner from the node's parameters (model file + planner config).
-pub fn load_planner(setup: &super::run::NodeSetup) -> Result<NoPlannerYet, String> {
-    let _ = setup;
-    Err("TODO(merge): the planner core (src/planner) has not been merged into this branch yet".into())
+/// The planner configuration the node's parameters describe.
+pub fn planner_config(p: &NodeParams) -> PlannerConfig {
+    PlannerConfig {
+        lookahead_distance: p.lookahead_distance,
+        xy_goal_tolerance: p.xy_goal_tolerance,
+        scan_timeout: p.scan_timeout,
+        odom_timeout: p.odom_timeout,
+        tf_timeout: p.tf_timeout,
+        max_speed: p.max_speed as f32,
+        robot_radius: p.robot_radius as f32,
+        footprint_inflation: p.footprint_inflation,
+        base_frame: p.base_frame.clone(),
+        odom_frame: p.odom_frame.clone(),
+        global_frame: p.global_frame.clone(),
+    }
 }
 
-/// TODO(merge): placeholder until `crate::planner::Planner` is available.
-pub struct NoPlannerYet;
-impl PlannerCore for NoPlannerYet {
-    fn set_plan(&mut self, _: msgs::Path) -> Result<(), String> {
-        Err("no planner".into())
+/// Build the real planner from the node's parameters: load `model_path` (or the shipped model), check
+/// that `max_accel` is the model's, and validate the planner config against the model's contract.
+pub fn load_planner(setup: &NodeSetup) -> Result<Planner, String> {
+    let p = &setup.params;
+    let path = p.resolve_model_path();
+    let planner = Planner::load(&path, planner_config(p)).map_err(|e| e.to_string())?;
+    let a_max = planner.contract().a_max as f64;
+    if (p.max_accel - a_max).abs() > 1e-6 {
+        return Err(format!(
+            "parameter `max_accel` = {} differs from the model's a_max = {a_max} m/s^2: the policy's actions are \
+             integrated with the acceleration limit it was trained with; set max_accel to {a_max}",
+            p.max_accel
+        ));
     }
-    fn clear_plan(&mut self) {}
-    fn on_scan(&mut self, _: &msgs::LaserScan, _: f64) {}
-    fn on_odom(&mut self, _: &msgs::Odometry, _: f64) {}
-    fn on_tf(&mut self, _: &msgs::TFMessage, _: bool) {}
-    fn on_speed_limit(&mut self, _: &msgs::SpeedLimit) {}
-    fn step(&mut self, _: f64) -> Decision {
-        Decision::Stop(StopReason::NoPlan)
-    }
+    log::info!("loaded policy model {}", path.display());
+    Ok(planner)
 }

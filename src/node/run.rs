@@ -291,7 +291,8 @@ fn current_values(p: &NodeParams) -> BTreeMap<String, ParameterValue> {
         ("scan_timeout", D(p.scan_timeout)),
         ("odom_timeout", D(p.odom_timeout)),
         ("robot_radius", D(p.robot_radius)),
-        ("footprint_inflation", D(p.footprint_inflation)),
+        ("footprint_inflation", B(p.footprint_inflation)),
+        ("tf_timeout", D(p.tf_timeout)),
         ("base_frame", S(p.base_frame.clone())),
         ("odom_frame", S(p.odom_frame.clone())),
         ("global_frame", S(p.global_frame.clone())),
@@ -551,15 +552,29 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
                 Err(e) => throttle.report("odom", format!("{e:?}")),
             },
             Some(r) = tf_stream.next() => match r {
-                Ok((Wire(tf), _)) => planner.on_tf(&tf, false),
+                Ok((Wire(tf), _)) => {
+                    planner.on_tf(&tf, false);
+                    for e in planner.take_tf_errors() {
+                        throttle.report("tf", e);
+                    }
+                }
                 Err(e) => throttle.report("tf", format!("{e:?}")),
             },
             Some(r) = tf_static_stream.next() => match r {
-                Ok((Wire(tf), _)) => planner.on_tf(&tf, true),
+                Ok((Wire(tf), _)) => {
+                    planner.on_tf(&tf, true);
+                    for e in planner.take_tf_errors() {
+                        throttle.report("tf_static", e);
+                    }
+                }
                 Err(e) => throttle.report("tf_static", format!("{e:?}")),
             },
             Some(r) = limit_stream.next() => match r {
-                Ok((Wire(l), _)) => planner.on_speed_limit(&l),
+                Ok((Wire(l), _)) => {
+                    if let Err(e) = planner.on_speed_limit(&l) {
+                        throttle.report("speed_limit", format!("ignored: {e}"));
+                    }
+                }
                 Err(e) => throttle.report("speed_limit", format!("{e:?}")),
             },
             Some(r) = plan_stream.next() => match r {
