@@ -90,7 +90,9 @@ fn start_node(
     setup: NodeSetup,
     seen: Arc<Mutex<Seen>>,
 ) -> (tokio::sync::oneshot::Sender<()>, std::thread::JoinHandle<RunStats>) {
-    let _ = env_logger::builder().is_test(true).try_init();
+    let _ = env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn,rustdds=off,ros2_client=off"))
+        .is_test(true)
+        .try_init();
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let h = std::thread::spawn(move || {
         let planner = StandIn { seen, goal: None, pose: [0.0, 0.0], last_scan: f64::NEG_INFINITY };

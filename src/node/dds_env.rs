@@ -6,6 +6,7 @@
 //! domain 0 would drive a different robot's `cmd_vel` in a shared lab.
 
 use ros2_client::dds::rustdds::DomainParticipantBuilder;
+use ros2_client::ServiceMapping;
 use std::net::{IpAddr, Ipv4Addr};
 
 /// How far discovery may reach.
@@ -27,6 +28,10 @@ pub struct DdsEnv {
     pub domain_id: u16,
     /// Discovery range.
     pub range: DiscoveryRange,
+    /// How services and actions map onto DDS topics: rmw_cyclonedds_cpp uses its own request header,
+    /// rmw_fastrtps_cpp (the Humble/Jazzy default) the DDS-RPC "enhanced" mapping. Read from
+    /// `RMW_IMPLEMENTATION`, which a ROS system sets for all its nodes.
+    pub service_mapping: ServiceMapping,
     /// Things the user should know (unparsable values that fell back to a default, OFF approximated).
     pub warnings: Vec<String>,
 }
@@ -53,7 +58,10 @@ impl DdsEnv {
     /// environment.
     pub fn from_env() -> Result<DdsEnv, DdsEnvError> {
         let get = |k: &str| std::env::var(k).ok();
-        Self::from_vars(get("ROS_DOMAIN_ID"), get("ROS_LOCALHOST_ONLY"), get("ROS_AUTOMATIC_DISCOVERY_RANGE"))
+        let mut e =
+            Self::from_vars(get("ROS_DOMAIN_ID"), get("ROS_LOCALHOST_ONLY"), get("ROS_AUTOMATIC_DISCOVERY_RANGE"))?;
+        e.service_mapping = service_mapping_for(get("RMW_IMPLEMENTATION").as_deref(), &mut e.warnings);
+        Ok(e)
     }
 
     /// [`DdsEnv::from_env`] on explicit values (testable without touching the environment).
@@ -91,7 +99,7 @@ impl DdsEnv {
             }
             _ => localhost_from(localhost_only.as_deref()),
         };
-        Ok(DdsEnv { domain_id, range, warnings })
+        Ok(DdsEnv { domain_id, range, service_mapping: ServiceMapping::Enhanced, warnings })
     }
 
     /// Whether traffic is restricted to the loopback interface.
@@ -110,6 +118,21 @@ impl DdsEnv {
         let dp = b.build().map_err(|e| DdsEnvError::Participant { domain: self.domain_id, reason: e.to_string() })?;
         ros2_client::Context::from_domain_participant(dp)
             .map_err(|e| DdsEnvError::Participant { domain: self.domain_id, reason: format!("{e:?}") })
+    }
+}
+
+/// The service mapping of the RMW named by `RMW_IMPLEMENTATION` (unset: Fast DDS, the ROS default).
+pub fn service_mapping_for(rmw: Option<&str>, warnings: &mut Vec<String>) -> ServiceMapping {
+    match rmw.map(str::trim) {
+        None | Some("") | Some("rmw_fastrtps_cpp") | Some("rmw_fastrtps_dynamic_cpp") => ServiceMapping::Enhanced,
+        Some("rmw_cyclonedds_cpp") => ServiceMapping::Cyclone,
+        Some("rmw_connextdds") => ServiceMapping::Enhanced,
+        Some(other) => {
+            warnings.push(format!(
+                "RMW_IMPLEMENTATION={other:?} is not a DDS RMW this node speaks to; using Fast DDS's service mapping"
+            ));
+            ServiceMapping::Enhanced
+        }
     }
 }
 
@@ -144,5 +167,11 @@ mod tests {
         assert!(e.localhost_only() && !e.warnings.is_empty());
         assert!(DdsEnv::from_vars(s("300"), None, None).is_err());
         assert!(DdsEnv::from_vars(s("x"), None, None).is_err());
+        let mut w = Vec::new();
+        assert_eq!(service_mapping_for(Some("rmw_cyclonedds_cpp"), &mut w), ServiceMapping::Cyclone);
+        assert_eq!(service_mapping_for(None, &mut w), ServiceMapping::Enhanced);
+        assert!(w.is_empty());
+        service_mapping_for(Some("rmw_zenoh_cpp"), &mut w);
+        assert_eq!(w.len(), 1);
     }
 }

@@ -15,7 +15,12 @@ use std::time::{Duration, Instant};
 
 /// Loopback-only DDS settings on `domain`.
 pub fn dds(domain: u16) -> DdsEnv {
-    DdsEnv { domain_id: domain, range: DiscoveryRange::Localhost, warnings: Vec::new() }
+    DdsEnv {
+        domain_id: domain,
+        range: DiscoveryRange::Localhost,
+        service_mapping: ros2_client::ServiceMapping::Enhanced,
+        warnings: Vec::new(),
+    }
 }
 
 /// A reliable/best-effort, volatile/transient-local QoS.

@@ -71,13 +71,13 @@ impl Default for NodeParams {
         Self {
             model_path: String::new(),
             control_frequency: 10.0,
-            max_speed: pc.max_speed as f64,
+            max_speed: f32_decimal(pc.max_speed),
             max_accel: 1.0,
             lookahead_distance: pc.lookahead_distance,
             xy_goal_tolerance: pc.xy_goal_tolerance,
             scan_timeout: 0.2,
             odom_timeout: pc.odom_timeout,
-            robot_radius: pc.robot_radius as f64,
+            robot_radius: f32_decimal(pc.robot_radius),
             footprint_inflation: pc.footprint_inflation,
             tf_timeout: pc.tf_timeout,
             base_frame: pc.base_frame,
@@ -90,6 +90,12 @@ impl Default for NodeParams {
             nav2_distro: "jazzy".into(),
         }
     }
+}
+
+/// The `f64` with the same shortest decimal form as `x` (`0.05f32` → `0.05`, not `0.0500000007…`), so a
+/// default printed in a params file reads back as the same value.
+fn f32_decimal(x: f32) -> f64 {
+    x.to_string().parse().unwrap_or(x as f64)
 }
 
 /// One parameter's declaration: name, documentation, default (as a [`ParamValue`]).

@@ -15,7 +15,7 @@ use futures::{FutureExt, StreamExt};
 use log::{debug, error, info, warn};
 use msg_bridge::msgs::{self, RosMessage};
 use ros2_client::action::{AsyncActionServer, ExecutingGoalHandle, GoalEndStatus, GoalId};
-use ros2_client::{ActionTypeName, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue, ServiceMapping};
+use ros2_client::{ActionTypeName, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue};
 use std::cell::RefCell;
 use std::collections::BTreeMap;
 use std::future::Future;
@@ -364,7 +364,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     let server = create(
         &format!("action server {}", tp.follow_path),
         node.create_action_server::<L::Goal, L::Result, Feedback>(
-            ServiceMapping::Enhanced,
+            setup.dds.service_mapping,
             &ros_name(&tp.follow_path)?,
             &ActionTypeName::new("nav2_msgs", "FollowPath"),
             qos::action_server(),
@@ -732,7 +732,10 @@ where
     P: PlannerCore,
     F: FnOnce(&NodeSetup) -> Result<P, String>,
 {
-    let _ = env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info")).try_init();
+    // RustDDS and ros2-client log routine events (large datagrams, requests without a related sample
+    // identity) at warn level; keep the node's own log readable unless the user asks for them via RUST_LOG.
+    let _ = env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info,rustdds=error,ros2_client=error"))
+        .try_init();
     let setup = NodeSetup::from_args(argv)?;
     let planner = make(&setup).map_err(NodeError::Planner)?;
     let stats = block_on_local(run(&setup, planner, RunOptions::default(), shutdown_signal()))??;

@@ -1,0 +1,174 @@
+//! The real `local_planner` binary with the real planner core, driven over loopback DDS by a harness that
+//! plays robot (360-beam `/scan`, `/odom`, `/tf`, latched `/tf_static`), global planner (`/plan`) and
+//! bt_navigator (`follow_path` client):
+//!
+//! `local_planner --ros-args --params-file launch_docs/config/local_planner.yaml -r cmd_vel:=/robot/cmd_vel`
+//! must publish on the remapped topic only, at 10 ± 1 Hz, never faster than 0.5 m/s, toward the goal in
+//! free space, stop within 0.3 s of the scan stopping and at the goal, serve `follow_path` (success when
+//! odometry reaches the goal, cancel stops the robot), and on SIGINT publish a final zero twist and exit 0.
+//!
+//! The model is a hand-built goal-seeking linear policy (`tests/common`), not a trained one: a random
+//! actor would not point at the goal, and this test checks the node's plumbing and safety behaviour.
+
+#[path = "common/mod.rs"]
+mod common;
+mod node_support;
+
+use dfps_nav::node::Wire;
+use msg_bridge::msgs::{self, FollowPathResult};
+use node_support::*;
+use ros2_client::action::GoalStatusEnum;
+use ros2_client::{ActionTypeName, Name, ServiceMapping};
+use std::cell::RefCell;
+use std::io::Read;
+use std::process::{Command, Stdio};
+use std::rc::Rc;
+use std::time::{Duration, Instant};
+
+#[test]
+fn node_binary_remaps_drives_stops_serves_follow_path_and_exits_on_sigint() {
+    const DOMAIN: u16 = 63;
+    if !enter_netns("node_binary_remaps_drives_stops_serves_follow_path_and_exits_on_sigint", DOMAIN) {
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("dfps_nav_node_binary_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let model = dir.join("goal_seeking.safetensors");
+    common::goal_seeking_model(2.0, 1.0).save(&model).unwrap();
+    let params = concat!(env!("CARGO_MANIFEST_DIR"), "/launch_docs/config/local_planner.yaml");
+
+    block_on_local_ok(async {
+        let mut h = harness_node(DOMAIN, "harness").unwrap();
+        let world = Rc::new(RefCell::new(World::default()));
+        spawn_robot(&mut h, Rc::clone(&world)).unwrap();
+        let cmd = record_cmd_vel(&mut h, "/robot/cmd_vel").unwrap();
+        let unmapped = record_cmd_vel(&mut h, "/cmd_vel").unwrap();
+        let plan_pub = publisher::<msgs::Path>(&mut h, "/plan", qos(true, false, 1)).unwrap();
+        let client = h
+            .create_action_client::<Wire<msgs::FollowPathGoal>, Wire<msgs::FollowPathResult>, Wire<msgs::FollowPathFeedback>>(
+                ServiceMapping::Enhanced,
+                &Name::parse("/follow_path").unwrap(),
+                &ActionTypeName::new("nav2_msgs", "FollowPath"),
+                dfps_nav::node::qos::action_client(),
+            )
+            .unwrap();
+
+        let mut child = Command::new(env!("CARGO_BIN_EXE_local_planner"))
+            .args(["--ros-args", "--params-file", params, "-r", "cmd_vel:=/robot/cmd_vel"])
+            .args(["-p", &format!("model_path:={}", model.display())])
+            .env("RUST_LOG", "info")
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start local_planner");
+        let mut stderr = child.stderr.take().unwrap();
+        // A failed assertion below must not leave the node running.
+        let mut guard = KillOnDrop(Some(child));
+        let log = std::thread::spawn(move || {
+            let mut s = String::new();
+            let _ = stderr.read_to_string(&mut s);
+            s
+        });
+
+        let result = async {
+            // `plan` is volatile: republish until the node drives.
+            let end = Instant::now() + Duration::from_secs(20);
+            let mut driving = false;
+            while Instant::now() < end && !driving {
+                let _ = plan_pub.publish(Wire(straight_path([2.0, 0.0])));
+                driving = wait_until(Duration::from_millis(500), || cmd.borrow().iter().any(|(_, v)| norm(*v) > 0.0)).await;
+            }
+            assert!(driving, "no non-zero cmd_vel on /robot/cmd_vel within 20 s");
+
+            let t0 = Instant::now();
+            tokio::time::sleep(Duration::from_secs(3)).await;
+            let w = between(&cmd, t0, Instant::now());
+            let hz = w.len() as f64 / t0.elapsed().as_secs_f64();
+            assert!((9.0..=11.0).contains(&hz), "cmd_vel at {hz:.2} Hz, expected 10 ± 1");
+            assert!(w.iter().all(|(_, v)| norm(*v) <= 0.5 + 1e-6), "a command exceeded 0.5 m/s: {w:?}");
+            let late = &w[w.len() / 2..];
+            assert!(late.iter().all(|(_, v)| v[0] > 0.05 && v[1].abs() < 0.5 * v[0]), "not heading to the goal (+x): {late:?}");
+            assert!(unmapped.borrow().is_empty(), "the node published on /cmd_vel despite the remap");
+
+            // Scan stops → zero within 0.3 s, and zeros from then on.
+            world.borrow_mut().scans_on = false;
+            let t_stop = Instant::now();
+            tokio::time::sleep(Duration::from_millis(800)).await;
+            let after = between(&cmd, t_stop, Instant::now());
+            let first_zero = after.iter().find(|(_, v)| norm(*v) == 0.0).map(|(t, _)| t.duration_since(t_stop));
+            assert!(first_zero.is_some_and(|d| d <= Duration::from_millis(300)), "stop after {first_zero:?}");
+            assert!(between(&cmd, t_stop + first_zero.unwrap(), Instant::now()).iter().all(|(_, v)| norm(*v) == 0.0));
+
+            // At the goal (scan back): zero within 0.3 s and no motion afterwards.
+            {
+                let mut w = world.borrow_mut();
+                w.scans_on = true;
+                w.pose = [2.0, 0.0];
+            }
+            let t_goal = Instant::now();
+            tokio::time::sleep(Duration::from_millis(600)).await;
+            let after = between(&cmd, t_goal, Instant::now());
+            assert!(!after.is_empty() && after.iter().all(|(_, v)| norm(*v) == 0.0), "motion at the goal: {after:?}");
+
+            // follow_path: drives, succeeds when odometry reaches the goal.
+            world.borrow_mut().pose = [0.0, 0.0];
+            assert!(tokio::time::timeout(Duration::from_secs(10), client.goal_client().wait_for_service(&h)).await.is_ok());
+            let goal = || Wire(msgs::FollowPathGoal { path: straight_path([2.0, 0.0]), ..Default::default() });
+            let (id, resp) =
+                tokio::time::timeout(Duration::from_secs(10), client.async_send_goal(goal())).await.unwrap().unwrap();
+            assert!(resp.accepted);
+            let t_goal = Instant::now();
+            assert!(wait_until(Duration::from_secs(3), || between(&cmd, t_goal, Instant::now()).iter().any(|(_, v)| v[0] > 0.05)).await);
+            world.borrow_mut().pose = [2.0, 0.0];
+            let (status, r) =
+                tokio::time::timeout(Duration::from_secs(10), client.async_request_result(id)).await.unwrap().unwrap();
+            assert_eq!((status, r.0.error_code), (GoalStatusEnum::Succeeded, FollowPathResult::NONE));
+
+            // Cancel stops the robot.
+            world.borrow_mut().pose = [0.0, 0.0];
+            let (id, _) = tokio::time::timeout(Duration::from_secs(10), client.async_send_goal(goal())).await.unwrap().unwrap();
+            let t_goal = Instant::now();
+            assert!(wait_until(Duration::from_secs(3), || between(&cmd, t_goal, Instant::now()).iter().any(|(_, v)| v[0] > 0.05)).await);
+            let t_cancel = Instant::now();
+            let c = tokio::time::timeout(
+                Duration::from_secs(10),
+                client.async_cancel_goal(id, ros2_client::builtin_interfaces::Time::ZERO),
+            )
+            .await
+            .unwrap()
+            .unwrap();
+            assert_eq!(c.goals_canceling.len(), 1);
+            let (status, _) =
+                tokio::time::timeout(Duration::from_secs(10), client.async_request_result(id)).await.unwrap().unwrap();
+            assert_eq!(status, GoalStatusEnum::Canceled);
+            assert!(wait_until(Duration::from_millis(300), || cmd.borrow().last().is_some_and(|(t, v)| *t > t_cancel && norm(*v) == 0.0)).await);
+        }
+        .await;
+
+        // SIGINT: a final zero twist, exit 0.
+        let n = cmd.borrow().len();
+        let mut child = guard.0.take().unwrap();
+        Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+        let status = tokio::task::spawn_blocking(move || child.wait()).await.unwrap().unwrap();
+        let log = log.join().unwrap();
+        assert!(status.success(), "local_planner exited with {status}; log:\n{log}");
+        assert!(wait_until(Duration::from_secs(1), || cmd.borrow().len() > n).await, "no final twist; log:\n{log}");
+        assert_eq!(cmd.borrow().last().unwrap().1, [0.0, 0.0]);
+        assert!(log.contains("cmd_vel=/robot/cmd_vel"), "startup line must show the remap; log:\n{log}");
+        result
+    });
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+struct KillOnDrop(Option<std::process::Child>);
+impl Drop for KillOnDrop {
+    fn drop(&mut self) {
+        if let Some(c) = self.0.as_mut() {
+            let _ = c.kill();
+            let _ = c.wait();
+        }
+    }
+}
+
+fn block_on_local_ok<F: std::future::Future<Output = ()>>(f: F) {
+    dfps_nav::node::run::block_on_local(f).unwrap()
+}

@@ -1,0 +1,29 @@
+//! The shipped params files are valid for the node: `launch_docs/config/local_planner.yaml` documents the
+//! node's defaults exactly (so editing one value changes only that value), and the Nav2 overlay's section
+//! for the node loads without unknown keys.
+
+use dfps_nav::node::args::RosArgs;
+use dfps_nav::node::params::NodeParams;
+
+#[test]
+fn node_params_yaml_matches_defaults_and_overlay_loads() {
+    let root = env!("CARGO_MANIFEST_DIR");
+    let file = format!("{root}/launch_docs/config/local_planner.yaml");
+    let args = RosArgs::parse(["--ros-args", "--params-file", file.as_str()]).unwrap();
+    let values = args.resolve_params("dfps_nav_local_planner", "/").unwrap();
+    let declared: Vec<&str> = NodeParams::specs().iter().map(|s| s.name).collect();
+    for name in &declared {
+        assert!(values.contains_key(*name), "local_planner.yaml does not document `{name}`");
+    }
+    let (p, warnings) = NodeParams::from_values(&values).unwrap();
+    assert!(warnings.is_empty(), "{warnings:?}");
+    assert_eq!(p, NodeParams::default(), "local_planner.yaml drifted from the built-in defaults");
+
+    // Overlay: only the node's own section applies to it; a renamed node does not pick it up.
+    let overlay = format!("{root}/launch_docs/config/nav2_dfps_overlay.yaml");
+    let args = RosArgs::parse(["--ros-args", "--params-file", overlay.as_str(), "-p", "max_speed:=0.3"]).unwrap();
+    let (p, warnings) = NodeParams::from_values(&args.resolve_params("dfps_nav_local_planner", "/").unwrap()).unwrap();
+    assert!(warnings.is_empty(), "{warnings:?}");
+    assert_eq!(p.max_speed, 0.3, "-p must override the params file");
+    assert!(args.resolve_params("other_name", "/").unwrap().len() == 1);
+}
