@@ -75,7 +75,8 @@ fn node_binary_remaps_drives_stops_serves_follow_path_and_exits_on_sigint() {
             let mut driving = false;
             while Instant::now() < end && !driving {
                 let _ = plan_pub.publish(Wire(straight_path([2.0, 0.0])));
-                driving = wait_until(Duration::from_millis(500), || cmd.borrow().iter().any(|(_, v)| norm(*v) > 0.0)).await;
+                driving =
+                    wait_until(Duration::from_millis(500), || cmd.borrow().iter().any(|(_, v)| norm(*v) > 0.0)).await;
             }
             assert!(driving, "no non-zero cmd_vel on /robot/cmd_vel within 20 s");
 
@@ -86,7 +87,10 @@ fn node_binary_remaps_drives_stops_serves_follow_path_and_exits_on_sigint() {
             assert!((9.0..=11.0).contains(&hz), "cmd_vel at {hz:.2} Hz, expected 10 ± 1");
             assert!(w.iter().all(|(_, v)| norm(*v) <= 0.5 + 1e-6), "a command exceeded 0.5 m/s: {w:?}");
             let late = &w[w.len() / 2..];
-            assert!(late.iter().all(|(_, v)| v[0] > 0.05 && v[1].abs() < 0.5 * v[0]), "not heading to the goal (+x): {late:?}");
+            assert!(
+                late.iter().all(|(_, v)| v[0] > 0.05 && v[1].abs() < 0.5 * v[0]),
+                "not heading to the goal (+x): {late:?}"
+            );
             assert!(unmapped.borrow().is_empty(), "the node published on /cmd_vel despite the remap");
 
             // Scan stops → zero within 0.3 s, and zeros from then on.
@@ -111,13 +115,20 @@ fn node_binary_remaps_drives_stops_serves_follow_path_and_exits_on_sigint() {
 
             // follow_path: drives, succeeds when odometry reaches the goal.
             world.borrow_mut().pose = [0.0, 0.0];
-            assert!(tokio::time::timeout(Duration::from_secs(10), client.goal_client().wait_for_service(&h)).await.is_ok());
+            assert!(tokio::time::timeout(Duration::from_secs(10), client.goal_client().wait_for_service(&h))
+                .await
+                .is_ok());
             let goal = || Wire(msgs::FollowPathGoal { path: straight_path([2.0, 0.0]), ..Default::default() });
             let (id, resp) =
                 tokio::time::timeout(Duration::from_secs(10), client.async_send_goal(goal())).await.unwrap().unwrap();
             assert!(resp.accepted);
             let t_goal = Instant::now();
-            assert!(wait_until(Duration::from_secs(3), || between(&cmd, t_goal, Instant::now()).iter().any(|(_, v)| v[0] > 0.05)).await);
+            assert!(
+                wait_until(Duration::from_secs(3), || between(&cmd, t_goal, Instant::now())
+                    .iter()
+                    .any(|(_, v)| v[0] > 0.05))
+                .await
+            );
             world.borrow_mut().pose = [2.0, 0.0];
             let (status, r) =
                 tokio::time::timeout(Duration::from_secs(10), client.async_request_result(id)).await.unwrap().unwrap();
@@ -125,9 +136,15 @@ fn node_binary_remaps_drives_stops_serves_follow_path_and_exits_on_sigint() {
 
             // Cancel stops the robot.
             world.borrow_mut().pose = [0.0, 0.0];
-            let (id, _) = tokio::time::timeout(Duration::from_secs(10), client.async_send_goal(goal())).await.unwrap().unwrap();
+            let (id, _) =
+                tokio::time::timeout(Duration::from_secs(10), client.async_send_goal(goal())).await.unwrap().unwrap();
             let t_goal = Instant::now();
-            assert!(wait_until(Duration::from_secs(3), || between(&cmd, t_goal, Instant::now()).iter().any(|(_, v)| v[0] > 0.05)).await);
+            assert!(
+                wait_until(Duration::from_secs(3), || between(&cmd, t_goal, Instant::now())
+                    .iter()
+                    .any(|(_, v)| v[0] > 0.05))
+                .await
+            );
             let t_cancel = Instant::now();
             let c = tokio::time::timeout(
                 Duration::from_secs(10),
@@ -140,7 +157,13 @@ fn node_binary_remaps_drives_stops_serves_follow_path_and_exits_on_sigint() {
             let (status, _) =
                 tokio::time::timeout(Duration::from_secs(10), client.async_request_result(id)).await.unwrap().unwrap();
             assert_eq!(status, GoalStatusEnum::Canceled);
-            assert!(wait_until(Duration::from_millis(300), || cmd.borrow().last().is_some_and(|(t, v)| *t > t_cancel && norm(*v) == 0.0)).await);
+            assert!(
+                wait_until(Duration::from_millis(300), || cmd
+                    .borrow()
+                    .last()
+                    .is_some_and(|(t, v)| *t > t_cancel && norm(*v) == 0.0))
+                .await
+            );
         }
         .await;
 

@@ -21,7 +21,14 @@ fn node_install_script_lays_out_ament_index() {
     let exe = prefix.join("lib/dfps_nav/local_planner");
     let marker = prefix.join("share/ament_index/resource_index/packages/dfps_nav");
     let share = prefix.join("share/dfps_nav");
-    for p in [&exe, &marker, &share.join("package.xml"), &share.join("launch/local_planner.launch.py"), &share.join("config/local_planner.yaml"), &share.join("local_setup.sh")] {
+    for p in [
+        &exe,
+        &marker,
+        &share.join("package.xml"),
+        &share.join("launch/local_planner.launch.py"),
+        &share.join("config/local_planner.yaml"),
+        &share.join("local_setup.sh"),
+    ] {
         assert!(p.is_file(), "missing {}", p.display());
     }
     assert!(share.join("models").is_dir());

@@ -90,9 +90,10 @@ fn start_node(
     setup: NodeSetup,
     seen: Arc<Mutex<Seen>>,
 ) -> (tokio::sync::oneshot::Sender<()>, std::thread::JoinHandle<RunStats>) {
-    let _ = env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn,rustdds=off,ros2_client=off"))
-        .is_test(true)
-        .try_init();
+    let _ =
+        env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn,rustdds=off,ros2_client=off"))
+            .is_test(true)
+            .try_init();
     let (tx, rx) = tokio::sync::oneshot::channel::<()>();
     let h = std::thread::spawn(move || {
         let planner = StandIn { seen, goal: None, pose: [0.0, 0.0], last_scan: f64::NEG_INFINITY };
@@ -130,7 +131,11 @@ fn node_topic_mode_rate_speed_direction_and_stale_scan_stop() {
             let end = Instant::now() + Duration::from_secs(20);
             loop {
                 let _ = plan_pub.publish(Wire(straight_path([2.0, 0.0])));
-                let _ = limit_pub.publish(Wire(msgs::SpeedLimit { speed_limit: 42.0, percentage: true, ..Default::default() }));
+                let _ = limit_pub.publish(Wire(msgs::SpeedLimit {
+                    speed_limit: 42.0,
+                    percentage: true,
+                    ..Default::default()
+                }));
                 if wait_until(Duration::from_millis(500), || cmd.borrow().iter().any(|(_, v)| norm(*v) > 0.0)).await {
                     break true;
                 }

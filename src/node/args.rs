@@ -216,10 +216,9 @@ impl RosArgs {
                 "--" => in_ros = false,
                 "--ros-args" => {}
                 "-p" | "--param" => {
-                    let v = it.next().ok_or_else(|| RosArgsError::MissingValue {
-                        flag: a.clone(),
-                        example: "max_speed:=0.4",
-                    })?;
+                    let v = it
+                        .next()
+                        .ok_or_else(|| RosArgsError::MissingValue { flag: a.clone(), example: "max_speed:=0.4" })?;
                     let (lhs, value) = v.split_once(":=").ok_or_else(|| RosArgsError::BadAssignment {
                         flag: a.clone(),
                         arg: v.clone(),
@@ -371,7 +370,8 @@ pub fn read_params_file(
 ) -> Result<Vec<(String, ParamValue)>, RosArgsError> {
     let text =
         std::fs::read_to_string(path).map_err(|source| RosArgsError::ReadFile { path: path.to_path_buf(), source })?;
-    parse_params_yaml(&text, node_name, namespace).map_err(|reason| RosArgsError::BadFile { path: path.to_path_buf(), reason })
+    parse_params_yaml(&text, node_name, namespace)
+        .map_err(|reason| RosArgsError::BadFile { path: path.to_path_buf(), reason })
 }
 
 /// [`read_params_file`] on text.
@@ -394,7 +394,9 @@ pub fn parse_params_yaml(text: &str, node_name: &str, namespace: &str) -> Result
             return Err(format!("`{key}` must be a map containing `ros__parameters`"));
         };
         let Some(params) = section.get("ros__parameters") else {
-            return Err(format!("`{key}` has no `ros__parameters` key (ROS 2 params files need `{key}: {{ros__parameters: {{...}}}}`)"));
+            return Err(format!(
+                "`{key}` has no `ros__parameters` key (ROS 2 params files need `{key}: {{ros__parameters: {{...}}}}`)"
+            ));
         };
         flatten("", params, &mut out)?;
     }
@@ -484,8 +486,16 @@ mod tests {
 
     #[test]
     fn remaps_expand_like_rcl() {
-        let a = RosArgs::parse(["--ros-args", "-r", "cmd_vel:=/robot/cmd_vel", "-r", "other:scan:=/x", "-r", "odom:=wheel_odom"])
-            .unwrap();
+        let a = RosArgs::parse([
+            "--ros-args",
+            "-r",
+            "cmd_vel:=/robot/cmd_vel",
+            "-r",
+            "other:scan:=/x",
+            "-r",
+            "odom:=wheel_odom",
+        ])
+        .unwrap();
         assert_eq!(a.remap_topic("cmd_vel", "n", "/"), "/robot/cmd_vel");
         assert_eq!(a.remap_topic("scan", "n", "/"), "/scan", "rule for another node must not apply");
         assert_eq!(a.remap_topic("odom", "n", "/r1"), "/r1/wheel_odom");

@@ -125,7 +125,12 @@ fn jitter_ms(times_s: &[f64], period_s: f64) -> Vec<f64> {
 
 /// Run both phases. `make` builds the planner for phase 1; `node_exe` + `node_args` start the phase-2
 /// node process (normally the `dfps-nav` executable with `node`).
-pub fn run_with<P, F>(cfg: &BenchConfig, make: F, node_exe: PathBuf, node_args: Vec<String>) -> Result<BenchResult, BenchError>
+pub fn run_with<P, F>(
+    cfg: &BenchConfig,
+    make: F,
+    node_exe: PathBuf,
+    node_args: Vec<String>,
+) -> Result<BenchResult, BenchError>
 where
     P: PlannerCore + Send + 'static,
     F: FnOnce(&NodeSetup) -> Result<P, String>,
@@ -200,9 +205,7 @@ async fn phase1_harness(cfg: &BenchConfig) -> Result<usize, BenchError> {
         iv.tick().await;
         let mut s = scan.clone();
         s.header.stamp = harness::wall_stamp();
-        scan_pub
-            .publish(Wire(s))
-            .map_err(|e| BenchError::Failed(format!("scan publish failed: {e:?}")))?;
+        scan_pub.publish(Wire(s)).map_err(|e| BenchError::Failed(format!("scan publish failed: {e:?}")))?;
     }
     tokio::time::sleep(Duration::from_millis(300)).await;
     Ok(n)
@@ -261,7 +264,12 @@ fn rss_mb(pid: u32) -> Option<(f64, f64)> {
     Some((kb("VmRSS:")? / 1024.0, kb("VmHWM:")? / 1024.0))
 }
 
-async fn phase2(cfg: &BenchConfig, exe: PathBuf, mut args: Vec<String>, model: &std::path::Path) -> Result<Phase2, BenchError> {
+async fn phase2(
+    cfg: &BenchConfig,
+    exe: PathBuf,
+    mut args: Vec<String>,
+    model: &std::path::Path,
+) -> Result<Phase2, BenchError> {
     let domain = cfg.domain + 1;
     let mut h = harness::harness_node(domain, "bench_harness_10hz")?;
     let world = Rc::new(RefCell::new(World::default()));
@@ -287,7 +295,8 @@ async fn phase2(cfg: &BenchConfig, exe: PathBuf, mut args: Vec<String>, model: &
         tokio::time::sleep(Duration::from_secs_f64(cfg.jitter_secs)).await;
         let wall = t0.elapsed().as_secs_f64();
         let cpu1 = cpu_seconds(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc stat".into()))?;
-        let (rss, peak) = rss_mb(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc status".into()))?;
+        let (rss, peak) =
+            rss_mb(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc status".into()))?;
         let times: Vec<f64> = cmd.borrow()[n0..].iter().map(|(t, _)| t.duration_since(t0).as_secs_f64()).collect();
         Ok::<_, BenchError>((times, wall, (cpu1 - cpu0) / wall * 100.0, rss, peak))
     }
@@ -330,8 +339,37 @@ mod tests {
     }
 }
 
+/// A randomly initialised actor of the paper's size (184 → 256 → 256 → 128 → 2, tanh): the same inference
+/// cost as a trained policy, for timing only.
+pub fn random_model(seed: u64) -> crate::model::PolicyModel {
+    use crate::nn::{Activation, Mlp};
+    use rand::SeedableRng;
+    let contract = msg_bridge::contract::ObservationContract::default();
+    let d = contract.obs_dim();
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
+    crate::model::PolicyModel {
+        actor: Mlp::new(&[d, 256, 256, 128, 2], Activation::Tanh, 1.0, &mut rng),
+        obs_mean: vec![0.0; d],
+        obs_var: vec![1.0; d],
+        obs_clip: 10.0,
+        norm_eps: 1e-8,
+        log_std: [0.0; 2],
+        contract,
+        info: crate::model::ModelInfo::default(),
+    }
+}
+
 /// `dfps-nav bench node`: both phases with the real planner; phase 2 runs this executable as `… node`.
+/// Without `cfg.model`, a random actor of the paper's size is written to a temp file and used.
 pub fn run(cfg: &BenchConfig) -> Result<BenchResult, BenchError> {
     let exe = std::env::current_exe().map_err(|e| BenchError::Failed(format!("cannot find this executable: {e}")))?;
-    run_with(cfg, super::planner_api::load_planner, exe, vec!["node".into()])
+    let mut cfg = cfg.clone();
+    let tmp = std::env::temp_dir().join(format!("dfps_nav_bench_model_{}.safetensors", std::process::id()));
+    if cfg.model.is_none() {
+        random_model(0).save(&tmp).map_err(|e| BenchError::Failed(e.to_string()))?;
+        cfg.model = Some(tmp.clone());
+    }
+    let r = run_with(&cfg, super::planner_api::load_planner, exe, vec!["node".into()]);
+    let _ = std::fs::remove_file(&tmp);
+    r
 }

@@ -160,7 +160,10 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                 self.mode = Mode::Idle;
                 ended.push(Finished {
                     goal,
-                    end: GoalEnd::Aborted { code: FollowPathResult::INVALID_PATH, message: format!("invalid path: {e}") },
+                    end: GoalEnd::Aborted {
+                        code: FollowPathResult::INVALID_PATH,
+                        message: format!("invalid path: {e}"),
+                    },
                 });
             }
         }
@@ -199,7 +202,7 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
             if std::mem::take(&mut self.owe_stop) {
                 out.cmd_vel = Some([0.0, 0.0]);
             }
-            self.status(&mut out, "idle: waiting for a path on `plan` or a follow_path goal".into());
+            self.status(&mut out, "idle", || "idle: waiting for a path on `plan` or a follow_path goal".into());
             return out;
         }
         let decision = planner.step(now);
@@ -209,7 +212,7 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                 // Defence in depth: the planner clamps already; a non-finite command must never reach a motor.
                 out.cmd_vel = Some(if v[0].is_finite() && v[1].is_finite() { v } else { [0.0, 0.0] });
                 out.local_goal = Some(cmd.local_goal);
-                self.status(&mut out, "driving".into());
+                self.status(&mut out, "driving", || "driving".into());
                 if let Mode::Action { goal, started, ref mut failing_since } = self.mode {
                     *failing_since = None;
                     out.feedback = Some((goal, cmd.distance_to_goal as f32, cmd.speed));
@@ -218,7 +221,10 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                             goal,
                             end: GoalEnd::Aborted {
                                 code: FollowPathResult::CONTROLLER_TIMED_OUT,
-                                message: format!("goal not reached within goal_timeout = {} s", self.limits.goal_timeout),
+                                message: format!(
+                                    "goal not reached within goal_timeout = {} s",
+                                    self.limits.goal_timeout
+                                ),
                             },
                         });
                     }
@@ -226,7 +232,8 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
             }
             Decision::Stop(reason) => {
                 out.cmd_vel = Some([0.0, 0.0]);
-                self.status(&mut out, format!("stopped: {reason}"));
+                // Keyed by the reason's kind, so a stale scan whose age grows every tick is logged once.
+                self.status(&mut out, reason.label(), || format!("stopped: {reason}"));
                 match (&mut self.mode, &reason) {
                     (Mode::Topic, StopReason::GoalReached) => {
                         planner.clear_plan();
@@ -260,7 +267,10 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                                 goal: *goal,
                                 end: GoalEnd::Aborted {
                                     code: FollowPathResult::CONTROLLER_TIMED_OUT,
-                                    message: format!("goal not reached within goal_timeout = {} s", self.limits.goal_timeout),
+                                    message: format!(
+                                        "goal not reached within goal_timeout = {} s",
+                                        self.limits.goal_timeout
+                                    ),
                                 },
                             });
                         }
@@ -283,10 +293,10 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
         out
     }
 
-    fn status(&mut self, out: &mut TickOutput<H>, s: String) {
-        if s != self.last_status {
-            out.log = Some(s.clone());
-            self.last_status = s;
+    fn status(&mut self, out: &mut TickOutput<H>, key: &str, message: impl FnOnce() -> String) {
+        if key != self.last_status {
+            out.log = Some(message());
+            self.last_status = key.to_string();
         }
     }
 }
@@ -368,9 +378,10 @@ mod tests {
         let o1 = c.tick(&mut p, 0.1);
         assert_eq!(o1.cmd_vel, Some([0.0, 0.0]));
         assert!(o1.finished.is_none() && o1.log.is_some());
+        p.next = Some(Decision::Stop(StopReason::StaleScan(0.6)));
         let o2 = c.tick(&mut p, 0.2);
         assert_eq!(o2.cmd_vel, Some([0.0, 0.0]));
-        assert!(o2.log.is_none(), "the same fault is logged once");
+        assert!(o2.log.is_none(), "the same fault (with a growing age) is logged once");
         let o3 = c.tick(&mut p, 0.45);
         let f = o3.finished.unwrap();
         assert_eq!(f.goal, 7);
@@ -379,7 +390,8 @@ mod tests {
 
     #[test]
     fn tf_fault_maps_to_tf_error_and_goal_success() {
-        let mut p = Scripted { next: Some(Decision::Stop(StopReason::Tf("no map->odom".into()))), ..Default::default() };
+        let mut p =
+            Scripted { next: Some(Decision::Stop(StopReason::Tf("no map->odom".into()))), ..Default::default() };
         let mut c = Controller::<u32>::new(GoalLimits { failure_tolerance: 0.0, goal_timeout: 0.0 });
         c.on_new_goal(&mut p, 1, path(), 0.0);
         let f = c.tick(&mut p, 0.1).finished.unwrap();
@@ -413,7 +425,10 @@ mod tests {
         c.on_new_goal(&mut p, 4, path(), 1.0);
         assert!(c.tick(&mut p, 2.0).finished.is_none());
         let o = c.tick(&mut p, 6.5);
-        assert!(matches!(o.finished.unwrap().end, GoalEnd::Aborted { code: FollowPathResult::CONTROLLER_TIMED_OUT, .. }));
+        assert!(matches!(
+            o.finished.unwrap().end,
+            GoalEnd::Aborted { code: FollowPathResult::CONTROLLER_TIMED_OUT, .. }
+        ));
         assert_eq!(o.cmd_vel, Some([0.0, 0.0]), "a timed-out goal stops the robot in the same tick");
     }
 

@@ -43,8 +43,10 @@ pub enum DdsEnvError {
     #[error("ROS_DOMAIN_ID={0:?} is not a valid domain id; use an integer 0..=232 (or unset it for 0)")]
     BadDomain(String),
     /// The DDS participant could not be created.
-    #[error("cannot create the DDS participant in domain {domain}: {reason}; check that no firewall or \
-             network namespace blocks UDP on the chosen interfaces")]
+    #[error(
+        "cannot create the DDS participant in domain {domain}: {reason}; check that no firewall or \
+             network namespace blocks UDP on the chosen interfaces"
+    )]
     Participant {
         /// Domain.
         domain: u16,

@@ -57,11 +57,13 @@ pub fn subscription<T: RosMessage + 'static>(
 /// A harness node on `domain` (loopback only) with its spinner running; call inside a `LocalSet`.
 pub fn harness_node(domain: u16, name: &str) -> Result<Node, NodeError> {
     let ctx = dds(domain).context()?;
-    let node_name = NodeName::new("/", name).map_err(|e| NodeError::Name { name: name.into(), reason: format!("{e:?}") })?;
+    let node_name =
+        NodeName::new("/", name).map_err(|e| NodeError::Name { name: name.into(), reason: format!("{e:?}") })?;
     let mut node = ctx
         .new_node(node_name, NodeOptions::new().enable_rosout(false))
         .map_err(|e| NodeError::Create { what: "harness node".into(), reason: format!("{e:?}") })?;
-    let spinner = node.spinner().map_err(|e| NodeError::Create { what: "harness spinner".into(), reason: format!("{e:?}") })?;
+    let spinner =
+        node.spinner().map_err(|e| NodeError::Create { what: "harness spinner".into(), reason: format!("{e:?}") })?;
     tokio::task::spawn_local(async move {
         let _ = spinner.spin().await;
     });

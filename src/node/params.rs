@@ -147,32 +147,94 @@ impl NodeParams {
         let f = ParamValue::Double;
         let s = |v: &str| ParamValue::Str(v.to_string());
         vec![
-            ParamSpec { name: "model_path", doc: "policy model (.safetensors); empty = the model installed with the package", default: s(&d.model_path) },
-            ParamSpec { name: "control_frequency", doc: "control loop rate in Hz (the policy was trained at 10 Hz)", default: f(d.control_frequency) },
-            ParamSpec { name: "max_speed", doc: "speed limit in m/s, 0 < max_speed <= 0.5 (the policy's v_max)", default: f(d.max_speed) },
-            ParamSpec { name: "max_accel", doc: "per-axis acceleration limit in m/s^2 (<= the model's a_max)", default: f(d.max_accel) },
-            ParamSpec { name: "lookahead_distance", doc: "distance along the plan to the local goal, m", default: f(d.lookahead_distance) },
-            ParamSpec { name: "xy_goal_tolerance", doc: "goal reached within this distance, m", default: f(d.xy_goal_tolerance) },
-            ParamSpec { name: "scan_timeout", doc: "a LaserScan older than this stops the robot, s", default: f(d.scan_timeout) },
-            ParamSpec { name: "odom_timeout", doc: "odometry older than this stops the robot, s", default: f(d.odom_timeout) },
+            ParamSpec {
+                name: "model_path",
+                doc: "policy model (.safetensors); empty = the model installed with the package",
+                default: s(&d.model_path),
+            },
+            ParamSpec {
+                name: "control_frequency",
+                doc: "control loop rate in Hz (the policy was trained at 10 Hz)",
+                default: f(d.control_frequency),
+            },
+            ParamSpec {
+                name: "max_speed",
+                doc: "speed limit in m/s, 0 < max_speed <= 0.5 (the policy's v_max)",
+                default: f(d.max_speed),
+            },
+            ParamSpec {
+                name: "max_accel",
+                doc: "per-axis acceleration limit in m/s^2 (<= the model's a_max)",
+                default: f(d.max_accel),
+            },
+            ParamSpec {
+                name: "lookahead_distance",
+                doc: "distance along the plan to the local goal, m",
+                default: f(d.lookahead_distance),
+            },
+            ParamSpec {
+                name: "xy_goal_tolerance",
+                doc: "goal reached within this distance, m",
+                default: f(d.xy_goal_tolerance),
+            },
+            ParamSpec {
+                name: "scan_timeout",
+                doc: "a LaserScan older than this stops the robot, s",
+                default: f(d.scan_timeout),
+            },
+            ParamSpec {
+                name: "odom_timeout",
+                doc: "odometry older than this stops the robot, s",
+                default: f(d.odom_timeout),
+            },
             ParamSpec { name: "robot_radius", doc: "robot radius, m", default: f(d.robot_radius) },
-            ParamSpec { name: "footprint_inflation", doc: "shrink ranges by robot_radius - 0.05 m (the simulated robot's radius)", default: ParamValue::Bool(d.footprint_inflation) },
-            ParamSpec { name: "tf_timeout", doc: "every dynamic TF link used must be at most this old, s", default: f(d.tf_timeout) },
+            ParamSpec {
+                name: "footprint_inflation",
+                doc: "shrink ranges by robot_radius - 0.05 m (the simulated robot's radius)",
+                default: ParamValue::Bool(d.footprint_inflation),
+            },
+            ParamSpec {
+                name: "tf_timeout",
+                doc: "every dynamic TF link used must be at most this old, s",
+                default: f(d.tf_timeout),
+            },
             ParamSpec { name: "base_frame", doc: "robot body frame", default: s(&d.base_frame) },
             ParamSpec { name: "odom_frame", doc: "odometry frame", default: s(&d.odom_frame) },
             ParamSpec { name: "global_frame", doc: "frame of the global plan", default: s(&d.global_frame) },
-            ParamSpec { name: "use_sim_time", doc: "follow /clock instead of the wall clock", default: ParamValue::Bool(d.use_sim_time) },
-            ParamSpec { name: "enable_stamped_cmd_vel", doc: "publish TwistStamped instead of Twist on cmd_vel", default: ParamValue::Bool(d.enable_stamped_cmd_vel) },
-            ParamSpec { name: "failure_tolerance", doc: "follow_path aborts after this long without valid control, s", default: f(d.failure_tolerance) },
-            ParamSpec { name: "goal_timeout", doc: "follow_path aborts if the goal is not reached in this time (0 = no limit), s", default: f(d.goal_timeout) },
-            ParamSpec { name: "nav2_distro", doc: "FollowPath action layout: jazzy (also iron, kilted) or humble", default: s(&d.nav2_distro) },
+            ParamSpec {
+                name: "use_sim_time",
+                doc: "follow /clock instead of the wall clock",
+                default: ParamValue::Bool(d.use_sim_time),
+            },
+            ParamSpec {
+                name: "enable_stamped_cmd_vel",
+                doc: "publish TwistStamped instead of Twist on cmd_vel",
+                default: ParamValue::Bool(d.enable_stamped_cmd_vel),
+            },
+            ParamSpec {
+                name: "failure_tolerance",
+                doc: "follow_path aborts after this long without valid control, s",
+                default: f(d.failure_tolerance),
+            },
+            ParamSpec {
+                name: "goal_timeout",
+                doc: "follow_path aborts if the goal is not reached in this time (0 = no limit), s",
+                default: f(d.goal_timeout),
+            },
+            ParamSpec {
+                name: "nav2_distro",
+                doc: "FollowPath action layout: jazzy (also iron, kilted) or humble",
+                default: s(&d.nav2_distro),
+            },
         ]
     }
 
     /// Build from resolved values (see [`super::args::RosArgs::resolve_params`]). Unknown names are
     /// returned as warnings (a shared params file may hold other nodes' keys under `/**`), wrong types and
     /// out-of-range values are errors.
-    pub fn from_values(values: &BTreeMap<String, (ParamValue, ParamSource)>) -> Result<(NodeParams, Vec<String>), ParamError> {
+    pub fn from_values(
+        values: &BTreeMap<String, (ParamValue, ParamSource)>,
+    ) -> Result<(NodeParams, Vec<String>), ParamError> {
         let mut p = NodeParams::default();
         let mut warnings = Vec::new();
         for (name, (v, src)) in values {
@@ -217,7 +279,9 @@ impl NodeParams {
                 "failure_tolerance" => p.failure_tolerance = as_f64()?,
                 "goal_timeout" => p.goal_timeout = as_f64()?,
                 "nav2_distro" => p.nav2_distro = as_str()?.to_ascii_lowercase(),
-                other => warnings.push(format!("parameter `{other}` (from {src}) is not a parameter of this node; ignored")),
+                other => {
+                    warnings.push(format!("parameter `{other}` (from {src}) is not a parameter of this node; ignored"))
+                }
             }
         }
         p.validate(values)?;
@@ -256,13 +320,19 @@ impl NodeParams {
         pos("tf_timeout", self.tf_timeout, 10.0, "s")?;
         nonneg("failure_tolerance", self.failure_tolerance, 60.0, "s")?;
         nonneg("goal_timeout", self.goal_timeout, 86_400.0, "s")?;
-        for (name, v) in [("base_frame", &self.base_frame), ("odom_frame", &self.odom_frame), ("global_frame", &self.global_frame)] {
+        for (name, v) in
+            [("base_frame", &self.base_frame), ("odom_frame", &self.odom_frame), ("global_frame", &self.global_frame)]
+        {
             if v.is_empty() || v.starts_with('/') {
                 return Err(bad(name, format!("{v:?}"), "must be a non-empty tf2 frame id without a leading '/'"));
             }
         }
         if !matches!(self.nav2_distro.as_str(), "jazzy" | "iron" | "kilted" | "rolling" | "humble") {
-            return Err(bad("nav2_distro", format!("{:?}", self.nav2_distro), "must be one of humble, iron, jazzy, kilted, rolling"));
+            return Err(bad(
+                "nav2_distro",
+                format!("{:?}", self.nav2_distro),
+                "must be one of humble, iron, jazzy, kilted, rolling",
+            ));
         }
         Ok(())
     }
@@ -335,8 +405,11 @@ mod tests {
 
     #[test]
     fn integers_coerce_and_unknown_names_warn() {
-        let (p, w) = NodeParams::from_values(&vals(&[("control_frequency", ParamValue::Int(20)), ("bogus", ParamValue::Int(1))]))
-            .unwrap();
+        let (p, w) = NodeParams::from_values(&vals(&[
+            ("control_frequency", ParamValue::Int(20)),
+            ("bogus", ParamValue::Int(1)),
+        ]))
+        .unwrap();
         assert_eq!(p.control_frequency, 20.0);
         assert_eq!(w.len(), 1);
     }

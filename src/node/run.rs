@@ -123,8 +123,10 @@ impl NodeSetup {
         let ra = RosArgs::parse(argv)?;
         let name = ra.node_name.clone().unwrap_or_else(|| DEFAULT_NODE_NAME.to_string());
         let namespace = args::normalise_namespace(ra.namespace.as_deref().unwrap_or("/"));
-        NodeName::new(&namespace, &name)
-            .map_err(|e| NodeError::Name { name: args::fully_qualified(&name, &namespace), reason: format!("{e:?}") })?;
+        NodeName::new(&namespace, &name).map_err(|e| NodeError::Name {
+            name: args::fully_qualified(&name, &namespace),
+            reason: format!("{e:?}"),
+        })?;
         let values = ra.resolve_params(&name, &namespace)?;
         let (params, pwarn) = NodeParams::from_values(&values)?;
         let t = |topic: &str| ra.remap_topic(topic, &name, &namespace);
@@ -199,7 +201,11 @@ impl FollowPathLayout for Jazzy {
         goal.0.path
     }
     fn result(code: u16, message: &str) -> Self::Result {
-        Wire(msgs::FollowPathResult { result: msgs::Empty::default(), error_code: code, error_msg: message.to_string() })
+        Wire(msgs::FollowPathResult {
+            result: msgs::Empty::default(),
+            error_code: code,
+            error_msg: message.to_string(),
+        })
     }
 }
 
@@ -307,14 +313,35 @@ fn current_values(p: &NodeParams) -> BTreeMap<String, ParameterValue> {
     .collect()
 }
 
-/// Logs a receive error once per distinct message per topic, so a mistyped publisher cannot flood the log.
+/// Rate-limits per-topic warnings (receive errors, malformed transforms, ignored speed limits): a new
+/// message at most once a second, a repeated one every 30 s, so a mistyped publisher at 100 Hz cannot flood
+/// the log, and a persisting fault is still visible.
 #[derive(Default)]
-struct Throttle(BTreeMap<&'static str, String>);
+struct Throttle(BTreeMap<&'static str, (String, Instant, u64)>);
 impl Throttle {
     fn report(&mut self, topic: &'static str, msg: String) {
-        if self.0.get(topic) != Some(&msg) {
-            warn!("{topic}: {msg}");
-            self.0.insert(topic, msg);
+        let now = Instant::now();
+        match self.0.get_mut(topic) {
+            Some((last, at, suppressed)) => {
+                let since = now.duration_since(*at);
+                let due = if *last == msg { since >= Duration::from_secs(30) } else { since >= Duration::from_secs(1) };
+                if due {
+                    if *suppressed > 0 {
+                        warn!("{topic}: {msg} ({suppressed} similar messages suppressed)");
+                    } else {
+                        warn!("{topic}: {msg}");
+                    }
+                    *last = msg;
+                    *at = now;
+                    *suppressed = 0;
+                } else {
+                    *suppressed += 1;
+                }
+            }
+            None => {
+                warn!("{topic}: {msg}");
+                self.0.insert(topic, (msg, now, 0));
+            }
         }
     }
 }
@@ -472,7 +499,8 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         p.control_frequency
     );
 
-    let mut ctl = Controller::<u64>::new(GoalLimits { failure_tolerance: p.failure_tolerance, goal_timeout: p.goal_timeout });
+    let mut ctl =
+        Controller::<u64>::new(GoalLimits { failure_tolerance: p.failure_tolerance, goal_timeout: p.goal_timeout });
     let mut goals: Vec<(u64, ExecutingGoalHandle<L::Goal>)> = Vec::new();
     let mut next_key = 0u64;
     let mut stats = RunStats::default();
@@ -510,7 +538,8 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         if let Some(g) = out.local_goal {
             publish.borrow().local_goal(g, now);
         }
-        let fb = out.feedback.and_then(|(k, d, s)| goals.iter().find(|(gk, _)| *gk == k).map(|(_, h)| (h.clone(), d, s)));
+        let fb =
+            out.feedback.and_then(|(k, d, s)| goals.iter().find(|(gk, _)| *gk == k).map(|(_, h)| (h.clone(), d, s)));
         if let Some(f) = out.finished {
             finish(goals, &res_tx, f);
         }
@@ -666,9 +695,9 @@ impl Publisher {
         };
         let r = match &self.cmd {
             CmdVelPub::Plain(p) => p.publish(Wire(twist)).map_err(|e| format!("{e:?}")),
-            CmdVelPub::Stamped(p) => p
-                .publish(Wire(msgs::TwistStamped { header: self.header(now), twist }))
-                .map_err(|e| format!("{e:?}")),
+            CmdVelPub::Stamped(p) => {
+                p.publish(Wire(msgs::TwistStamped { header: self.header(now), twist })).map_err(|e| format!("{e:?}"))
+            }
         };
         match r {
             Ok(()) => true,
@@ -682,7 +711,10 @@ impl Publisher {
     fn local_goal(&self, g: [f64; 2], now: f64) {
         let msg = msgs::PoseStamped {
             header: self.header(now),
-            pose: msgs::Pose { position: msgs::Point { x: g[0], y: g[1], z: 0.0 }, orientation: msgs::Quaternion::IDENTITY },
+            pose: msgs::Pose {
+                position: msgs::Point { x: g[0], y: g[1], z: 0.0 },
+                orientation: msgs::Quaternion::IDENTITY,
+            },
         };
         if let Err(e) = self.goal.publish(Wire(msg)) {
             debug!("local_goal: write failed: {e:?}");
@@ -734,8 +766,10 @@ where
 {
     // RustDDS and ros2-client log routine events (large datagrams, requests without a related sample
     // identity) at warn level; keep the node's own log readable unless the user asks for them via RUST_LOG.
-    let _ = env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("info,rustdds=error,ros2_client=error"))
-        .try_init();
+    let _ = env_logger::Builder::from_env(
+        env_logger::Env::default().default_filter_or("info,rustdds=error,ros2_client=error"),
+    )
+    .try_init();
     let setup = NodeSetup::from_args(argv)?;
     let planner = make(&setup).map_err(NodeError::Planner)?;
     let stats = block_on_local(run(&setup, planner, RunOptions::default(), shutdown_signal()))??;

@@ -44,4 +44,3 @@ pub fn enter_netns(test_name: &str, domain: u16) -> bool {
     assert!(status.success(), "{test_name} failed inside the network namespace ({status})");
     false
 }
-
