@@ -292,3 +292,47 @@ fn node_follow_path_action_succeeds_cancels_fails_and_preempts() {
     })
     .unwrap();
 }
+
+#[test]
+fn node_use_sim_time_waits_for_clock_then_drives() {
+    const DOMAIN: u16 = 64;
+    if !enter_netns("node_use_sim_time_waits_for_clock_then_drives", DOMAIN) {
+        return;
+    }
+    let seen = Arc::new(Mutex::new(Seen::default()));
+    let setup = NodeSetup::from_args_and_env(["--ros-args", "-p", "use_sim_time:=true"], dds(DOMAIN)).unwrap();
+    block_on_local(async {
+        let mut h = harness_node(DOMAIN, "sim").unwrap();
+        let world = Rc::new(RefCell::new(World::default()));
+        spawn_robot(&mut h, Rc::clone(&world)).unwrap();
+        let cmd = record_cmd_vel(&mut h, "/cmd_vel").unwrap();
+        let plan_pub = publisher::<msgs::Path>(&mut h, "/plan", qos(true, false, 1)).unwrap();
+        let clock_pub =
+            publisher::<dfps_nav::node::run::Clock>(&mut h, "/clock", qos(true, false, 1)).unwrap();
+        let (stop, join) = start_node(setup, seen);
+        // No /clock yet: a plan and fresh sensors, but the node must not control.
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(3) {
+            let _ = plan_pub.publish(Wire(straight_path([2.0, 0.0])));
+            tokio::time::sleep(Duration::from_millis(250)).await;
+        }
+        assert!(cmd.borrow().is_empty(), "commands before any /clock: {:?}", cmd.borrow());
+        // The simulator starts: 100 s of sim time, advancing in real time.
+        let sim0 = Instant::now();
+        let driving = async {
+            loop {
+                let t = 100.0 + sim0.elapsed().as_secs_f64();
+                let _ = clock_pub.publish(Wire(dfps_nav::node::run::Clock { clock: msgs::Time::from_nanos((t * 1e9) as i64) }));
+                let _ = plan_pub.publish(Wire(straight_path([2.0, 0.0])));
+                if cmd.borrow().iter().any(|(_, v)| v[0] > 0.25) {
+                    break;
+                }
+                tokio::time::sleep(Duration::from_millis(20)).await;
+            }
+        };
+        assert!(tokio::time::timeout(Duration::from_secs(10), driving).await.is_ok(), "no drive after /clock started");
+        stop.send(()).unwrap();
+        tokio::task::spawn_blocking(move || join.join().unwrap()).await.unwrap();
+    })
+    .unwrap();
+}

@@ -61,9 +61,13 @@ pub struct BenchResult {
     pub cmd_vel_received: usize,
     /// Mean `cmd_vel` rate in phase 2, Hz.
     pub cmd_vel_hz: f64,
+    /// Median of |inter-arrival − 100 ms| of `cmd_vel` in phase 2, ms.
+    pub period_jitter_ms_p50: f64,
     /// p99 of |inter-arrival − 100 ms| of `cmd_vel` in phase 2 (node process, DDS delivery included), ms
     /// (target ≤ 5).
     pub period_jitter_ms_p99: f64,
+    /// Largest |inter-arrival − 100 ms| in phase 2, ms.
+    pub period_jitter_ms_max: f64,
     /// Resident set of the node process at the end of phase 2, MB (target ≤ 30).
     pub rss_mb: f64,
     /// Peak resident set of the node process, MB.
@@ -79,7 +83,7 @@ impl BenchResult {
     pub fn summary(&self) -> String {
         format!(
             "scan→cmd_vel latency over {} ticks: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; in-process 10 Hz timer \
-             jitter p99 {:.2} ms; node process at 10 Hz: cmd_vel {:.2} Hz, period jitter p99 {:.2} ms, RSS {:.1} MB \
+             jitter p99 {:.2} ms; node process at 10 Hz: cmd_vel {:.2} Hz, period jitter p50 {:.2} / p99 {:.2} / max {:.2} ms, RSS {:.1} MB \
              (peak {:.1}), CPU {:.2}% of one core, clean shutdown: {}",
             self.ticks,
             self.tick_latency_us_p50,
@@ -87,7 +91,9 @@ impl BenchResult {
             self.tick_latency_us_max,
             self.inprocess_period_jitter_ms_p99,
             self.cmd_vel_hz,
+            self.period_jitter_ms_p50,
             self.period_jitter_ms_p99,
+            self.period_jitter_ms_max,
             self.rss_mb,
             self.rss_peak_mb,
             self.cpu_percent_one_core,
@@ -176,7 +182,9 @@ where
         inprocess_period_jitter_ms_p99: quantile(&timer_jitter, 0.99),
         cmd_vel_received: p2.arrivals,
         cmd_vel_hz: p2.hz,
+        period_jitter_ms_p50: p2.jitter_p50,
         period_jitter_ms_p99: p2.jitter_p99,
+        period_jitter_ms_max: p2.jitter_max,
         rss_mb: p2.rss_mb,
         rss_peak_mb: p2.rss_peak_mb,
         cpu_percent_one_core: p2.cpu_percent,
@@ -229,7 +237,9 @@ async fn wait_for_commands(
 struct Phase2 {
     arrivals: usize,
     hz: f64,
+    jitter_p50: f64,
     jitter_p99: f64,
+    jitter_max: f64,
     rss_mb: f64,
     rss_peak_mb: f64,
     cpu_percent: f64,
@@ -282,7 +292,8 @@ async fn phase2(
         .env("ROS_DOMAIN_ID", domain.to_string())
         .env("ROS_LOCALHOST_ONLY", "1")
         .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-        .env("RUST_LOG", "warn")
+        // RustDDS reports the participant's own teardown at error level; keep the benchmark output clean.
+        .env("RUST_LOG", "warn,rustdds=off,ros2_client=off")
         .spawn()
         .map_err(|e| BenchError::Failed(format!("cannot start {}: {e}", exe.display())))?;
     let pid = child.id();
@@ -315,7 +326,9 @@ async fn phase2(
     Ok(Phase2 {
         arrivals: times.len(),
         hz: times.len() as f64 / wall,
+        jitter_p50: quantile(&jit, 0.5),
         jitter_p99: quantile(&jit, 0.99),
+        jitter_max: quantile(&jit, 1.0),
         rss_mb: rss,
         rss_peak_mb: peak,
         cpu_percent: cpu,

@@ -81,12 +81,14 @@ pub struct Controller<H> {
     /// A zero twist must still be published (after a stop, cancel or goal end) before going silent.
     owe_stop: bool,
     last_status: String,
+    /// The "ignoring `plan`" message was logged for the current goal.
+    plan_ignored_logged: bool,
 }
 
 impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
     /// Idle controller.
     pub fn new(limits: GoalLimits) -> Self {
-        Self { mode: Mode::Idle, limits, owe_stop: false, last_status: String::new() }
+        Self { mode: Mode::Idle, limits, owe_stop: false, last_status: String::new(), plan_ignored_logged: false }
     }
 
     /// The active action goal, if any.
@@ -106,7 +108,9 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
     /// an empty path clears the plan and stops the robot.
     pub fn on_plan_topic(&mut self, planner: &mut impl PlannerCore, path: msgs::Path) -> Option<String> {
         if matches!(self.mode, Mode::Action { .. }) {
-            return Some("ignoring a path on `plan` while a follow_path goal is active".into());
+            // Nav2's planner republishes `plan` on every replan while bt_navigator runs the action: say it once.
+            return (!std::mem::replace(&mut self.plan_ignored_logged, true))
+                .then(|| "ignoring paths on `plan` while a follow_path goal is active".to_string());
         }
         if path.poses.is_empty() {
             planner.clear_plan();
@@ -143,6 +147,7 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
         now: f64,
     ) -> Vec<Finished<H>> {
         let mut ended = Vec::new();
+        self.plan_ignored_logged = false;
         if let Mode::Action { goal: old, .. } = self.mode {
             if old != goal {
                 ended.push(Finished {
@@ -414,6 +419,7 @@ mod tests {
         assert_eq!(c.active_goal(), Some(2));
         // A topic path does not steal the robot from the action.
         assert!(c.on_plan_topic(&mut p, path()).is_some());
+        assert!(c.on_plan_topic(&mut p, path()).is_none(), "said once per goal");
         assert_eq!(c.active_goal(), Some(2));
         assert_eq!(c.on_cancel(&mut p, 1), None, "cancel of a finished goal changes nothing");
         assert_eq!(c.on_cancel(&mut p, 2).unwrap().end, GoalEnd::Canceled);

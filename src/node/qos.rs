@@ -11,6 +11,7 @@
 //! | `/tf` (reader)      | reliable    | volatile        | last 100| tf2 `TransformBroadcaster` (reliable, volatile, 100) |
 //! | `/tf_static` (reader)| reliable   | transient local | last 100| tf2 `StaticTransformBroadcaster` (reliable, transient local): a late joiner gets the latched transforms |
 //! | `speed_limit` (reader)| reliable  | volatile        | last 10 | Nav2 speed filter (`QoS(10)`)             |
+//! | `/clock` (reader, use_sim_time) | best effort | volatile | last 1 | rclcpp ClockQoS; Gazebo/ros_gz bridges |
 //! | `cmd_vel` (writer)  | reliable    | volatile        | last 1  | base controllers (default reliable readers) and best-effort readers |
 //! | `local_goal` (writer)| reliable   | volatile        | last 1  | RViz (either reliability)                 |
 
@@ -44,6 +45,9 @@ pub const TF: QosProfile = reader(true, Durability::Volatile, 100);
 pub const TF_STATIC: QosProfile = reader(true, Durability::TransientLocal, 100);
 /// `speed_limit`: Nav2's `QoS(10)`.
 pub const SPEED_LIMIT: QosProfile = reader(true, Durability::Volatile, 10);
+/// `/clock` (with `use_sim_time`): rclcpp's `ClockQoS` (best effort, keep last 1), which matches both
+/// reliable and best-effort simulator publishers.
+pub const CLOCK: QosProfile = reader(false, Durability::Volatile, 1);
 /// `cmd_vel` and `local_goal`: reliable (base controllers subscribe reliable, which a best-effort writer
 /// would not match), volatile, keep last 1.
 pub const COMMAND: QosProfile = reader(true, Durability::Volatile, 1);

@@ -224,6 +224,16 @@ impl FollowPathLayout for Humble {
 
 type Feedback = Wire<msgs::FollowPathFeedback>;
 
+/// `rosgraph_msgs/msg/Clock`, the type of `/clock`.
+#[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize, serde::Deserialize)]
+pub struct Clock {
+    /// Simulation time.
+    pub clock: msgs::Time,
+}
+impl RosMessage for Clock {
+    const TYPE_NAME: &'static str = "rosgraph_msgs/msg/Clock";
+}
+
 enum ActionEvent<G> {
     Goal { handle: ExecutingGoalHandle<G>, path: msgs::Path },
     Cancel(Vec<GoalId>),
@@ -506,7 +516,33 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     let mut stats = RunStats::default();
     let mut throttle = Throttle::default();
     let start = Instant::now();
-    let now_s = |node: &Node| node.time_now().to_nanos() as f64 * 1e-9;
+    // ROS time: the wall clock, or with use_sim_time the last `/clock` sample (none yet: no control).
+    // /clock is read here rather than through ros2-client's built-in time source, which subscribes with
+    // the type name builtin_interfaces/Time where simulators publish rosgraph_msgs/Clock.
+    let sim_clock: Rc<std::cell::Cell<Option<f64>>> = Rc::new(std::cell::Cell::new(None));
+    if p.use_sim_time {
+        let clock_sub = subscribe::<Clock>(&mut node, "/clock", qos::CLOCK)?;
+        let cell = Rc::clone(&sim_clock);
+        tokio::task::spawn_local(async move {
+            let s = clock_sub.async_stream();
+            futures::pin_mut!(s);
+            while let Some(r) = s.next().await {
+                match r {
+                    Ok((Wire(c), _)) => cell.set(Some(c.clock.to_nanos() as f64 * 1e-9)),
+                    Err(e) => debug!("/clock: {e:?}"),
+                }
+            }
+        });
+    }
+    let use_sim_time = p.use_sim_time;
+    let mut waiting_for_clock_logged = false;
+    let now_s = |node: &Node| {
+        if use_sim_time {
+            sim_clock.get().unwrap_or(0.0)
+        } else {
+            node.time_now_not_simulated().to_nanos() as f64 * 1e-9
+        }
+    };
     let publish = RefCell::new(Publisher { cmd: cmd_pub, goal: goal_pub, base_frame: p.base_frame.clone() });
 
     let mut interval = tokio::time::interval(Duration::from_secs_f64(1.0 / p.control_frequency));
@@ -552,6 +588,12 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
             biased;
             _ = &mut shutdown => break,
             _ = interval.tick() => {
+                if use_sim_time && sim_clock.get().is_none() {
+                    if !std::mem::replace(&mut waiting_for_clock_logged, true) {
+                        info!("use_sim_time: waiting for /clock before controlling");
+                    }
+                    continue;
+                }
                 let now = now_s(&node);
                 if opts.record_timing {
                     stats.tick_times_s.push(start.elapsed().as_secs_f64());
