@@ -307,8 +307,7 @@ fn node_use_sim_time_waits_for_clock_then_drives() {
         spawn_robot(&mut h, Rc::clone(&world)).unwrap();
         let cmd = record_cmd_vel(&mut h, "/cmd_vel").unwrap();
         let plan_pub = publisher::<msgs::Path>(&mut h, "/plan", qos(true, false, 1)).unwrap();
-        let clock_pub =
-            publisher::<dfps_nav::node::run::Clock>(&mut h, "/clock", qos(true, false, 1)).unwrap();
+        let clock_pub = publisher::<dfps_nav::node::run::Clock>(&mut h, "/clock", qos(true, false, 1)).unwrap();
         let (stop, join) = start_node(setup, seen);
         // No /clock yet: a plan and fresh sensors, but the node must not control.
         let t0 = Instant::now();
@@ -322,7 +321,8 @@ fn node_use_sim_time_waits_for_clock_then_drives() {
         let driving = async {
             loop {
                 let t = 100.0 + sim0.elapsed().as_secs_f64();
-                let _ = clock_pub.publish(Wire(dfps_nav::node::run::Clock { clock: msgs::Time::from_nanos((t * 1e9) as i64) }));
+                let _ = clock_pub
+                    .publish(Wire(dfps_nav::node::run::Clock { clock: msgs::Time::from_nanos((t * 1e9) as i64) }));
                 let _ = plan_pub.publish(Wire(straight_path([2.0, 0.0])));
                 if cmd.borrow().iter().any(|(_, v)| v[0] > 0.25) {
                     break;

@@ -74,6 +74,8 @@ pub struct BenchResult {
     pub rss_peak_mb: f64,
     /// CPU time of the node process over phase 2 / wall time, in % of one core.
     pub cpu_percent_one_core: f64,
+    /// CPU of the node process with no traffic at all (DDS discovery, its timer), % of one core.
+    pub cpu_idle_percent_one_core: f64,
     /// The node exited 0 after SIGINT and a final zero twist arrived.
     pub clean_shutdown: bool,
 }
@@ -84,7 +86,7 @@ impl BenchResult {
         format!(
             "scan→cmd_vel latency over {} ticks: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; in-process 10 Hz timer \
              jitter p99 {:.2} ms; node process at 10 Hz: cmd_vel {:.2} Hz, period jitter p50 {:.2} / p99 {:.2} / max {:.2} ms, RSS {:.1} MB \
-             (peak {:.1}), CPU {:.2}% of one core, clean shutdown: {}",
+             (peak {:.1}), CPU {:.2}% of one core ({:.2}% idle), clean shutdown: {}",
             self.ticks,
             self.tick_latency_us_p50,
             self.tick_latency_us_p99,
@@ -97,6 +99,7 @@ impl BenchResult {
             self.rss_mb,
             self.rss_peak_mb,
             self.cpu_percent_one_core,
+            self.cpu_idle_percent_one_core,
             self.clean_shutdown
         )
     }
@@ -188,6 +191,7 @@ where
         rss_mb: p2.rss_mb,
         rss_peak_mb: p2.rss_peak_mb,
         cpu_percent_one_core: p2.cpu_percent,
+        cpu_idle_percent_one_core: p2.cpu_idle_percent,
         clean_shutdown: p2.clean,
     })
 }
@@ -234,6 +238,9 @@ async fn wait_for_commands(
     Err(BenchError::Failed(format!("no cmd_vel from the node within {} s", timeout.as_secs())))
 }
 
+/// Seconds of the idle CPU measurement before the robot starts publishing.
+const IDLE_SECS: u64 = 10;
+
 struct Phase2 {
     arrivals: usize,
     hz: f64,
@@ -243,6 +250,7 @@ struct Phase2 {
     rss_mb: f64,
     rss_peak_mb: f64,
     cpu_percent: f64,
+    cpu_idle_percent: f64,
     clean: bool,
 }
 
@@ -283,7 +291,6 @@ async fn phase2(
     let domain = cfg.domain + 1;
     let mut h = harness::harness_node(domain, "bench_harness_10hz")?;
     let world = Rc::new(RefCell::new(World::default()));
-    harness::spawn_robot_at(&mut h, Rc::clone(&world), 10.0)?;
     let cmd = harness::record_cmd_vel(&mut h, "/cmd_vel")?;
     let plan_pub = harness::publisher::<msgs::Path>(&mut h, "/plan", harness::qos(true, false, 1))?;
     args.extend(["--ros-args".to_string(), "-p".to_string(), format!("model_path:={}", model.display())]);
@@ -298,6 +305,14 @@ async fn phase2(
         .map_err(|e| BenchError::Failed(format!("cannot start {}: {e}", exe.display())))?;
     let pid = child.id();
     let r = async {
+        // Idle first: the node with no traffic (only DDS discovery and its own timer).
+        tokio::time::sleep(Duration::from_secs(2)).await;
+        let idle0 = cpu_seconds(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc stat".into()))?;
+        let ti = Instant::now();
+        tokio::time::sleep(Duration::from_secs(IDLE_SECS)).await;
+        let idle1 = cpu_seconds(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc stat".into()))?;
+        let idle = (idle1 - idle0) / ti.elapsed().as_secs_f64() * 100.0;
+        harness::spawn_robot_at(&mut h, Rc::clone(&world), 10.0)?;
         wait_for_commands(&plan_pub, &cmd, Duration::from_secs(30)).await?;
         tokio::time::sleep(Duration::from_secs(1)).await;
         let cpu0 = cpu_seconds(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc stat".into()))?;
@@ -309,7 +324,7 @@ async fn phase2(
         let (rss, peak) =
             rss_mb(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc status".into()))?;
         let times: Vec<f64> = cmd.borrow()[n0..].iter().map(|(t, _)| t.duration_since(t0).as_secs_f64()).collect();
-        Ok::<_, BenchError>((times, wall, (cpu1 - cpu0) / wall * 100.0, rss, peak))
+        Ok::<_, BenchError>((times, wall, (cpu1 - cpu0) / wall * 100.0, rss, peak, idle))
     }
     .await;
     // SIGINT, as Ctrl-C or `ros2 launch` would send.
@@ -321,7 +336,7 @@ async fn phase2(
         .map_err(|e| BenchError::Failed(format!("waiting for the node: {e}")))?;
     harness::wait_until(Duration::from_secs(1), || cmd.borrow().len() > n_before).await;
     let final_zero = cmd.borrow().last().is_some_and(|(_, v)| *v == [0.0, 0.0]) && cmd.borrow().len() > n_before;
-    let (times, wall, cpu, rss, peak) = r?;
+    let (times, wall, cpu, rss, peak, idle) = r?;
     let jit = jitter_ms(&times, 0.1);
     Ok(Phase2 {
         arrivals: times.len(),
@@ -332,24 +347,9 @@ async fn phase2(
         rss_mb: rss,
         rss_peak_mb: peak,
         cpu_percent: cpu,
+        cpu_idle_percent: idle,
         clean: status.success() && final_zero,
     })
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn quantiles_and_jitter() {
-        let v: Vec<f64> = (1..=100).map(f64::from).collect();
-        assert_eq!(quantile(&v, 0.5), 50.0);
-        assert_eq!(quantile(&v, 0.99), 99.0);
-        assert_eq!(quantile(&v, 1.0), 100.0);
-        assert!(quantile(&[], 0.5).is_nan());
-        let j = jitter_ms(&[0.0, 0.1, 0.205, 0.3], 0.1);
-        assert!((j[0]).abs() < 1e-9 && (j[1] - 5.0).abs() < 1e-6 && (j[2] - 5.0).abs() < 1e-6);
-    }
 }
 
 /// A randomly initialised actor of the paper's size (184 → 256 → 256 → 128 → 2, tanh): the same inference
@@ -385,4 +385,20 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchResult, BenchError> {
     let r = run_with(&cfg, super::planner_api::load_planner, exe, vec!["node".into()]);
     let _ = std::fs::remove_file(&tmp);
     r
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn quantiles_and_jitter() {
+        let v: Vec<f64> = (1..=100).map(f64::from).collect();
+        assert_eq!(quantile(&v, 0.5), 50.0);
+        assert_eq!(quantile(&v, 0.99), 99.0);
+        assert_eq!(quantile(&v, 1.0), 100.0);
+        assert!(quantile(&[], 0.5).is_nan());
+        let j = jitter_ms(&[0.0, 0.1, 0.205, 0.3], 0.1);
+        assert!((j[0]).abs() < 1e-9 && (j[1] - 5.0).abs() < 1e-6 && (j[2] - 5.0).abs() < 1e-6);
+    }
 }

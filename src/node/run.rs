@@ -246,9 +246,8 @@ enum CmdVelPub {
 
 fn type_name<T: RosMessage>() -> MessageTypeName {
     // "pkg/msg/Type" → ("pkg", "Type")
-    let mut it = T::TYPE_NAME.split('/');
-    let pkg = it.next().unwrap_or_default();
-    let ty = it.last().unwrap_or_default();
+    let pkg = T::TYPE_NAME.split('/').next().unwrap_or_default();
+    let ty = T::TYPE_NAME.rsplit('/').next().unwrap_or_default();
     MessageTypeName::new(pkg, ty)
 }
 

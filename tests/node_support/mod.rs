@@ -15,10 +15,17 @@ pub const NETNS_VAR: &str = "DFPS_NAV_TEST_IN_NETNS";
 /// unavailable and the body runs with loopback-only settings), `false` when a child process already ran
 /// it successfully. Panics when the child failed.
 pub fn enter_netns(test_name: &str, domain: u16) -> bool {
-    std::env::set_var("ROS_DOMAIN_ID", domain.to_string());
-    std::env::set_var("ROS_LOCALHOST_ONLY", "1");
-    std::env::set_var("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST");
+    let vars = [
+        ("ROS_DOMAIN_ID", domain.to_string()),
+        ("ROS_LOCALHOST_ONLY", "1".to_string()),
+        ("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST".to_string()),
+    ];
     if std::env::var_os(NETNS_VAR).is_some() {
+        // The re-executed process runs this one test on one thread: setting the environment is safe, and
+        // node processes it starts inherit it.
+        for (k, v) in &vars {
+            std::env::set_var(k, v);
+        }
         return true;
     }
     let usable = Command::new("unshare")
@@ -28,6 +35,11 @@ pub fn enter_netns(test_name: &str, domain: u16) -> bool {
         .unwrap_or(false);
     if !usable {
         eprintln!("note: `unshare -rn` unavailable; running {test_name} on loopback-only DDS in the host namespace");
+        // Tests in one binary use distinct domains but share the environment; the in-process ones pass
+        // their DdsEnv explicitly, so only spawned node processes read these (one such test per binary).
+        for (k, v) in &vars {
+            std::env::set_var(k, v);
+        }
         return true;
     }
     let exe = std::env::current_exe().expect("test executable path");
@@ -39,6 +51,7 @@ pub fn enter_netns(test_name: &str, domain: u16) -> bool {
         .arg(&exe)
         .args([test_name, "--exact", "--nocapture", "--test-threads=1"])
         .env(NETNS_VAR, "1")
+        .envs(vars.iter().map(|(k, v)| (k, v)))
         .status()
         .expect("run the test inside unshare");
     assert!(status.success(), "{test_name} failed inside the network namespace ({status})");
