@@ -48,9 +48,10 @@ pub fn features() -> Vec<&'static str> {
     f
 }
 
-/// Time `iterations` training iterations after one warm-up.
+/// Time `iterations` training iterations after one warm-up, with the experience modules the config enables.
 pub fn bench_train(cfg: TrainConfig, iterations: usize) -> Result<TrainBench, TrainError> {
-    let mut t = Trainer::new(cfg.clone(), Vec::new())?;
+    let modules = super::psil::experience_modules(&cfg).map_err(|e| TrainError::Other(e.to_string()))?;
+    let mut t = Trainer::new(cfg.clone(), modules)?;
     t.iterate()?;
     let (mut roll, mut upd, mut n) = (0.0, 0.0, 0usize);
     for _ in 0..iterations.max(1) {

@@ -42,7 +42,8 @@ pub enum CheckpointError {
     },
 }
 
-/// Scalar and small state, stored as JSON in the safetensors metadata (f64 and u64 round-trip exactly).
+/// Scalar and small state, stored as JSON in the safetensors metadata (serde_json's `float_roundtrip` makes
+/// f64 values round-trip exactly; the resume test checks it).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CheckpointMeta {
     /// Config TOML of the run.

@@ -2,7 +2,7 @@
 //! head ([`HeadGrad`]) or the critic output, and the update that sums named, weighted terms into one
 //! backward pass per network followed by one Adam step.
 
-use ndarray::{Array1, Array2, ArrayView1, ArrayView2};
+use ndarray::{s, Array1, Array2, ArrayView1, ArrayView2};
 use rand::seq::SliceRandom;
 
 use super::config::TrainConfig;
@@ -128,6 +128,8 @@ pub struct UpdateStats {
     pub approx_kl: f64,
     /// Mean gradient norm before clipping.
     pub grad_norm: f64,
+    /// Mean critic gradient norm before clipping.
+    pub critic_grad_norm: f64,
     /// Minibatch steps taken.
     pub steps: usize,
 }
@@ -160,7 +162,14 @@ pub struct UpdateWork {
     mb_ret: Vec<f32>,
     perm: Vec<usize>,
     ext_obs: Array2<f32>,
+    /// Second actor work/gradient set: large module batches are split over two threads.
+    ext_work: MlpWork,
+    ext_grads: Vec<Layer>,
 }
+
+/// Module batches at least this large are split in two halves run on two threads (forward and backward);
+/// below it the thread hand-off costs more than it saves.
+const SPLIT_MIN_ROWS: usize = 2048;
 
 /// Accumulates the weighted head gradient of all terms on one batch.
 fn add_head(dst_mean: &mut Array2<f32>, dst_ls: &mut [f64; 2], g: &HeadGrad, w: f64) {
@@ -228,6 +237,7 @@ pub fn update(
     st.clip_frac /= k;
     st.approx_kl /= k;
     st.grad_norm /= k;
+    st.critic_grad_norm /= k;
     st
 }
 
@@ -245,28 +255,41 @@ fn minibatch_step(
     let m = w.mb_obs.nrows();
     let mut d_ls = [0.0f64; 2];
 
-    // --- PPO terms on the rollout minibatch: one actor forward/backward.
-    let mean = agent.actor.forward(w.mb_obs.view(), &mut w.actor_work);
-    let (l_clip, g_clip, cs) =
-        ppo_clip_term(mean, agent.log_std, w.mb_act.view(), &w.mb_logp, &w.mb_adv, cfg.clip_eps as f64);
-    let (l_ent, g_ent) = entropy_term(agent.log_std, m);
-    let mut d_mean = Array2::<f32>::zeros((m, 2));
-    add_head(&mut d_mean, &mut d_ls, &g_clip, 1.0);
-    if cfg.ent_coef != 0.0 {
-        add_head(&mut d_mean, &mut d_ls, &g_ent, cfg.ent_coef);
-    }
-    agent.actor.backward(w.mb_obs.view(), d_mean.view(), &mut w.actor_work, &mut w.actor_grads);
+    // --- PPO terms on the rollout minibatch. Actor and critic are independent here, so they run on two
+    // threads (rayon::join): on the 2-core target this is a cleaner split than threading each matmul.
+    let UpdateWork {
+        actor_work, critic_work, actor_grads, critic_grads, mb_obs, mb_act, mb_logp, mb_adv, mb_ret, ..
+    } = &mut *w;
+    let (actor, critic) = (&agent.actor, &agent.critic);
+    let log_std = agent.log_std;
+    let ((l_clip, l_ent, cs), l_v) = rayon::join(
+        || {
+            let mean = actor.forward(mb_obs.view(), actor_work);
+            let (l_clip, g_clip, cs) =
+                ppo_clip_term(mean, log_std, mb_act.view(), mb_logp, mb_adv, cfg.clip_eps as f64);
+            let (l_ent, g_ent) = entropy_term(log_std, m);
+            let mut d_mean = Array2::<f32>::zeros((m, 2));
+            add_head(&mut d_mean, &mut d_ls, &g_clip, 1.0);
+            if cfg.ent_coef != 0.0 {
+                add_head(&mut d_mean, &mut d_ls, &g_ent, cfg.ent_coef);
+            }
+            actor.backward(mb_obs.view(), d_mean.view(), actor_work, actor_grads);
+            (l_clip, l_ent, cs)
+        },
+        || {
+            // Critic (Eq. 10).
+            let v = critic.forward(mb_obs.view(), critic_work);
+            let (l_v, dv) = value_term(v.column(0), mb_ret);
+            let dv2 = (dv * cfg.vf_coef as f32).insert_axis(ndarray::Axis(1));
+            critic.backward(mb_obs.view(), dv2.view(), critic_work, critic_grads);
+            l_v
+        },
+    );
     st.add("policy", l_clip);
     st.add("entropy", -l_ent);
+    st.add("value", l_v);
     st.clip_frac += cs.clip_frac;
     st.approx_kl += cs.approx_kl;
-
-    // --- Critic (Eq. 10).
-    let v = agent.critic.forward(w.mb_obs.view(), &mut w.critic_work);
-    let (l_v, dv) = value_term(v.column(0), &w.mb_ret);
-    let dv2 = (dv * cfg.vf_coef as f32).insert_axis(ndarray::Axis(1));
-    agent.critic.backward(w.mb_obs.view(), dv2.view(), &mut w.critic_work, &mut w.critic_grads);
-    st.add("value", l_v);
 
     // --- Experience modules (PSIL, FAL, SIL): their own batches, same gradient accumulators.
     for module in modules.iter_mut() {
@@ -294,7 +317,19 @@ fn minibatch_step(
             batch.obs.as_slice().expect("standard layout"),
             w.ext_obs.as_slice_mut().expect("standard layout"),
         );
-        let mean = agent.actor.forward(w.ext_obs.view(), &mut w.actor_work).to_owned();
+        let split = if bn >= SPLIT_MIN_ROWS { bn / 2 } else { bn };
+        let actor = &agent.actor;
+        let mean = {
+            let UpdateWork { actor_work, ext_work, ext_obs, .. } = &mut *w;
+            let (x0, x1) = (ext_obs.slice(s![..split, ..]), ext_obs.slice(s![split.., ..]));
+            if split < bn {
+                let (m0, m1) =
+                    rayon::join(|| actor.forward(x0, actor_work).to_owned(), || actor.forward(x1, ext_work).to_owned());
+                ndarray::concatenate(ndarray::Axis(0), &[m0.view(), m1.view()]).expect("same width")
+            } else {
+                actor.forward(x0, actor_work).to_owned()
+            }
+        };
         let values = if module.needs_values() {
             Some(agent.critic.forward(w.ext_obs.view(), &mut w.critic_work).column(0).to_owned())
         } else {
@@ -303,7 +338,27 @@ fn minibatch_step(
         let ml = module.loss(&batch, mean.view(), agent.log_std, values.as_ref().map(|v| v.view()));
         let mut dm = Array2::<f32>::zeros((bn, 2));
         add_head(&mut dm, &mut d_ls, &ml.head, weight);
-        agent.actor.backward(w.ext_obs.view(), dm.view(), &mut w.actor_work, &mut w.actor_grads);
+        {
+            let UpdateWork { actor_work, ext_work, ext_obs, actor_grads, ext_grads, .. } = &mut *w;
+            let (x0, x1) = (ext_obs.slice(s![..split, ..]), ext_obs.slice(s![split.., ..]));
+            let (d0, d1) = (dm.slice(s![..split, ..]), dm.slice(s![split.., ..]));
+            if split < bn {
+                if ext_grads.is_empty() {
+                    *ext_grads = actor.zeros_like();
+                }
+                rayon::join(
+                    || actor.backward(x0, d0, actor_work, actor_grads),
+                    || actor.backward(x1, d1, ext_work, ext_grads),
+                );
+                for (g, e) in actor_grads.iter_mut().zip(ext_grads.iter_mut()) {
+                    g.w += &e.w;
+                    g.b += &e.b;
+                }
+                nn::zero_grads(ext_grads);
+            } else {
+                actor.backward(x0, d0, actor_work, actor_grads);
+            }
+        }
         if let Some(dvm) = ml.d_value.as_ref().filter(|_| values.is_some()) {
             let dv2 = (dvm * weight as f32).insert_axis(ndarray::Axis(1));
             agent.critic.backward(w.ext_obs.view(), dv2.view(), &mut w.critic_work, &mut w.critic_grads);
@@ -314,13 +369,16 @@ fn minibatch_step(
         }
     }
 
-    // --- One clipped Adam step over actor, log-std and critic together.
+    // --- Gradient-norm clip per network, then one Adam step over actor, log-std and critic. The networks are
+    // separate, so each gets its own norm budget: a shared clip lets the critic's gradient (values are large
+    // early in training) shrink the actor's step to nothing, and Adam's ε then stalls the policy.
     let mut ls_grad = [d_ls[0] as f32, d_ls[1] as f32];
     {
         let mut grads: Vec<&mut [f32]> = nn::layer_tensors_mut(&mut w.actor_grads);
         grads.push(&mut ls_grad[..]);
-        grads.extend(nn::layer_tensors_mut(&mut w.critic_grads));
         st.grad_norm += nn::clip_global_norm(&mut grads, cfg.max_grad_norm);
+        let mut grads: Vec<&mut [f32]> = nn::layer_tensors_mut(&mut w.critic_grads);
+        st.critic_grad_norm += nn::clip_global_norm(&mut grads, cfg.max_grad_norm);
     }
     let mut grads: Vec<&[f32]> = nn::layer_tensors(&w.actor_grads);
     grads.push(&ls_grad[..]);

@@ -93,7 +93,7 @@ impl Trainer {
         let collector = Collector::new(&cfg.sim, cfg.scenario, cfg.num_envs, cfg.seed, cfg.stats_window)?;
         let d = collector.obs_dim();
         // The learner RNG is seeded apart from the simulator's episode seeds.
-        let mut rng = TrainRng::seed_from_u64(cfg.seed ^ 0x5EED_0F_1EA2_7E2);
+        let mut rng = TrainRng::seed_from_u64(cfg.seed ^ 0x0005_EED0_F1EA_27E2);
         let agent = Agent::new(&cfg, d, &mut rng);
         Ok(Self {
             norm: RunningNorm::new(d, cfg.obs_clip),
@@ -127,6 +127,7 @@ impl Trainer {
             &mut self.modules,
             self.cfg.gamma,
             self.cfg.gae_lambda,
+            self.cfg.reward_scale,
         )?;
         let rollout_s = t0.elapsed().as_secs_f64();
         let t1 = Instant::now();
@@ -293,6 +294,7 @@ pub const METRIC_COLUMNS: &[&str] = &[
     "approx_kl",
     "clip_frac",
     "grad_norm",
+    "critic_grad_norm",
     "lr",
     "env_steps_per_s",
     "update_samples_per_s",
@@ -324,6 +326,7 @@ fn metrics_row(t: &Trainer, r: &IterationReport) -> String {
         format!("{:.6}", u.approx_kl),
         format!("{:.6}", u.clip_frac),
         format!("{:.6}", u.grad_norm),
+        format!("{:.6}", u.critic_grad_norm),
         format!("{:.3e}", t.agent.adam.lr),
         format!("{:.1}", r.samples as f64 / (r.rollout_s + r.update_s).max(1e-9)),
         format!("{:.1}", (r.samples * t.cfg.epochs) as f64 / r.update_s.max(1e-9)),
@@ -346,11 +349,12 @@ fn truncate_metrics(path: &Path, keep: u64) -> std::io::Result<()> {
     crate::model::atomic_write(path, out.as_bytes())
 }
 
+/// Builds the experience modules a config switches on (e.g. `|c| rl::psil::experience_modules(c)`); the error
+/// is shown to the user.
+pub type ModuleFactory = dyn Fn(&TrainConfig) -> Result<Vec<Box<dyn ExperienceModule>>, String>;
+
 /// Run `dfps-nav train`. Returns the trainer at the end (for tests and the CLI summary).
-pub fn run(
-    opts: &TrainOptions,
-    make_modules: &dyn Fn(&TrainConfig) -> Vec<Box<dyn ExperienceModule>>,
-) -> Result<Trainer, TrainError> {
+pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer, TrainError> {
     let io = |path: &Path| {
         let path = path.to_path_buf();
         move |source| TrainError::Io { path: path.clone(), source }
@@ -361,7 +365,7 @@ pub fn run(
     let mut trainer = if opts.resume {
         let ck = Checkpoint::load(&ck_path)?;
         let cfg = TrainConfig::from_toml_str(&ck.meta.config, &[], "checkpoint")?;
-        let t = Trainer::from_checkpoint(ck, opts.steps, make_modules(&cfg))?;
+        let t = Trainer::from_checkpoint(ck, opts.steps, make_modules(&cfg).map_err(TrainError::Other)?)?;
         truncate_metrics(&metrics_path, t.iteration).map_err(io(&metrics_path))?;
         t
     } else {
@@ -372,7 +376,7 @@ pub fn run(
         if let Some(s) = opts.steps {
             cfg.total_steps = s;
         }
-        let modules = make_modules(&cfg);
+        let modules = make_modules(&cfg).map_err(TrainError::Other)?;
         Trainer::new(cfg, modules)?
     };
     std::fs::write(opts.out.join(files::CONFIG), trainer.cfg.to_toml()).map_err(io(&opts.out))?;
@@ -419,13 +423,13 @@ pub fn run(
         ));
         if trainer.cfg.checkpoint_every > 0 && trainer.iteration % trainer.cfg.checkpoint_every == 0 {
             trainer.checkpoint().save(&ck_path)?;
-            let _ = super::plot::plot_runs(&[opts.out.clone()], &opts.out.join(files::CURVES));
+            let _ = super::plot::plot_runs(std::slice::from_ref(&opts.out), &opts.out.join(files::CURVES));
         }
     }
     bar.finish();
     trainer.checkpoint().save(&ck_path)?;
     trainer.policy_model().save(&opts.out.join(files::POLICY))?;
-    super::plot::plot_runs(&[opts.out.clone()], &opts.out.join(files::CURVES))
+    super::plot::plot_runs(std::slice::from_ref(&opts.out), &opts.out.join(files::CURVES))
         .map_err(|e| TrainError::Other(format!("writing curves: {e}")))?;
     Ok(trainer)
 }
