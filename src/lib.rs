@@ -11,6 +11,10 @@ pub mod nn;
 pub mod planner;
 pub mod sim;
 
+/// The ROS 2 local-planner node (DDS plumbing around the planner core).
+#[cfg(feature = "node")]
+pub mod node;
+
 #[cfg(feature = "train")]
 pub mod eval;
 #[cfg(feature = "train")]
