@@ -30,6 +30,8 @@ enum Command {
     Train(TrainArgs),
     /// Overlay the Fig. 4 training curves of one or more runs.
     Plot(PlotArgs),
+    /// Export the policy of a run's latest checkpoint as a model file, without stopping or resuming the run.
+    Export(ExportArgs),
     /// Evaluate a policy file on fixed-seed episodes: SR, CR, SPL, SCT with 95% intervals.
     Eval(EvalArgs),
     /// Replay a rosbag2 recording (directory, .db3 or .mcap) through the planner on bag time and report what it
@@ -110,6 +112,15 @@ struct TrainArgs {
     /// No progress bar.
     #[arg(long)]
     quiet: bool,
+}
+
+#[derive(clap::Args)]
+struct ExportArgs {
+    /// Run directory holding checkpoint.safetensors.
+    run: PathBuf,
+    /// Output model file (safetensors), e.g. models/dfps_nav.safetensors.
+    #[arg(long)]
+    out: PathBuf,
 }
 
 #[derive(clap::Args)]
@@ -351,6 +362,13 @@ fn run(cli: Cli) -> Result<(), String> {
                 t.collector.stats.recent.len(),
                 a.out.display()
             );
+        }
+        Command::Export(a) => {
+            let ck_path = a.run.join(rl::train::files::CHECKPOINT);
+            let ck = rl::checkpoint::Checkpoint::load(&ck_path).map_err(|e| format!("{}: {e}", ck_path.display()))?;
+            let trainer = rl::train::Trainer::from_checkpoint(ck, None, Vec::new()).map_err(|e| e.to_string())?;
+            trainer.policy_model().save(&a.out).map_err(|e| e.to_string())?;
+            eprintln!("wrote {} ({} env steps)", a.out.display(), trainer.env_steps);
         }
         Command::Plot(a) => {
             rl::plot::plot_runs(&a.runs, &a.out).map_err(|e| e.to_string())?;
