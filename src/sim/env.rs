@@ -128,14 +128,9 @@ impl Env {
     /// Regenerate episode `episode` of this environment exactly.
     pub fn reset_to(&mut self, episode: u64) -> Result<(), SimError> {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(episode_seed(self.run_seed, self.index, episode));
-        self.world = World::generate(&self.cfg, self.scenario, &mut rng)?;
+        let world = World::generate(&self.cfg, self.scenario, &mut rng)?;
         self.episode = episode;
-        self.pos = self.world.start;
-        self.vel = [0.0; 2];
-        self.steps = 0;
-        self.path_length = 0.0;
-        self.episode_return = 0.0;
-        self.state = self.measure();
+        self.set_world(world);
         Ok(())
     }
 
