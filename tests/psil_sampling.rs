@@ -134,7 +134,9 @@ fn psil_priorities_follow_scores_through_fifo_eviction() {
             let id = b.obs[[k, 0]] as usize;
             counts[id] += 1;
             // Every row is the stored step of its trajectory, with its score as the scalar.
-            assert_eq!(b.scalars[k], scores[id] as f32);
+            // (Recovered from the f32 priority S^α, so within f32 rounding, not bit-exact.)
+            let want = scores[id] as f32;
+            assert!((b.scalars[k] - want).abs() <= 1e-5 * want.abs(), "{} vs {want}", b.scalars[k]);
             let _ = s;
         }
     }

@@ -5,19 +5,24 @@
 //!
 //! | field                      | type | bytes |
 //! |----------------------------|------|-------|
-//! | goal `[x, y]`, vel `[x, y]`| f32  | 16    |
+//! | goal `[x, y]`, vel `[x, y]`| f16  | 8     |
 //! | 180 LiDAR ranges           | u8   | 180   |
-//! | action `[a_x, a_y]`        | f32  | 8     |
-//! | one per-sample scalar      | f32  | 4     |
+//! | action `[a_x, a_y]`        | f16  | 4     |
+//! | per-sample scalar          | see [`ScalarKind`] | 0, 1 or 4 |
 //!
-//! 208 bytes, 3.5× smaller. The goal, velocity and action stay exact because the policy's log-probability
-//! is evaluated at exactly the stored action and the goal can be metres away; only the LiDAR, bounded by
-//! construction to `[0, lidar_range]`, is quantised (see [`LidarQuantizer`]). The scalar is what the owning
-//! module needs per sample: FAL's `w_guide`, SIL's return `R`, PSIL's trajectory score `S(τ)`.
+//! 192–196 bytes, 3.8× smaller, so both paper-size buffers fit in 8×10⁹ bytes (docs/fal_psil.md). The LiDAR,
+//! bounded by construction to `[0, lidar_range]`, is quantised linearly to u8 (see [`LidarQuantizer`]: ≤ R/510).
+//! Goal, velocity and action are IEEE half floats: relative error ≤ 2⁻¹¹ (0.049 %), i.e. ≤ 1.4 mm on a goal
+//! 2.83 m away (the map diagonal), ≤ 0.12 mm/s on a velocity ≤ 0.5 m/s, and a change of `log π(a|s)` of at most
+//! `|a − μ|/σ² · 2⁻¹¹|a|` — see [`HALF_REL_ERROR`] and the tests. A value beyond f16's range (65 504) is
+//! rejected as non-finite rather than stored as infinity. The scalar is what the owning module needs per sample:
+//! FAL's `w_guide ∈ {−1, +1}` as a sign byte, SIL's return `R` as f32, and nothing for PSIL, whose trajectory
+//! score `S(τ)` already lives in its sum tree as the priority `S(τ)^α`.
 //!
 //! Columns are reserved at full capacity up front but only written pages become resident, so a paper-size
 //! buffer costs memory as it fills, with no reallocation spike when a `Vec` would otherwise double.
 
+use half::f16;
 use msg_bridge::contract::{ObservationContract, ACT_DIM, GOAL_DIM, LIDAR_OFFSET, VEL_DIM};
 use ndarray::{Array1, Array2};
 use rayon::prelude::*;
@@ -26,8 +31,43 @@ use thiserror::Error;
 use super::experience::ExperienceBatch;
 use super::sum_tree::SumTreeError;
 
-/// f32 values kept exactly per sample: goal and velocity.
+/// Values kept as half floats per sample: goal and velocity.
 const DENSE_DIM: usize = GOAL_DIM + VEL_DIM;
+
+/// Largest relative error of a value stored as f16 (half a unit in the last place of an 11-bit significand),
+/// for magnitudes in f16's normal range (≥ 6.1×10⁻⁵; below it the absolute error is ≤ 3×10⁻⁸).
+pub const HALF_REL_ERROR: f32 = 1.0 / 2048.0;
+
+/// What a store keeps per sample besides `(s, a)`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ScalarKind {
+    /// Nothing (PSIL: the score is the sum tree's priority). [`CompactStore::scalar`] reads 0.
+    None,
+    /// A sign, `−1`, `0` or `+1`, in one byte (FAL's `w_guide`); other values are rejected.
+    Sign,
+    /// An f32 (SIL's return).
+    F32,
+}
+
+impl ScalarKind {
+    fn bytes(self) -> usize {
+        match self {
+            ScalarKind::None => 0,
+            ScalarKind::Sign => 1,
+            ScalarKind::F32 => 4,
+        }
+    }
+}
+
+/// `v` as f16, or the error a non-finite (or f16-overflowing) value gets.
+fn to_half(v: f32, what: &'static str) -> Result<f16, ReplayError> {
+    let h = f16::from_f32(v);
+    if h.is_finite() {
+        Ok(h)
+    } else {
+        Err(ReplayError::NonFinite { what, value: v })
+    }
+}
 
 /// Errors from the experience buffers and the replay losses.
 #[derive(Debug, Error, PartialEq)]
@@ -123,7 +163,7 @@ pub struct ReplayBatch {
     pub actions: Array2<f32>,
     /// `n` per-sample loss weights: FAL `w_guide ∈ {−1, +1}`, PSIL/SIL importance weights.
     pub weights: Array1<f32>,
-    /// `n` per-sample stored scalars: FAL `w_guide`, PSIL `S(τ)`, SIL return `R`.
+    /// `n` per-sample stored scalars: FAL `w_guide`, PSIL `S(τ)` (from the sum tree), SIL return `R`.
     pub scalars: Array1<f32>,
     /// Buffer slots the rows came from (for SIL's priority update).
     pub slots: Vec<usize>,
@@ -165,9 +205,11 @@ pub struct CompactStore {
     capacity: usize,
     n_beams: usize,
     quant: LidarQuantizer,
-    dense: Vec<f32>,
+    kind: ScalarKind,
+    dense: Vec<f16>,
     lidar: Vec<u8>,
-    actions: Vec<f32>,
+    actions: Vec<f16>,
+    signs: Vec<i8>,
     scalars: Vec<f32>,
     /// Next slot to write.
     head: usize,
@@ -176,23 +218,27 @@ pub struct CompactStore {
 }
 
 impl CompactStore {
-    /// An empty store for up to `capacity` samples of observations laid out by `contract`.
-    pub fn new(capacity: usize, contract: &ObservationContract) -> Result<Self, ReplayError> {
+    /// An empty store for up to `capacity` samples of observations laid out by `contract`, keeping a `kind`
+    /// scalar per sample.
+    pub fn new(capacity: usize, contract: &ObservationContract, kind: ScalarKind) -> Result<Self, ReplayError> {
         if capacity == 0 {
             return Err(ReplayError::ZeroCapacity);
         }
         let quant = LidarQuantizer::new(contract.lidar_range)?;
         let n_beams = contract.n_beams;
-        let per_sample = (DENSE_DIM + ACT_DIM + 1) * 4 + n_beams;
+        let per_sample = (DENSE_DIM + ACT_DIM) * 2 + n_beams + kind.bytes();
         let alloc_err = || ReplayError::Alloc { capacity, gb: capacity as f64 * per_sample as f64 / 1e9 };
+        let column = |n: usize| if kind.bytes() == n { capacity } else { 0 };
         Ok(Self {
             capacity,
             n_beams,
             quant,
+            kind,
             dense: reserve(capacity.checked_mul(DENSE_DIM).ok_or_else(alloc_err)?).ok_or_else(alloc_err)?,
             lidar: reserve(capacity.checked_mul(n_beams).ok_or_else(alloc_err)?).ok_or_else(alloc_err)?,
             actions: reserve(capacity.checked_mul(ACT_DIM).ok_or_else(alloc_err)?).ok_or_else(alloc_err)?,
-            scalars: reserve(capacity).ok_or_else(alloc_err)?,
+            signs: reserve(column(1)).ok_or_else(alloc_err)?,
+            scalars: reserve(column(4)).ok_or_else(alloc_err)?,
             head: 0,
             len: 0,
             pushed: 0,
@@ -234,14 +280,22 @@ impl CompactStore {
         self.quant
     }
 
+    /// What is kept per sample besides `(s, a)`.
+    pub fn scalar_kind(&self) -> ScalarKind {
+        self.kind
+    }
+
     /// Bytes one sample occupies in the columns.
     pub fn bytes_per_sample(&self) -> usize {
-        (DENSE_DIM + ACT_DIM + 1) * std::mem::size_of::<f32>() + self.n_beams
+        (DENSE_DIM + ACT_DIM) * std::mem::size_of::<f16>() + self.n_beams + self.kind.bytes()
     }
 
     /// Bytes reserved by the columns at full capacity (resident only once written).
     pub fn reserved_bytes(&self) -> usize {
-        self.dense.capacity() * 4 + self.lidar.capacity() + self.actions.capacity() * 4 + self.scalars.capacity() * 4
+        (self.dense.capacity() + self.actions.capacity()) * 2
+            + self.lidar.capacity()
+            + self.signs.capacity()
+            + self.scalars.capacity() * 4
     }
 
     /// Validate one sample without storing it.
@@ -253,17 +307,16 @@ impl CompactStore {
             return Err(ReplayError::BadTrajectory(format!("action has {} values, expected {ACT_DIM}", action.len())));
         }
         for &v in &obs[..DENSE_DIM] {
-            if !v.is_finite() {
-                return Err(ReplayError::NonFinite { what: "goal/velocity", value: v });
-            }
+            to_half(v, "goal/velocity")?;
         }
         for &v in action {
-            if !v.is_finite() {
-                return Err(ReplayError::NonFinite { what: "action", value: v });
-            }
+            to_half(v, "action")?;
         }
         if !scalar.is_finite() {
             return Err(ReplayError::NonFinite { what: "scalar", value: scalar });
+        }
+        if self.kind == ScalarKind::Sign && !matches!(scalar, -1.0 | 0.0 | 1.0) {
+            return Err(ReplayError::BadTrajectory(format!("a sign column stores -1, 0 or +1, not {scalar}")));
         }
         Ok(())
     }
@@ -273,35 +326,54 @@ impl CompactStore {
         self.validate(obs, action, scalar)?;
         let slot = self.head;
         let q = self.quant;
+        let half = f16::from_f32;
         if self.len < self.capacity {
             // Still filling: slots are appended in order, so `slot == len`.
-            self.dense.extend_from_slice(&obs[..DENSE_DIM]);
+            self.dense.extend(obs[..DENSE_DIM].iter().map(|&v| half(v)));
             self.lidar.extend(obs[LIDAR_OFFSET..].iter().map(|&r| q.encode(r)));
-            self.actions.extend_from_slice(action);
-            self.scalars.push(scalar);
+            self.actions.extend(action.iter().map(|&v| half(v)));
+            match self.kind {
+                ScalarKind::None => {}
+                ScalarKind::Sign => self.signs.push(scalar as i8),
+                ScalarKind::F32 => self.scalars.push(scalar),
+            }
             self.len += 1;
         } else {
-            self.dense[slot * DENSE_DIM..(slot + 1) * DENSE_DIM].copy_from_slice(&obs[..DENSE_DIM]);
+            for (d, &v) in self.dense[slot * DENSE_DIM..(slot + 1) * DENSE_DIM].iter_mut().zip(obs) {
+                *d = half(v);
+            }
             let nb = self.n_beams;
             for (d, &r) in self.lidar[slot * nb..(slot + 1) * nb].iter_mut().zip(&obs[LIDAR_OFFSET..]) {
                 *d = q.encode(r);
             }
-            self.actions[slot * ACT_DIM..(slot + 1) * ACT_DIM].copy_from_slice(action);
-            self.scalars[slot] = scalar;
+            for (d, &v) in self.actions[slot * ACT_DIM..(slot + 1) * ACT_DIM].iter_mut().zip(action) {
+                *d = half(v);
+            }
+            match self.kind {
+                ScalarKind::None => {}
+                ScalarKind::Sign => self.signs[slot] = scalar as i8,
+                ScalarKind::F32 => self.scalars[slot] = scalar,
+            }
         }
         self.head = (self.head + 1) % self.capacity;
         self.pushed += 1;
         Ok(slot)
     }
 
-    /// Stored scalar of `slot`.
+    /// Stored scalar of `slot` (0 for [`ScalarKind::None`]).
     pub fn scalar(&self, slot: usize) -> f32 {
-        self.scalars[slot]
+        match self.kind {
+            ScalarKind::None => 0.0,
+            ScalarKind::Sign => self.signs[slot] as f32,
+            ScalarKind::F32 => self.scalars[slot],
+        }
     }
 
     /// Decode one stored observation into `out` (`obs_dim` long).
     pub fn decode_obs(&self, slot: usize, out: &mut [f32]) {
-        out[..DENSE_DIM].copy_from_slice(&self.dense[slot * DENSE_DIM..(slot + 1) * DENSE_DIM]);
+        for (o, h) in out[..DENSE_DIM].iter_mut().zip(&self.dense[slot * DENSE_DIM..(slot + 1) * DENSE_DIM]) {
+            *o = h.to_f32();
+        }
         let nb = self.n_beams;
         for (o, &c) in out[LIDAR_OFFSET..].iter_mut().zip(&self.lidar[slot * nb..(slot + 1) * nb]) {
             *o = self.quant.decode(c);
@@ -331,8 +403,10 @@ impl CompactStore {
                 .with_min_len(256)
                 .for_each(|(row, &s)| self.decode_obs(s, row));
             for (k, &s) in slots.iter().enumerate() {
-                act_s[k * ACT_DIM..(k + 1) * ACT_DIM].copy_from_slice(&self.actions[s * ACT_DIM..(s + 1) * ACT_DIM]);
-                scalars[k] = self.scalars[s];
+                for (a, h) in act_s[k * ACT_DIM..(k + 1) * ACT_DIM].iter_mut().zip(&self.actions[s * ACT_DIM..]) {
+                    *a = h.to_f32();
+                }
+                scalars[k] = self.scalar(s);
             }
         }
         Ok(ReplayBatch { obs, actions, weights: Array1::from(weights), scalars, slots })
@@ -377,8 +451,8 @@ mod tests {
     #[test]
     fn fifo_evicts_oldest_and_roundtrips() {
         let c = ObservationContract::default();
-        let mut s = CompactStore::new(3, &c).unwrap();
-        assert_eq!(s.bytes_per_sample(), 208);
+        let mut s = CompactStore::new(3, &c, ScalarKind::F32).unwrap();
+        assert_eq!(s.bytes_per_sample(), 196);
         for k in 0..5 {
             let slot = s.push(&obs_with(k as f32, 0.25), &[k as f32, 1.0], 10.0 + k as f32).unwrap();
             assert_eq!(slot, k % 3);
@@ -391,7 +465,7 @@ mod tests {
         assert_eq!(b.actions.column(0).to_vec(), vec![3.0, 4.0, 2.0]);
         assert_eq!(b.obs[[0, 0]], 3.0);
         assert_eq!(b.obs[[0, 1]], -3.0);
-        assert_eq!(b.obs[[0, 3]], -0.2);
+        assert!((b.obs[[0, 3]] + 0.2).abs() <= 0.2 * HALF_REL_ERROR);
         assert!((b.obs[[2, LIDAR_OFFSET + 7]] - 0.25).abs() <= s.quantizer().max_error());
         assert!(s.gather(vec![3], vec![1.0]).is_err());
     }
@@ -399,17 +473,66 @@ mod tests {
     #[test]
     fn rejects_bad_samples() {
         let c = ObservationContract::default();
-        let mut s = CompactStore::new(4, &c).unwrap();
+        let mut s = CompactStore::new(4, &c, ScalarKind::F32).unwrap();
         assert!(matches!(s.push(&[0.0; 10], &[0.0, 0.0], 0.0), Err(ReplayError::ObsDim { .. })));
         let mut o = obs_with(1.0, 0.5);
         o[2] = f32::NAN;
         assert!(matches!(s.push(&o, &[0.0, 0.0], 0.0), Err(ReplayError::NonFinite { .. })));
         assert!(matches!(s.push(&obs_with(1.0, 0.5), &[f32::INFINITY, 0.0], 0.0), Err(ReplayError::NonFinite { .. })));
+        // Beyond f16's range is an error, not a stored infinity.
+        assert!(matches!(s.push(&obs_with(7e4, 0.5), &[0.0, 0.0], 0.0), Err(ReplayError::NonFinite { .. })));
         assert!(s.is_empty());
-        assert_eq!(CompactStore::new(0, &c).unwrap_err(), ReplayError::ZeroCapacity);
+        assert_eq!(CompactStore::new(0, &c, ScalarKind::None).unwrap_err(), ReplayError::ZeroCapacity);
         // A typo'd capacity is an error naming the size, not an allocation abort.
-        let e = CompactStore::new(1 << 50, &c).unwrap_err();
+        let e = CompactStore::new(1 << 50, &c, ScalarKind::None).unwrap_err();
         assert!(matches!(e, ReplayError::Alloc { .. }), "{e}");
-        assert!(matches!(CompactStore::new(usize::MAX / 2, &c), Err(ReplayError::Alloc { .. })));
+        assert!(matches!(CompactStore::new(usize::MAX / 2, &c, ScalarKind::F32), Err(ReplayError::Alloc { .. })));
+    }
+
+    #[test]
+    fn scalar_kinds_store_what_they_promise() {
+        let c = ObservationContract::default();
+        let mut none = CompactStore::new(2, &c, ScalarKind::None).unwrap();
+        let mut sign = CompactStore::new(2, &c, ScalarKind::Sign).unwrap();
+        assert_eq!((none.bytes_per_sample(), sign.bytes_per_sample()), (192, 193));
+        assert_eq!(none.reserved_bytes(), 2 * 192);
+        assert_eq!(sign.reserved_bytes(), 2 * 193);
+        none.push(&obs_with(1.0, 0.5), &[0.0, 0.0], 123.0).unwrap();
+        assert_eq!(none.scalar(0), 0.0);
+        for (k, w) in [-1.0f32, 1.0, -1.0].into_iter().enumerate() {
+            sign.push(&obs_with(k as f32, 0.5), &[0.0, 0.0], w).unwrap();
+        }
+        assert_eq!(sign.gather(vec![0, 1], vec![1.0; 2]).unwrap().scalars.to_vec(), vec![-1.0, 1.0]);
+        assert!(matches!(sign.push(&obs_with(1.0, 0.5), &[0.0, 0.0], 0.5), Err(ReplayError::BadTrajectory(_))));
+    }
+
+    #[test]
+    fn half_float_error_within_stated_bound() {
+        // Goal components over the map diagonal, velocities within v_max, actions within a few σ: every value
+        // comes back within the relative bound (and, for the goal, within 1.4 mm).
+        let c = ObservationContract::default();
+        let mut s = CompactStore::new(1, &c, ScalarKind::None).unwrap();
+        let mut worst_rel = 0.0f32;
+        let mut worst_goal = 0.0f32;
+        let mut out = vec![0.0; OBS_DIM];
+        for k in 0..20_000 {
+            let x = -2.83 + 5.66 * k as f32 / 20_000.0;
+            let v = -0.5 + k as f32 / 20_000.0;
+            let a = -4.0 + 8.0 * k as f32 / 20_000.0;
+            let mut o = obs_with(x, 0.5);
+            o[2] = v;
+            s.push(&o, &[a, -a], 0.0).unwrap();
+            s.decode_obs(0, &mut out);
+            let b = s.gather(vec![0], vec![1.0]).unwrap();
+            for (got, want) in [(out[0], x), (out[2], v), (b.actions[[0, 0]], a), (b.actions[[0, 1]], -a)] {
+                if want.abs() > 1e-4 {
+                    worst_rel = worst_rel.max((got - want).abs() / want.abs());
+                }
+            }
+            worst_goal = worst_goal.max((out[0] - x).abs());
+        }
+        assert!(worst_rel <= HALF_REL_ERROR, "worst relative error {worst_rel}");
+        assert!(worst_rel > 0.5 * HALF_REL_ERROR, "the bound is tight");
+        assert!(worst_goal <= 1.4e-3, "goal error {worst_goal} m");
     }
 }

@@ -23,7 +23,7 @@ use ndarray::{ArrayView1, ArrayView2};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use super::buffer::{CompactStore, ReplayBatch, ReplayError};
+use super::buffer::{CompactStore, ReplayBatch, ReplayError, ScalarKind};
 use super::config::TrainConfig;
 use super::experience::{ExperienceBatch, ExperienceModule, ModuleLoss, TrainRng};
 use super::gaussian::HeadGrad;
@@ -216,7 +216,7 @@ impl FalBuffer {
     /// An empty buffer.
     pub fn new(cfg: FalConfig, contract: &ObservationContract) -> Result<Self, ReplayError> {
         cfg.validate()?;
-        let store = CompactStore::new(cfg.capacity, contract)?;
+        let store = CompactStore::new(cfg.capacity, contract, ScalarKind::Sign)?;
         Ok(Self { cfg, store, totals: FalLabelStats::default(), trajectories: 0 })
     }
 

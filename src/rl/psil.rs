@@ -12,7 +12,7 @@ use ndarray::{ArrayView1, ArrayView2};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use super::buffer::{CompactStore, ReplayBatch, ReplayError};
+use super::buffer::{CompactStore, ReplayBatch, ReplayError, ScalarKind};
 use super::config::TrainConfig;
 use super::experience::{ExperienceBatch, ExperienceModule, ModuleLoss, TrainRng};
 use super::fal::{FalConfig, FalModule};
@@ -233,7 +233,7 @@ impl PsilBuffer {
     /// An empty buffer; capacity and scoring from `cfg`, observation layout from `contract`.
     pub fn new(cfg: PsilConfig, contract: &ObservationContract) -> Result<Self, ReplayError> {
         cfg.validate()?;
-        let store = CompactStore::new(cfg.capacity, contract)?;
+        let store = CompactStore::new(cfg.capacity, contract, ScalarKind::None)?;
         let tree = SumTree::new(cfg.capacity)?;
         Ok(Self { cfg, store, tree, trajectories: 0 })
     }
@@ -297,7 +297,15 @@ impl PsilBuffer {
         let slots = self.tree.sample_stratified(n, rng)?;
         let probs: Vec<f64> = slots.iter().map(|&s| self.tree.probability(s)).collect();
         let w = importance_weights(&probs, self.store.len(), beta);
-        self.store.gather(slots, w)
+        let mut batch = self.store.gather(slots, w)?;
+        // The store keeps no score column: S(τ) is the priority's α-th root (unrecoverable, so left 0, at α = 0).
+        if self.cfg.alpha > 0.0 {
+            let inv_alpha = 1.0 / self.cfg.alpha;
+            for (s, &slot) in batch.scalars.iter_mut().zip(&batch.slots) {
+                *s = (self.tree.get(slot) as f64).powf(inv_alpha) as f32;
+            }
+        }
+        Ok(batch)
     }
 
     /// Probability that one draw returns `slot` (for diagnostics and tests).

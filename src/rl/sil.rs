@@ -24,7 +24,7 @@ use ndarray::{Array1, ArrayView1, ArrayView2};
 use rand::Rng;
 use serde::{Deserialize, Serialize};
 
-use super::buffer::{CompactStore, ReplayBatch, ReplayError};
+use super::buffer::{CompactStore, ReplayBatch, ReplayError, ScalarKind};
 use super::config::TrainConfig;
 use super::experience::{ExperienceBatch, ExperienceModule, ModuleLoss, TrainRng};
 use super::gaussian::HeadGrad;
@@ -216,7 +216,7 @@ impl SilBuffer {
     /// An empty buffer.
     pub fn new(cfg: SilConfig, contract: &ObservationContract) -> Result<Self, ReplayError> {
         cfg.validate()?;
-        let store = CompactStore::new(cfg.capacity, contract)?;
+        let store = CompactStore::new(cfg.capacity, contract, ScalarKind::F32)?;
         let tree = SumTree::new(cfg.capacity)?;
         Ok(Self { cfg, store, tree, max_priority: 1.0 })
     }
