@@ -18,6 +18,8 @@ pub mod node;
 #[cfg(feature = "train")]
 pub mod eval;
 #[cfg(feature = "train")]
+pub mod experiment;
+#[cfg(feature = "train")]
 pub mod rl;
 
 #[cfg(feature = "replay")]

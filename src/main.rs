@@ -34,6 +34,9 @@ enum Command {
     Export(ExportArgs),
     /// Evaluate a policy file on fixed-seed episodes: SR, CR, SPL, SCT with 95% intervals.
     Eval(EvalArgs),
+    /// Run a whole study (train, export, evaluate every run; write Tables II–VI and Figs. 4–5), resumable,
+    /// e.g. `dfps-nav experiment configs/experiments/paper.toml`.
+    Experiment(ExperimentArgs),
     /// Replay a rosbag2 recording (directory, .db3 or .mcap) through the planner on bag time and report what it
     /// would have commanded, whether it was safe, and how it compares with the recorded /cmd_vel.
     #[cfg(feature = "replay")]
@@ -110,6 +113,24 @@ struct TrainArgs {
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
     /// No progress bar.
+    #[arg(long)]
+    quiet: bool,
+}
+
+#[derive(clap::Args)]
+struct ExperimentArgs {
+    /// Study spec (TOML): budget, evaluation protocol and the list of runs.
+    spec: PathBuf,
+    /// Only these runs (by name; repeatable).
+    #[arg(long)]
+    only: Vec<String>,
+    /// Train at most this many runs now (the rest on the next invocation).
+    #[arg(long)]
+    max_runs: Option<usize>,
+    /// Rewrite the report and figures from the finished runs without training.
+    #[arg(long)]
+    report_only: bool,
+    /// No progress bars.
     #[arg(long)]
     quiet: bool,
 }
@@ -361,6 +382,23 @@ fn run(cli: Cli) -> Result<(), String> {
                 100.0 * t.success_rate(),
                 t.collector.stats.recent.len(),
                 a.out.display()
+            );
+        }
+        Command::Experiment(a) => {
+            let spec = dfps_nav::experiment::Spec::load(&a.spec)?;
+            let opts = dfps_nav::experiment::StudyOptions {
+                only: a.only,
+                max_runs: a.max_runs,
+                report_only: a.report_only,
+                progress: !a.quiet,
+            };
+            let (results, complete) = dfps_nav::experiment::run_study(&spec, &opts)?;
+            eprintln!(
+                "{} of {} runs finished{}; report: {}",
+                results.len(),
+                spec.runs.len(),
+                if complete { "" } else { " (run the same command again to continue)" },
+                spec.out.join("README.md").display()
             );
         }
         Command::Export(a) => {

@@ -62,6 +62,42 @@ fn resume_from_disk_matches_uninterrupted_run() {
 }
 
 #[test]
+fn resume_with_density_curriculum_replays_episodes_at_their_own_level() {
+    // Density 0.2 → 1 over 1200 env steps in twentieths, 72 steps an iteration: the level goes up about every
+    // iteration. A checkpoint after 2 iterations holds episodes generated at different levels, and the resumed
+    // run must regenerate each at its own level, then keep raising it exactly as the uninterrupted run does.
+    let mut cfg = small_config();
+    cfg.curriculum_steps = 1200;
+    cfg.curriculum_start = 0.2;
+    cfg.scenario = dfps_nav::sim::Scenario::Static;
+    let mut a = Trainer::new(cfg.clone(), Vec::new()).unwrap();
+    for _ in 0..6 {
+        a.iterate().unwrap();
+    }
+    let mut b = Trainer::new(cfg, Vec::new()).unwrap();
+    for _ in 0..2 {
+        b.iterate().unwrap();
+    }
+    let levels = b.collector.env_levels().to_vec();
+    assert!(levels.iter().any(|&l| l != levels[0]), "test needs episodes in flight at different levels: {levels:?}");
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("ck.safetensors");
+    b.checkpoint().save(&path).unwrap();
+    let obs_before = b.collector.observations().to_vec();
+    drop(b);
+    let mut c = Trainer::from_checkpoint(Checkpoint::load(&path).unwrap(), None, Vec::new()).unwrap();
+    assert_eq!(c.collector.env_levels(), &levels[..]);
+    assert_eq!(c.collector.observations(), &obs_before[..], "replayed environments are where they were");
+    for _ in 0..4 {
+        c.iterate().unwrap();
+    }
+    assert!(c.collector.level() > 0.2);
+    assert!(a.agent == c.agent, "networks, log-std and Adam state differ after resume");
+    assert_eq!(a.collector.observations(), c.collector.observations());
+    assert_eq!(a.collector.env_levels(), c.collector.env_levels());
+}
+
+#[test]
 fn checkpoint_rejects_other_files() {
     let dir = tempfile::tempdir().unwrap();
     let p = dir.path().join("x.safetensors");

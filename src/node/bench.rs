@@ -78,6 +78,9 @@ pub struct BenchResult {
     pub cpu_idle_percent_one_core: f64,
     /// The node exited 0 after SIGINT and a final zero twist arrived.
     pub clean_shutdown: bool,
+    /// Phase 1: polls that held the node's one thread longer than `SLOW_POLL` (10 ms), per task name, as
+    /// `[count, longest ms]`. Empty is what a timer that is never late looks like.
+    pub slow_polls: std::collections::BTreeMap<String, (u64, f64)>,
 }
 
 impl BenchResult {
@@ -193,6 +196,7 @@ where
         cpu_percent_one_core: p2.cpu_percent,
         cpu_idle_percent_one_core: p2.cpu_idle_percent,
         clean_shutdown: p2.clean,
+        slow_polls: stats.slow_polls.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
     })
 }
 

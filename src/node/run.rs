@@ -178,6 +178,53 @@ pub struct RunStats {
     /// With `record_timing`: for every scan-triggered tick, microseconds from the scan sample being taken
     /// from the DDS reader to `cmd_vel` having been written.
     pub scan_to_cmd_us: Vec<f64>,
+    /// Polls that held the node's thread longer than [`SLOW_POLL`], per task: (count, longest in ms). The
+    /// 10 Hz timer can only fire late when something blocks the one thread, so this names the culprit.
+    pub slow_polls: BTreeMap<&'static str, (u64, f64)>,
+}
+
+/// A single poll longer than this is logged and counted in [`RunStats::slow_polls`].
+pub const SLOW_POLL: Duration = Duration::from_millis(10);
+
+/// Slow polls seen so far, shared by the tasks of one run (single-threaded, hence `Rc<RefCell>`).
+type PollLog = Rc<RefCell<BTreeMap<&'static str, (u64, f64)>>>;
+
+/// A future that times each of its polls and reports the ones longer than [`SLOW_POLL`] under `name`.
+struct Watched<F> {
+    name: &'static str,
+    inner: std::pin::Pin<Box<F>>,
+    log: PollLog,
+}
+
+impl<F: Future> Future for Watched<F> {
+    type Output = F::Output;
+    fn poll(mut self: std::pin::Pin<&mut Self>, cx: &mut std::task::Context<'_>) -> std::task::Poll<F::Output> {
+        let t0 = Instant::now();
+        let out = self.inner.as_mut().poll(cx);
+        let took = t0.elapsed();
+        if took > SLOW_POLL {
+            let ms = took.as_secs_f64() * 1e3;
+            let mut log = self.log.borrow_mut();
+            let e = log.entry(self.name).or_insert((0, 0.0));
+            e.0 += 1;
+            e.1 = e.1.max(ms);
+            if e.0.is_power_of_two() {
+                warn!(
+                    "{}: one poll held the node's thread for {ms:.1} ms ({} so far); the control timer runs late",
+                    self.name, e.0
+                );
+            }
+        }
+        out
+    }
+}
+
+/// [`tokio::task::spawn_local`] of a [`Watched`] future.
+fn spawn_watched<F: Future + 'static>(name: &'static str, log: &PollLog, f: F) -> tokio::task::JoinHandle<F::Output>
+where
+    F::Output: 'static,
+{
+    tokio::task::spawn_local(Watched { name, inner: Box::pin(f), log: Rc::clone(log) })
 }
 
 /// The two `nav2_msgs/action/FollowPath` layouts.
@@ -365,11 +412,24 @@ pub async fn run<P: PlannerCore>(
     shutdown: impl Future<Output = ()>,
 ) -> Result<RunStats, NodeError> {
     let ctx = setup.dds.context()?;
-    if setup.params.humble_action() {
-        run_with::<P, Humble>(&ctx, setup, planner, opts, shutdown).await
+    let log = PollLog::default();
+    let mut stats = if setup.params.humble_action() {
+        Watched {
+            name: "control loop",
+            inner: Box::pin(run_with::<P, Humble>(&ctx, setup, planner, opts, shutdown, &log)),
+            log: Rc::clone(&log),
+        }
+        .await
     } else {
-        run_with::<P, Jazzy>(&ctx, setup, planner, opts, shutdown).await
-    }
+        Watched {
+            name: "control loop",
+            inner: Box::pin(run_with::<P, Jazzy>(&ctx, setup, planner, opts, shutdown, &log)),
+            log: Rc::clone(&log),
+        }
+        .await
+    }?;
+    stats.slow_polls = log.take();
+    Ok(stats)
 }
 
 async fn run_with<P: PlannerCore, L: FollowPathLayout>(
@@ -378,6 +438,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     mut planner: P,
     opts: RunOptions,
     shutdown: impl Future<Output = ()>,
+    log: &PollLog,
 ) -> Result<RunStats, NodeError> {
     let p = &setup.params;
     let tp = &setup.topics;
@@ -408,7 +469,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     )?;
     let server = Rc::new(AsyncActionServer::new(server));
     let spinner = create("the node spinner", node.spinner())?;
-    tokio::task::spawn_local(async move {
+    spawn_watched("ROS spinner", log, async move {
         if let Err(e) = spinner.spin().await {
             error!("ROS spinner stopped: {e:?}");
         }
@@ -420,7 +481,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     {
         let server = Rc::clone(&server);
         let tx = ev_tx.clone();
-        tokio::task::spawn_local(async move {
+        spawn_watched("follow_path goals", log, async move {
             loop {
                 let h = match server.receive_new_goal().await {
                     Ok(h) => h,
@@ -451,7 +512,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     {
         let server = Rc::clone(&server);
         let tx = ev_tx.clone();
-        tokio::task::spawn_local(async move {
+        spawn_watched("follow_path cancels", log, async move {
             loop {
                 match server.receive_cancel_request().await {
                     Ok(c) => {
@@ -473,7 +534,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     let (res_tx, mut res_rx) = mpsc::unbounded_channel::<(ExecutingGoalHandle<L::Goal>, GoalEnd)>();
     let results_done = {
         let server = Rc::clone(&server);
-        tokio::task::spawn_local(async move {
+        spawn_watched("follow_path results", log, async move {
             while let Some((handle, end)) = res_rx.recv().await {
                 let (status, result) = match &end {
                     GoalEnd::Succeeded => (GoalEndStatus::Succeeded, L::result(msgs::FollowPathResult::NONE, "")),
@@ -522,7 +583,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     if p.use_sim_time {
         let clock_sub = subscribe::<Clock>(&mut node, "/clock", qos::CLOCK)?;
         let cell = Rc::clone(&sim_clock);
-        tokio::task::spawn_local(async move {
+        spawn_watched("/clock", log, async move {
             let s = clock_sub.async_stream();
             futures::pin_mut!(s);
             while let Some(r) = s.next().await {

@@ -68,6 +68,10 @@ pub struct CheckpointMeta {
     pub episodes_total: u64,
     /// Current episode index per environment.
     pub env_episode: Vec<u64>,
+    /// Curriculum density level each environment's current episode was generated at (absent in checkpoints
+    /// written before the curriculum existed: all 1).
+    #[serde(default)]
+    pub env_level: Vec<f32>,
     /// Steps of each environment's ongoing trajectory (rows of `traj.actions`).
     pub traj_len: Vec<usize>,
     /// Actor/critic widths.

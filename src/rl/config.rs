@@ -126,8 +126,17 @@ pub struct TrainConfig {
     pub fal_guard: bool,
     /// The floor of the FAL guard.
     pub fal_logp_floor: f64,
+    /// FAL's gradient reaches the policy mean only, not log σ (`rl::fal` module docs). Off by default, as in the
+    /// paper, whose Eq. 6 differentiates `log π` in full.
+    pub fal_detach_std: bool,
     /// Samples drawn from the SIL buffer per minibatch update.
     pub sil_batch_size: usize,
+    /// Obstacle-density curriculum (not in the paper; 0 = off, the paper's setting): new episodes are generated
+    /// at density level `curriculum_start`, rising linearly to 1 (the full Table I world) over this many env
+    /// steps, in steps of 0.05 ([`TrainConfig::curriculum_level`], `SimConfig::at_density`).
+    pub curriculum_steps: u64,
+    /// Density level at step 0 when `curriculum_steps > 0` (0: empty map).
+    pub curriculum_start: f32,
     /// Simulator settings (defaults: paper Table I).
     pub sim: SimConfig,
 }
@@ -176,13 +185,29 @@ impl Default for TrainConfig {
             psil_beta0: 0.4,
             fal_guard: true,
             fal_logp_floor: -5.0,
+            fal_detach_std: false,
             sil_batch_size: 512,
+            curriculum_steps: 0,
+            curriculum_start: 0.0,
             sim: SimConfig::default(),
         }
     }
 }
 
 impl TrainConfig {
+    /// Curriculum density level for episodes starting after `env_steps` steps: 1 when the curriculum is off,
+    /// else `start + (1 − start)·t/curriculum_steps` clamped to 1 and rounded down to a multiple of 0.05, so
+    /// the world changes in 20 visible stages rather than every iteration.
+    pub fn curriculum_level(&self, env_steps: u64) -> f32 {
+        if self.curriculum_steps == 0 {
+            return 1.0;
+        }
+        let start = self.curriculum_start.clamp(0.0, 1.0) as f64;
+        let frac = (env_steps as f64 / self.curriculum_steps as f64).min(1.0);
+        let raw = start + (1.0 - start) * frac;
+        ((raw * 20.0 + 1e-9).floor() / 20.0) as f32
+    }
+
     /// Load `path` and apply `--set` overrides (`key=value`, dotted keys for nested tables, value parsed as
     /// TOML and otherwise taken as a string).
     pub fn load(path: &Path, overrides: &[String]) -> Result<Self, ConfigError> {
@@ -258,6 +283,16 @@ impl TrainConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn curriculum_level_ramps_in_twentieths_and_is_off_by_default() {
+        assert_eq!(TrainConfig::default().curriculum_level(0), 1.0, "off: the paper's world from step 0");
+        let c = TrainConfig { curriculum_steps: 1000, curriculum_start: 0.0, ..Default::default() };
+        let levels: Vec<f32> = [0, 49, 50, 500, 579, 999, 1000, 5000].iter().map(|&t| c.curriculum_level(t)).collect();
+        assert_eq!(levels, vec![0.0, 0.0, 0.05, 0.5, 0.55, 0.95, 1.0, 1.0]);
+        let c = TrainConfig { curriculum_steps: 1000, curriculum_start: 0.5, ..Default::default() };
+        assert_eq!((c.curriculum_level(0), c.curriculum_level(500), c.curriculum_level(1000)), (0.5, 0.75, 1.0));
+    }
 
     #[test]
     fn overrides_apply_and_typos_are_rejected() {

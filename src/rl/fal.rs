@@ -17,7 +17,14 @@
 //! `max(log π, logp_floor)`, so once an avoided action's log-density is below the floor it stops contributing
 //! gradient, like SIL's clamp of `−log π` at `max_nlogp` (floor −5 = SIL's default `max_nlogp` 5). Imitate
 //! terms are the same behaviour-cloning term as PSIL's (Eq. 8) and are not clamped, as PSIL's is not.
-
+//!
+//! **Mean only (optional).** Even clamped, the avoid terms (≈ 98 % of B_FAL's samples in our runs) lower
+//! `log π` most cheaply by widening σ: `∂log π/∂log σ = z² − 1 < 0` for any action within one σ of the mean.
+//! The paper counts this as a feature ("FAL encourages valuable exploration, preventing premature entropy
+//! convergence", Section IV-C, Fig. 4b), so by default FAL's gradient reaches log σ as Eq. 6 says. With
+//! [`FalConfig::detach_std`] FAL's gradient reaches the mean only: it moves the policy away from avoided
+//! actions and towards imitated ones and leaves exploration to PPO and PSIL (docs/fal_psil.md).
+//!
 use msg_bridge::contract::ObservationContract;
 use ndarray::{ArrayView1, ArrayView2};
 use rand::Rng;
@@ -47,11 +54,21 @@ pub struct FalConfig {
     pub guard: bool,
     /// Log-density below which an avoided action no longer contributes gradient.
     pub logp_floor: f64,
+    /// Keep FAL's gradient off log σ (see the module docs). Off by default (the paper's Eq. 6).
+    pub detach_std: bool,
 }
 
 impl Default for FalConfig {
     fn default() -> Self {
-        Self { capacity: 20_000_000, batch_size: 60_000, lambda: 0.1, seg_len: 10, guard: true, logp_floor: -5.0 }
+        Self {
+            capacity: 20_000_000,
+            batch_size: 60_000,
+            lambda: 0.1,
+            seg_len: 10,
+            guard: true,
+            logp_floor: -5.0,
+            detach_std: false,
+        }
     }
 }
 
@@ -87,6 +104,7 @@ impl FalConfig {
             seg_len: cfg.fal_segment_len,
             guard: cfg.fal_guard,
             logp_floor: cfg.fal_logp_floor,
+            detach_std: cfg.fal_detach_std,
         }
     }
 
@@ -370,8 +388,11 @@ impl ExperienceModule for FalModule {
         _values: Option<ArrayView1<'_, f32>>,
     ) -> ModuleLoss {
         let floor = self.buf.config().floor();
-        let (value, head) = fal_loss(mean, &log_std, batch.actions.view(), batch.coef.view(), floor)
+        let (value, mut head) = fal_loss(mean, &log_std, batch.actions.view(), batch.coef.view(), floor)
             .expect("trainer passed a FAL batch and means of different shapes");
+        if self.buf.config().detach_std {
+            head.d_log_std = [0.0; 2];
+        }
         ModuleLoss { value, head, value_loss: 0.0, d_value: None }
     }
 

@@ -3,6 +3,7 @@
 //! rollouts and hands every finished episode to the experience modules.
 
 use std::collections::VecDeque;
+use std::sync::Arc;
 
 use ndarray::{s, Array2, ArrayView2};
 use rand::Rng;
@@ -170,6 +171,13 @@ pub struct Collector {
     pub trajs: Vec<Trajectory>,
     /// Rolling episode statistics.
     pub stats: EpisodeStats,
+    /// The full-density world (curriculum level 1).
+    base_cfg: SimConfig,
+    /// Density level new episodes are generated at ([`SimConfig::at_density`]), and its config.
+    level: f32,
+    level_cfg: Arc<SimConfig>,
+    /// Level each env's current episode was generated at (checkpointed, so a resumed episode is the same world).
+    env_level: Vec<f32>,
     obs_dim: usize,
     obs: Vec<f32>,
     final_obs: Vec<f32>,
@@ -200,6 +208,10 @@ impl Collector {
         let mut c = Self {
             trajs: (0..num_envs).map(|_| Trajectory::new(d)).collect(),
             stats: EpisodeStats::new(stats_window),
+            base_cfg: cfg.clone(),
+            level: 1.0,
+            level_cfg: Arc::new(cfg.clone()),
+            env_level: vec![1.0; num_envs],
             obs_dim: d,
             obs: vec![0.0; num_envs * d],
             final_obs: vec![0.0; num_envs * d],
@@ -238,11 +250,33 @@ impl Collector {
         self.envs.par_iter_mut().zip(self.obs.par_chunks_mut(d)).for_each(|(e, o)| e.observe(o));
     }
 
-    /// Put env `e` back at episode `episode` after `actions` (`k × 2`, the ongoing trajectory's actions),
-    /// rebuilding its trajectory. Bit-identical to the original run because episodes are deterministic.
-    pub fn restore(&mut self, e: usize, episode: u64, actions: &[f32]) -> Result<(), SimError> {
+    /// Generate episodes that start from now on at curriculum density `level` (see [`SimConfig::at_density`]);
+    /// ongoing episodes keep their worlds.
+    pub fn set_level(&mut self, level: f32) {
+        if level != self.level {
+            self.level = level;
+            self.level_cfg = Arc::new(self.base_cfg.at_density(level));
+        }
+    }
+
+    /// The density level new episodes are generated at.
+    pub fn level(&self) -> f32 {
+        self.level
+    }
+
+    /// The level each env's current episode was generated at.
+    pub fn env_levels(&self) -> &[f32] {
+        &self.env_level
+    }
+
+    /// Put env `e` back at episode `episode`, generated at density `level`, after `actions` (`k × 2`, the
+    /// ongoing trajectory's actions), rebuilding its trajectory. Bit-identical to the original run because
+    /// episodes are deterministic.
+    pub fn restore(&mut self, e: usize, episode: u64, level: f32, actions: &[f32]) -> Result<(), SimError> {
         let d = self.obs_dim;
         let env = &mut self.envs[e];
+        env.set_config(Arc::new(self.base_cfg.at_density(level)))?;
+        self.env_level[e] = level;
         env.reset_to(episode)?;
         let t = &mut self.trajs[e];
         t.clear();
@@ -259,14 +293,16 @@ impl Collector {
     /// Step every env with `actions` (`num_envs × 2`), auto-resetting finished episodes.
     fn step_all(&mut self, actions: &[f32]) -> Result<(), SimError> {
         let d = self.obs_dim;
+        let (level, level_cfg) = (self.level, &self.level_cfg);
         self.envs
             .par_iter_mut()
             .zip(self.obs.par_chunks_mut(d))
             .zip(self.final_obs.par_chunks_mut(d))
             .zip(self.slots.par_iter_mut())
+            .zip(self.env_level.par_iter_mut())
             .zip(actions.par_chunks(2))
             .with_min_len(8)
-            .for_each(|((((env, obs), fin), slot), a)| {
+            .for_each(|(((((env, obs), fin), slot), env_level), a)| {
                 let r = env.step([a[0], a[1]]);
                 *slot = Slot {
                     reward: r.reward,
@@ -280,6 +316,11 @@ impl Collector {
                 };
                 if r.terminated || r.truncated {
                     env.observe(fin);
+                    if *env_level != level {
+                        // Same contract by construction, so this cannot fail.
+                        let _ = env.set_config(Arc::clone(level_cfg));
+                        *env_level = level;
+                    }
                     if env.reset_next().is_err() {
                         slot.failed = true;
                         return;

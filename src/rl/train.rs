@@ -118,6 +118,7 @@ impl Trainer {
         } else {
             self.agent.adam.lr = self.cfg.lr;
         }
+        self.collector.set_level(self.cfg.curriculum_level(self.env_steps));
         let t0 = Instant::now();
         self.collector.collect(
             &self.agent,
@@ -176,6 +177,7 @@ impl Trainer {
                 recent: self.collector.stats.recent.iter().map(|e| (e.outcome, e.episode_return, e.steps)).collect(),
                 episodes_total: self.collector.stats.total,
                 env_episode: self.collector.envs.iter().map(|e| e.episode()).collect(),
+                env_level: self.collector.env_levels().to_vec(),
                 traj_len,
                 actor_sizes: self.agent.actor.sizes(),
                 critic_sizes: self.agent.critic.sizes(),
@@ -204,7 +206,8 @@ impl Trainer {
         let mut off = 0;
         for e in 0..cfg.num_envs {
             let k = ck.meta.traj_len[e];
-            collector.restore(e, ck.meta.env_episode[e], &ck.traj_actions[off * 2..(off + k) * 2])?;
+            let level = ck.meta.env_level.get(e).copied().unwrap_or(1.0);
+            collector.restore(e, ck.meta.env_episode[e], level, &ck.traj_actions[off * 2..(off + k) * 2])?;
             off += k;
         }
         collector.stats.recent = ck.recent().collect();
@@ -304,6 +307,8 @@ fn metrics_header(modules: &[Box<dyn ExperienceModule>]) -> String {
     let mut h: Vec<String> = METRIC_COLUMNS.iter().map(|s| s.to_string()).collect();
     h.extend(modules.iter().map(|m| format!("loss_{}", m.name())));
     h.extend(modules.iter().flat_map(|m| m.metrics()).map(|(k, _)| k.to_string()));
+    // Last, so a run resumed from a checkpoint written before this column existed keeps its columns aligned.
+    h.push("curriculum_level".to_string());
     h.join(",")
 }
 
@@ -334,6 +339,7 @@ fn metrics_row(t: &Trainer, r: &IterationReport) -> String {
     ];
     v.extend(t.modules.iter().map(|m| format!("{:.6}", u.term(m.name()).unwrap_or(0.0))));
     v.extend(t.modules.iter().flat_map(|m| m.metrics()).map(|(_, x)| format!("{x:.6}")));
+    v.push(format!("{:.2}", t.collector.level()));
     v.join(",")
 }
 
@@ -349,6 +355,20 @@ fn truncate_metrics(path: &Path, keep: u64) -> std::io::Result<()> {
         }
     }
     crate::model::atomic_write(path, out.as_bytes())
+}
+
+/// The process's Ctrl-C flag: set by the first SIGINT, registered once, so every `run` of a process (an
+/// experiment trains several) sees it. After Ctrl-C, runs stop at their next iteration and checkpoint.
+fn stop_flag() -> Arc<AtomicBool> {
+    static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
+    Arc::clone(FLAG.get_or_init(|| {
+        let flag = Arc::new(AtomicBool::new(false));
+        let f = Arc::clone(&flag);
+        // Fails only if another handler is installed already (e.g. by an embedding program); training then
+        // simply cannot be interrupted gracefully.
+        let _ = ctrlc::set_handler(move || f.store(true, Ordering::SeqCst));
+        flag
+    }))
 }
 
 /// Builds the experience modules a config switches on (e.g. `|c| rl::psil::experience_modules(c)`); the error
@@ -389,12 +409,7 @@ pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer,
         writeln!(metrics, "{}", metrics_header(&trainer.modules)).map_err(io(&metrics_path))?;
     }
 
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        // A second handler registration (tests calling `run` twice) is harmless: the first flag keeps working.
-        let _ = ctrlc::set_handler(move || stop.store(true, Ordering::SeqCst));
-    }
+    let stop = stop_flag();
     let total = trainer.cfg.total_steps;
     let bar = if opts.progress {
         let b = indicatif::ProgressBar::new(total);

@@ -211,6 +211,21 @@ impl Default for SimConfig {
 
 impl SimConfig {
     /// Check that the configuration describes a world that can exist; called by every constructor.
+    /// This world with its obstacle counts scaled by a curriculum `level` in `[0, 1]` (clamped): static discs,
+    /// traps and dynamic discs each become `round(n · level)` (both ends of a range), so level 0 is an empty
+    /// map and level 1 is `self`. Everything else (sizes, reward, contract) is unchanged. Used by the
+    /// trainer's density curriculum (`curriculum_steps` in a training config); the paper trains on level 1
+    /// throughout.
+    pub fn at_density(&self, level: f32) -> SimConfig {
+        let l = if level.is_nan() { 1.0 } else { level.clamp(0.0, 1.0) };
+        let scale = |n: u32| (n as f32 * l).round() as u32;
+        let mut c = self.clone();
+        c.static_count = Range::new(scale(self.static_count.lo), scale(self.static_count.hi));
+        c.trap_count = scale(self.trap_count);
+        c.dynamic_count = Range::new(scale(self.dynamic_count.lo), scale(self.dynamic_count.hi));
+        c
+    }
+
     pub fn validate(&self) -> Result<(), String> {
         let h = self.map_half_size;
         let pos = |name: &str, v: f32| {
@@ -274,6 +289,23 @@ impl SimConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn density_scales_obstacle_counts_only() {
+        let full = SimConfig::default();
+        assert_eq!(full.at_density(1.0), full);
+        assert_eq!(full.at_density(7.0), full, "clamped");
+        let empty = full.at_density(0.0);
+        assert_eq!(
+            (empty.static_count, empty.trap_count, empty.dynamic_count),
+            (Range::new(0, 0), 0, Range::new(0, 0))
+        );
+        let half = full.at_density(0.5);
+        // Table I's 5–15 discs, 2 traps, 1–3 dynamic discs, halved and rounded (half away from zero).
+        assert_eq!((half.static_count, half.trap_count, half.dynamic_count), (Range::new(3, 8), 1, Range::new(1, 2)));
+        assert_eq!((half.static_radius, half.reward, half.contract), (full.static_radius, full.reward, full.contract));
+        assert!(empty.validate().is_ok() && half.validate().is_ok());
+    }
 
     #[test]
     fn scenario_names_round_trip() {

@@ -134,6 +134,18 @@ impl Env {
         Ok(())
     }
 
+    /// Generate this environment's episodes from `cfg` from the next reset on (the current episode keeps its
+    /// world). `cfg` must share the observation contract, which fixes the LiDAR and observation layout; the
+    /// trainer's density curriculum swaps obstacle counts this way.
+    pub fn set_config(&mut self, cfg: Arc<SimConfig>) -> Result<(), SimError> {
+        if cfg.contract != self.cfg.contract {
+            return Err(SimError::Config("set_config cannot change the observation contract".into()));
+        }
+        cfg.validate().map_err(SimError::Config)?;
+        self.cfg = cfg;
+        Ok(())
+    }
+
     /// Move on to the next episode.
     pub fn reset_next(&mut self) -> Result<(), SimError> {
         self.reset_to(self.episode + 1)

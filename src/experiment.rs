@@ -1,0 +1,544 @@
+//! `dfps-nav experiment SPEC`: a whole study (the paper's Section IV-B/C) from one TOML file, resumable.
+//!
+//! A spec lists training runs (method × scenario × seed, plus the FAL segment-length sweep) with one env-step
+//! budget and one evaluation protocol. Each run trains into `OUT/runs/NAME` through the same code as
+//! `dfps-nav train` (so an interrupted run resumes from its checkpoint), exports its policy, and is evaluated
+//! from that file on its own scenario and on the trap-free variant (the paper's † rows); the result is
+//! `OUT/runs/NAME/result.json`. A run with a result is never redone, so rerunning the command after Ctrl-C,
+//! or in a later session, continues where the study stopped. After every run the report is rewritten:
+//! `OUT/README.md` with Tables II–VI next to the paper's numbers, Fig. 4 (training curves per method) and
+//! Fig. 5 (trajectories of the DFPS-Nav models).
+
+use crate::eval::{evaluate_file, metrics::Metrics, EvalOptions};
+use crate::rl::train::{files, TrainOptions};
+use crate::sim::Scenario;
+use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+/// The training recipes the paper compares (Tables II–VI).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Method {
+    /// PPO [8].
+    Ppo,
+    /// PPO + SIL [9].
+    PpoSil,
+    /// PPO + PSIL: DFPS-Nav without FAL.
+    PpoPsil,
+    /// PPO + FAL: DFPS-Nav without PSIL.
+    PpoFal,
+    /// DFPS-Nav (PSIL + FAL).
+    Dfps,
+}
+
+impl Method {
+    /// Row label in the paper's tables.
+    pub fn label(self) -> &'static str {
+        match self {
+            Method::Ppo => "PPO",
+            Method::PpoSil => "PPO+SIL",
+            Method::PpoPsil => "Ours (w/o FAL)",
+            Method::PpoFal => "Ours (w/o PSIL)",
+            Method::Dfps => "Ours (DFPS-Nav)",
+        }
+    }
+
+    /// The config file of this recipe.
+    pub fn default_config(self) -> PathBuf {
+        PathBuf::from(match self {
+            Method::Ppo => "configs/ppo.toml",
+            Method::PpoSil => "configs/ppo_sil.toml",
+            Method::PpoPsil => "configs/ppo_psil.toml",
+            Method::PpoFal => "configs/ppo_fal.toml",
+            Method::Dfps => "configs/dfps.toml",
+        })
+    }
+}
+
+/// One training run of a study.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSpec {
+    /// Directory name under `OUT/runs/` (unique).
+    pub name: String,
+    /// Recipe.
+    pub method: Method,
+    /// Training (and evaluation) scenario: `static` or `dynamic`.
+    pub scenario: Scenario,
+    /// Training seed.
+    pub seed: u64,
+    /// FAL segment length for the Table IV sweep (`fal_segment_len`); rows of Tables II/III/V/VI leave it out.
+    #[serde(default)]
+    pub seg_len: Option<usize>,
+    /// Config file; default: the method's (`configs/<method>.toml`).
+    #[serde(default)]
+    pub config: Option<PathBuf>,
+    /// `--set` overrides for this run only, after the study's.
+    #[serde(default)]
+    pub set: Vec<String>,
+}
+
+/// A study: shared budget, overrides and evaluation protocol, and its runs.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Spec {
+    /// Output directory (`runs/`, `README.md`, figures).
+    pub out: PathBuf,
+    /// Env steps per run (equal for every run).
+    pub steps: u64,
+    /// Evaluation episodes per scenario (paper: 200).
+    pub eval_episodes: usize,
+    /// Seed of the evaluation episode set (never a training world).
+    pub eval_seed: u64,
+    /// `--set` overrides applied to every run (before the run's own).
+    #[serde(default)]
+    pub set: Vec<String>,
+    /// The runs, in the order they are trained.
+    #[serde(rename = "run")]
+    pub runs: Vec<RunSpec>,
+    /// The file this spec was read from (for the report).
+    #[serde(skip)]
+    pub path: PathBuf,
+}
+
+impl Spec {
+    /// Read and check a spec file.
+    pub fn load(path: &Path) -> Result<Self, String> {
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{}: {e}", path.display()))?;
+        let mut spec: Spec = toml::from_str(&text).map_err(|e| format!("{}: {e}", path.display()))?;
+        spec.path = path.to_path_buf();
+        spec.validate().map_err(|e| format!("{}: {e}", path.display()))?;
+        Ok(spec)
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        if self.runs.is_empty() || self.steps == 0 || self.eval_episodes == 0 {
+            return Err("a study needs at least one [[run]], steps > 0 and eval_episodes > 0".into());
+        }
+        let mut seen = std::collections::BTreeSet::new();
+        for r in &self.runs {
+            if !seen.insert(&r.name) {
+                return Err(format!("run name {:?} appears twice; names are directories and must be unique", r.name));
+            }
+            if r.name.is_empty() || r.name.contains(['/', '\\']) || r.name.starts_with('.') {
+                return Err(format!("run name {:?} must be a plain directory name", r.name));
+            }
+            if !matches!(r.scenario, Scenario::Static | Scenario::Dynamic) {
+                return Err(format!("run {}: train on static or dynamic (the -noh variants are evaluated)", r.name));
+            }
+        }
+        Ok(())
+    }
+
+    /// Directory of run `r`.
+    pub fn run_dir(&self, r: &RunSpec) -> PathBuf {
+        self.out.join("runs").join(&r.name)
+    }
+}
+
+/// What a finished run produced (`OUT/runs/NAME/result.json`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunResult {
+    /// The run as specified.
+    pub run: RunSpec,
+    /// Env steps trained.
+    pub env_steps: u64,
+    /// Training wall time (s, all sessions).
+    pub wall_s: f64,
+    /// Evaluation per scenario name (`static` and `static-noh`, or `dynamic` and `dynamic-noh`).
+    pub eval: BTreeMap<String, Metrics>,
+}
+
+/// How much of a study to do now.
+#[derive(Debug, Clone, Default)]
+pub struct StudyOptions {
+    /// Only these run names (empty: all).
+    pub only: Vec<String>,
+    /// Stop after training this many runs in this invocation.
+    pub max_runs: Option<usize>,
+    /// Rewrite the report from the results on disk without training.
+    pub report_only: bool,
+    /// Progress bars.
+    pub progress: bool,
+}
+
+/// The trap-free variant of a training scenario (the paper's † rows).
+fn no_traps(s: Scenario) -> Scenario {
+    match s {
+        Scenario::Static | Scenario::StaticNoH => Scenario::StaticNoH,
+        Scenario::Dynamic | Scenario::DynamicNoH => Scenario::DynamicNoH,
+    }
+}
+
+fn read_result(path: &Path) -> Option<RunResult> {
+    serde_json::from_str(&std::fs::read_to_string(path).ok()?).ok()
+}
+
+/// Train, export and evaluate the runs of `spec` that have no result yet, then rewrite the report. Returns
+/// the results on disk (finished runs only) and whether every run of the spec has one.
+pub fn run_study(spec: &Spec, opts: &StudyOptions) -> Result<(Vec<RunResult>, bool), String> {
+    let mut trained = 0usize;
+    for r in &spec.runs {
+        if opts.report_only || (!opts.only.is_empty() && !opts.only.contains(&r.name)) {
+            continue;
+        }
+        let dir = spec.run_dir(r);
+        if read_result(&dir.join("result.json")).is_some() {
+            continue;
+        }
+        if opts.max_runs.is_some_and(|m| trained >= m) {
+            break;
+        }
+        eprintln!("experiment: run {} ({} on {}, seed {})", r.name, r.method.label(), r.scenario, r.seed);
+        let mut overrides = spec.set.clone();
+        overrides.extend(r.set.iter().cloned());
+        overrides.push(format!("scenario=\"{}\"", r.scenario.name()));
+        if let Some(k) = r.seg_len {
+            overrides.push(format!("fal_segment_len={k}"));
+        }
+        let topts = TrainOptions {
+            config: r.config.clone().unwrap_or_else(|| r.method.default_config()),
+            out: dir.clone(),
+            seed: Some(r.seed),
+            steps: Some(spec.steps),
+            resume: dir.join(files::CHECKPOINT).exists(),
+            overrides,
+            progress: opts.progress,
+        };
+        let modules =
+            |c: &crate::rl::config::TrainConfig| crate::rl::psil::experience_modules(c).map_err(|e| e.to_string());
+        let t = crate::rl::train::run(&topts, &modules).map_err(|e| format!("run {}: {e}", r.name))?;
+        if t.env_steps < spec.steps {
+            // Ctrl-C: the checkpoint is on disk; the report still shows what is finished.
+            write_report(spec)?;
+            return Err(format!(
+                "interrupted in run {} at {} of {} env steps; run the same command again to resume",
+                r.name, t.env_steps, spec.steps
+            ));
+        }
+        let mut eval = BTreeMap::new();
+        for sc in [r.scenario, no_traps(r.scenario)] {
+            let eo = EvalOptions {
+                scenario: sc,
+                episodes: spec.eval_episodes,
+                seed: spec.eval_seed,
+                progress: opts.progress,
+                ..Default::default()
+            };
+            let rep = evaluate_file(&dir.join(files::POLICY), &eo).map_err(|e| format!("run {}: {e}", r.name))?;
+            eval.insert(sc.name().to_string(), rep.metrics);
+        }
+        let res = RunResult { run: r.clone(), env_steps: t.env_steps, wall_s: t.wall_s, eval };
+        let json = serde_json::to_string_pretty(&res).map_err(|e| e.to_string())?;
+        crate::model::atomic_write(&dir.join("result.json"), json.as_bytes())
+            .map_err(|e| format!("{}: {e}", dir.display()))?;
+        trained += 1;
+        write_report(spec)?;
+    }
+    write_report(spec)?;
+    let results = collect(spec);
+    let complete = results.len() == spec.runs.len();
+    Ok((results, complete))
+}
+
+fn collect(spec: &Spec) -> Vec<RunResult> {
+    spec.runs.iter().filter_map(|r| read_result(&spec.run_dir(r).join("result.json"))).collect()
+}
+
+/// The paper's numbers (Tables II–VI): `(table, row label, SR %, CR %, SPL, SCT)`.
+const PAPER: &[(&str, &str, f64, f64, f64, f64)] = &[
+    ("II", "PPO", 57.0, 15.5, 0.035, 0.081),
+    ("II", "PPO+SIL", 62.5, 22.0, 0.038, 0.087),
+    ("II", "Ours (DFPS-Nav)", 92.0, 7.5, 0.023, 0.080),
+    ("III", "PPO", 53.0, 12.0, 0.038, 0.081),
+    ("III", "PPO+SIL", 53.0, 12.0, 0.038, 0.079),
+    ("III", "Ours (DFPS-Nav)", 80.0, 14.5, 0.028, 0.081),
+    ("IV", "5", 88.0, 7.5, 0.023, 0.077),
+    ("IV", "10", 80.0, 11.5, 0.026, 0.082),
+    ("IV", "15", 81.0, 11.5, 0.022, 0.076),
+    ("IV", "20", 80.5, 13.0, 0.023, 0.075),
+    ("V", "PPO", 57.0, 15.5, 0.035, 0.081),
+    ("V", "Ours (w/o PSIL)", 84.0, 10.5, 0.025, 0.079),
+    ("V", "Ours (w/o FAL)", 80.0, 11.5, 0.026, 0.082),
+    ("V", "Ours (DFPS-Nav)", 92.0, 7.5, 0.023, 0.080),
+    ("VI", "PPO", 53.0, 12.0, 0.038, 0.081),
+    ("VI", "Ours (w/o PSIL)", 56.5, 12.0, 0.037, 0.079),
+    ("VI", "Ours (w/o FAL)", 66.0, 13.0, 0.034, 0.081),
+    ("VI", "Ours (DFPS-Nav)", 80.0, 14.5, 0.028, 0.081),
+];
+
+/// A table row: its label and which runs it averages.
+type Row = (String, Box<dyn Fn(&RunSpec) -> bool>);
+
+/// One table: title, training scenario, which runs make its rows (row label, filter), and the first column.
+struct TableDef {
+    id: &'static str,
+    title: &'static str,
+    scenario: Scenario,
+    rows: Vec<Row>,
+    first_col: &'static str,
+}
+
+fn tables() -> Vec<TableDef> {
+    let main = |m: Method| -> Row {
+        (m.label().to_string(), Box::new(move |r: &RunSpec| r.method == m && r.seg_len.is_none()))
+    };
+    let mut v = Vec::new();
+    for (id, title, sc) in [
+        ("II", "Performance comparison in static environments", Scenario::Static),
+        ("III", "Performance comparison in dynamic environments", Scenario::Dynamic),
+    ] {
+        v.push(TableDef {
+            id,
+            title,
+            scenario: sc,
+            rows: vec![main(Method::Ppo), main(Method::PpoSil), main(Method::Dfps)],
+            first_col: "Benchmarks",
+        });
+    }
+    v.push(TableDef {
+        id: "IV",
+        title: "FAL segment length (DFPS-Nav, static)",
+        scenario: Scenario::Static,
+        rows: [5usize, 10, 15, 20]
+            .into_iter()
+            .map(|k| -> Row {
+                (k.to_string(), Box::new(move |r: &RunSpec| r.method == Method::Dfps && r.seg_len.unwrap_or(10) == k))
+            })
+            .collect(),
+        first_col: "Seg Len.",
+    });
+    for (id, title, sc) in [
+        ("V", "Ablation of DFPS-Nav components, static", Scenario::Static),
+        ("VI", "Ablation of DFPS-Nav components, dynamic", Scenario::Dynamic),
+    ] {
+        v.push(TableDef {
+            id,
+            title,
+            scenario: sc,
+            rows: vec![main(Method::Ppo), main(Method::PpoFal), main(Method::PpoPsil), main(Method::Dfps)],
+            first_col: "Modules",
+        });
+    }
+    v
+}
+
+/// Mean of a metric over runs.
+fn mean(rs: &[&RunResult], sc: &str, f: impl Fn(&Metrics) -> f64) -> Option<f64> {
+    let v: Vec<f64> = rs.iter().filter_map(|r| r.eval.get(sc)).map(f).collect();
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
+}
+
+fn cell_pct(x: Option<f64>) -> String {
+    x.map_or("—".into(), |x| format!("{:.1}%", 100.0 * x))
+}
+
+fn cell_3(x: Option<f64>) -> String {
+    x.map_or("—".into(), |x| format!("{x:.3}"))
+}
+
+/// The report's Markdown, from the results on disk (pure apart from reading them; used by tests).
+pub fn report_markdown(spec: &Spec, results: &[RunResult], machine: &str) -> String {
+    let mut md = String::new();
+    let total_wall = results.iter().fold(0.0, |acc, r| acc + r.wall_s);
+    let _ = writeln!(md, "# Results: the paper's Tables II–VI and Figs. 4–5 on our simulator\n");
+    let _ = writeln!(
+        md,
+        "Produced by `dfps-nav experiment {}` (rerun it to resume; `--report-only` redraws this page). \
+         {} of {} runs finished.\n",
+        spec.path.display(),
+        results.len(),
+        spec.runs.len()
+    );
+    let _ = writeln!(
+        md,
+        "- Budget: **{} env steps per run** (the paper: 1.2×10⁸), every run the same; overrides for all runs: `{}`.\n\
+         - Evaluation: {} episodes per scenario, seed {} (worlds never used in training), deterministic policy \
+         (the Gaussian mean) loaded from each run's exported `policy.safetensors`.\n\
+         - Training wall time of the finished runs: {:.1} h in all, on {machine}.\n\
+         - 200 episodes give a 95 % interval of ± 4–7 points on SR and CR: differences smaller than that are \
+         not findings. Our SPL/SCT are computed exactly as the paper defines them (`src/eval/metrics.rs`). The \
+         paper prints SPL ≈ 0.02–0.07 next to SR 53–92 %; by its own definition that would need successful paths \
+         some 10–40× longer than the straight line, so its numbers are not comparable with ours, and we do not \
+         adjust ours to match.\n",
+        spec.steps,
+        spec.set.join(" "),
+        spec.eval_episodes,
+        spec.eval_seed,
+        total_wall / 3600.0
+    );
+    for t in tables() {
+        let sc = t.scenario.name();
+        let noh = no_traps(t.scenario).name();
+        let _ = writeln!(md, "## Table {}: {}\n", t.id, t.title);
+        let _ = writeln!(
+            md,
+            "| {} | seeds | SR | CR | SPL | SCT | SR † (no traps) | CR † | paper SR | paper CR | paper SPL | paper SCT |",
+            t.first_col
+        );
+        let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|---|---|");
+        for (label, pick) in &t.rows {
+            let rs: Vec<&RunResult> = results.iter().filter(|r| r.run.scenario == t.scenario && pick(&r.run)).collect();
+            let seeds = if rs.is_empty() {
+                "not run yet".to_string()
+            } else {
+                rs.iter()
+                    .map(|r| {
+                        let sr = r.eval.get(sc).map_or(f64::NAN, |m| m.sr);
+                        format!("{} ({:.1}%)", r.run.seed, 100.0 * sr)
+                    })
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            };
+            let paper = PAPER.iter().find(|p| p.0 == t.id && p.1 == label.as_str());
+            let (psr, pcr, pspl, psct) = paper.map_or(("—".into(), "—".into(), "—".into(), "—".into()), |p| {
+                (format!("{}%", p.2), format!("{}%", p.3), format!("{:.3}", p.4), format!("{:.3}", p.5))
+            });
+            let _ = writeln!(
+                md,
+                "| {label} | {seeds} | {} | {} | {} | {} | {} | {} | {psr} | {pcr} | {pspl} | {psct} |",
+                cell_pct(mean(&rs, sc, |m| m.sr)),
+                cell_pct(mean(&rs, sc, |m| m.cr)),
+                cell_3(mean(&rs, sc, |m| m.spl)),
+                cell_3(mean(&rs, sc, |m| m.sct)),
+                cell_pct(mean(&rs, noh, |m| m.sr)),
+                cell_pct(mean(&rs, noh, |m| m.cr)),
+            );
+        }
+        let _ = writeln!(md, "\nSR/CR/SPL/SCT: mean over the seeds listed (each seed's SR in brackets).\n");
+    }
+    let _ = writeln!(md, "## Fig. 4: training curves\n");
+    for sc in ["static", "dynamic"] {
+        let _ = writeln!(md, "![Fig. 4, {sc}](fig4_{sc}.svg)\n");
+    }
+    let _ = writeln!(
+        md,
+        "Mean return, policy entropy, success and collision rate (rolling window of training episodes) per \
+         method, first seed of each.\n"
+    );
+    let _ = writeln!(md, "## Fig. 5: trajectories\n");
+    let _ = writeln!(
+        md,
+        "Episodes of the evaluation set driven by the DFPS-Nav models (first seed): `fig5_static/` and \
+         `fig5_dynamic/`, successes and failures, dynamic obstacles' paths dashed.\n"
+    );
+    for sc in ["static", "dynamic"] {
+        let _ = writeln!(md, "- [{sc}](fig5_{sc}/)");
+    }
+    md
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|s| {
+            s.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let n = std::thread::available_parallelism().map_or(0, |n| n.get());
+    format!("{n} cores of {cpu}, no GPU")
+}
+
+/// Rewrite `OUT/README.md`, Fig. 4 and Fig. 5 from the results on disk.
+pub fn write_report(spec: &Spec) -> Result<(), String> {
+    let results = collect(spec);
+    std::fs::create_dir_all(&spec.out).map_err(|e| format!("{}: {e}", spec.out.display()))?;
+    let md = report_markdown(spec, &results, &machine());
+    crate::model::atomic_write(&spec.out.join("README.md"), md.as_bytes())
+        .map_err(|e| format!("{}: {e}", spec.out.display()))?;
+    for sc in [Scenario::Static, Scenario::Dynamic] {
+        // Fig. 4: the first seed of every main method on this scenario.
+        let mut firsts: BTreeMap<Method, PathBuf> = BTreeMap::new();
+        for r in results.iter().filter(|r| r.run.scenario == sc && r.run.seg_len.is_none()) {
+            firsts.entry(r.run.method).or_insert_with(|| spec.run_dir(&r.run));
+        }
+        if !firsts.is_empty() {
+            let dirs: Vec<PathBuf> = firsts.into_values().collect();
+            crate::rl::plot::plot_runs(&dirs, &spec.out.join(format!("fig4_{}.svg", sc.name())))
+                .map_err(|e| e.to_string())?;
+        }
+        // Fig. 5: the first DFPS-Nav model's evaluation episodes.
+        if let Some(r) =
+            results.iter().find(|r| r.run.scenario == sc && r.run.method == Method::Dfps && r.run.seg_len.is_none())
+        {
+            let eo = EvalOptions {
+                scenario: sc,
+                episodes: 20,
+                seed: spec.eval_seed,
+                render_dir: Some(spec.out.join(format!("fig5_{}", sc.name()))),
+                ..Default::default()
+            };
+            evaluate_file(&spec.run_dir(&r.run).join(files::POLICY), &eo).map_err(|e| e.to_string())?;
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn metrics(sr: f64) -> Metrics {
+        Metrics {
+            sr,
+            cr: 1.0 - sr,
+            timeout: 0.0,
+            spl: 0.5 * sr,
+            sct: 0.4 * sr,
+            sr_ci: [0.0, 1.0],
+            cr_ci: [0.0, 1.0],
+            episodes: 200,
+            mean_path_length: 1.0,
+            mean_time_s: 10.0,
+        }
+    }
+
+    fn spec(runs: &str) -> Spec {
+        toml::from_str(&format!("out = \"x\"\nsteps = 10\neval_episodes = 5\neval_seed = 7\n{runs}")).unwrap()
+    }
+
+    #[test]
+    fn spec_rejects_duplicate_and_unsafe_names() {
+        let ok = spec("[[run]]\nname = \"a\"\nmethod = \"ppo\"\nscenario = \"static\"\nseed = 1\n");
+        assert!(ok.validate().is_ok());
+        let dup = spec(
+            "[[run]]\nname = \"a\"\nmethod = \"ppo\"\nscenario = \"static\"\nseed = 1\n\
+             [[run]]\nname = \"a\"\nmethod = \"dfps\"\nscenario = \"static\"\nseed = 2\n",
+        );
+        assert!(dup.validate().unwrap_err().contains("twice"));
+        let bad = spec("[[run]]\nname = \"../a\"\nmethod = \"ppo\"\nscenario = \"static\"\nseed = 1\n");
+        assert!(bad.validate().is_err());
+        let noh = spec("[[run]]\nname = \"a\"\nmethod = \"ppo\"\nscenario = \"static-noh\"\nseed = 1\n");
+        assert!(noh.validate().is_err());
+        assert!(toml::from_str::<Spec>("out = \"x\"\nsteps = 1\neval_episodes = 1\neval_seed = 1\ntypo = 1\n[[run]]\nname = \"a\"\nmethod = \"ppo\"\nscenario = \"static\"\nseed = 1\n").is_err());
+    }
+
+    #[test]
+    fn report_averages_seeds_and_places_rows() {
+        let s = spec(
+            "[[run]]\nname = \"p1\"\nmethod = \"ppo\"\nscenario = \"static\"\nseed = 1\n\
+             [[run]]\nname = \"p2\"\nmethod = \"ppo\"\nscenario = \"static\"\nseed = 2\n\
+             [[run]]\nname = \"d5\"\nmethod = \"dfps\"\nscenario = \"static\"\nseed = 1\nseg_len = 5\n",
+        );
+        let res = |i: usize, sr: f64| RunResult {
+            run: s.runs[i].clone(),
+            env_steps: 10,
+            wall_s: 1800.0,
+            eval: [("static".to_string(), metrics(sr)), ("static-noh".to_string(), metrics(sr / 2.0))].into(),
+        };
+        let md = report_markdown(&s, &[res(0, 0.5), res(1, 0.7), res(2, 0.9)], "test machine");
+        // PPO in Table II: mean of 50 % and 70 %, seeds listed, † column from static-noh, paper beside it.
+        assert!(
+            md.contains("| PPO | 1 (50.0%), 2 (70.0%) | 60.0% | 40.0% | 0.300 | 0.240 | 30.0% | 70.0% | 57% | 15.5% |"),
+            "{md}"
+        );
+        // The seg-5 DFPS run is in Table IV only, not a DFPS-Nav row of Table II.
+        assert!(md.contains("| 5 | 1 (90.0%) | 90.0% |"), "{md}");
+        assert!(md.contains("| Ours (DFPS-Nav) | not run yet | — |"), "{md}");
+        assert!(md.contains("3 of 3 runs finished") && md.contains("1.5 h") && md.contains("test machine"));
+    }
+}
