@@ -68,6 +68,15 @@ pub struct BenchResult {
     pub period_jitter_ms_p99: f64,
     /// Largest |inter-arrival − 100 ms| in phase 2, ms.
     pub period_jitter_ms_max: f64,
+    /// p99 of |Δ source timestamp − 100 ms| of the same `cmd_vel` messages, ms: the node's own write period,
+    /// from the DDS source timestamps the node's writer stamps at `write`, so neither delivery nor the
+    /// harness's scheduling is included. When this is small and `period_jitter_ms_p99` is not, the lateness is
+    /// on the receiving side.
+    pub source_period_jitter_ms_p99: f64,
+    /// The machine's own timer jitter: p99 of |period − 100 ms| of a bare `std::thread::sleep(100 ms)` loop on a
+    /// thread of the benchmark process, over the same seconds as phase 2, ms. No node can be steadier than
+    /// this; on a VM it is often well above the node's 5 ms target.
+    pub baseline_sleep_jitter_ms_p99: f64,
     /// Resident set of the node process at the end of phase 2, MB (target ≤ 30).
     pub rss_mb: f64,
     /// Peak resident set of the node process, MB.
@@ -88,7 +97,8 @@ impl BenchResult {
     pub fn summary(&self) -> String {
         format!(
             "scan→cmd_vel latency over {} ticks: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; in-process 10 Hz timer \
-             jitter p99 {:.2} ms; node process at 10 Hz: cmd_vel {:.2} Hz, period jitter p50 {:.2} / p99 {:.2} / max {:.2} ms, RSS {:.1} MB \
+             jitter p99 {:.2} ms; node process at 10 Hz: cmd_vel {:.2} Hz, period jitter p50 {:.2} / p99 {:.2} / max {:.2} ms \
+             (source stamps p99 {:.2} ms; a bare sleep loop p99 {:.2} ms), RSS {:.1} MB \
              (peak {:.1}), CPU {:.2}% of one core ({:.2}% idle), clean shutdown: {}",
             self.ticks,
             self.tick_latency_us_p50,
@@ -99,6 +109,8 @@ impl BenchResult {
             self.period_jitter_ms_p50,
             self.period_jitter_ms_p99,
             self.period_jitter_ms_max,
+            self.source_period_jitter_ms_p99,
+            self.baseline_sleep_jitter_ms_p99,
             self.rss_mb,
             self.rss_peak_mb,
             self.cpu_percent_one_core,
@@ -191,6 +203,8 @@ where
         period_jitter_ms_p50: p2.jitter_p50,
         period_jitter_ms_p99: p2.jitter_p99,
         period_jitter_ms_max: p2.jitter_max,
+        source_period_jitter_ms_p99: p2.source_jitter_p99,
+        baseline_sleep_jitter_ms_p99: p2.baseline_jitter_p99,
         rss_mb: p2.rss_mb,
         rss_peak_mb: p2.rss_peak_mb,
         cpu_percent_one_core: p2.cpu_percent,
@@ -251,6 +265,8 @@ struct Phase2 {
     jitter_p50: f64,
     jitter_p99: f64,
     jitter_max: f64,
+    source_jitter_p99: f64,
+    baseline_jitter_p99: f64,
     rss_mb: f64,
     rss_peak_mb: f64,
     cpu_percent: f64,
@@ -296,6 +312,7 @@ async fn phase2(
     let mut h = harness::harness_node(domain, "bench_harness_10hz")?;
     let world = Rc::new(RefCell::new(World::default()));
     let cmd = harness::record_cmd_vel(&mut h, "/cmd_vel")?;
+    let stamps = record_source_stamps(&mut h, "/cmd_vel")?;
     let plan_pub = harness::publisher::<msgs::Path>(&mut h, "/plan", harness::qos(true, false, 1))?;
     args.extend(["--ros-args".to_string(), "-p".to_string(), format!("model_path:={}", model.display())]);
     let mut child = std::process::Command::new(&exe)
@@ -322,13 +339,18 @@ async fn phase2(
         let cpu0 = cpu_seconds(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc stat".into()))?;
         let t0 = Instant::now();
         let n0 = cmd.borrow().len();
+        let s0 = stamps.borrow().len();
+        let secs = cfg.jitter_secs;
+        let baseline = std::thread::spawn(move || sleep_loop_times(secs));
         tokio::time::sleep(Duration::from_secs_f64(cfg.jitter_secs)).await;
+        let base_times = baseline.join().unwrap_or_default();
         let wall = t0.elapsed().as_secs_f64();
         let cpu1 = cpu_seconds(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc stat".into()))?;
         let (rss, peak) =
             rss_mb(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc status".into()))?;
         let times: Vec<f64> = cmd.borrow()[n0..].iter().map(|(t, _)| t.duration_since(t0).as_secs_f64()).collect();
-        Ok::<_, BenchError>((times, wall, (cpu1 - cpu0) / wall * 100.0, rss, peak, idle))
+        let src: Vec<f64> = stamps.borrow()[s0..].to_vec();
+        Ok::<_, BenchError>((times, src, base_times, wall, (cpu1 - cpu0) / wall * 100.0, rss, peak, idle))
     }
     .await;
     // SIGINT, as Ctrl-C or `ros2 launch` would send.
@@ -340,20 +362,54 @@ async fn phase2(
         .map_err(|e| BenchError::Failed(format!("waiting for the node: {e}")))?;
     harness::wait_until(Duration::from_secs(1), || cmd.borrow().len() > n_before).await;
     let final_zero = cmd.borrow().last().is_some_and(|(_, v)| *v == [0.0, 0.0]) && cmd.borrow().len() > n_before;
-    let (times, wall, cpu, rss, peak, idle) = r?;
+    let (times, src, base_times, wall, cpu, rss, peak, idle) = r?;
     let jit = jitter_ms(&times, 0.1);
+    let src_jit = jitter_ms(&src, 0.1);
     Ok(Phase2 {
         arrivals: times.len(),
         hz: times.len() as f64 / wall,
         jitter_p50: quantile(&jit, 0.5),
         jitter_p99: quantile(&jit, 0.99),
         jitter_max: quantile(&jit, 1.0),
+        source_jitter_p99: quantile(&src_jit, 0.99),
+        baseline_jitter_p99: quantile(&jitter_ms(&base_times, 0.1), 0.99),
         rss_mb: rss,
         rss_peak_mb: peak,
         cpu_percent: cpu,
         cpu_idle_percent: idle,
         clean: status.success() && final_zero,
     })
+}
+
+/// Wake-up times (s) of a bare 100 ms `std::thread::sleep` loop running for `secs`: the machine's timer jitter.
+fn sleep_loop_times(secs: f64) -> Vec<f64> {
+    let t0 = Instant::now();
+    let mut v = Vec::new();
+    while t0.elapsed().as_secs_f64() < secs {
+        std::thread::sleep(Duration::from_millis(100));
+        v.push(t0.elapsed().as_secs_f64());
+    }
+    v
+}
+
+/// Record the DDS source timestamp (s) of every `Twist` on `topic`, in arrival order.
+fn record_source_stamps(node: &mut ros2_client::Node, topic: &str) -> Result<Rc<RefCell<Vec<f64>>>, NodeError> {
+    use futures::StreamExt;
+    let sub = harness::subscription::<msgs::Twist>(node, topic, harness::qos(true, false, 10))?;
+    let log = Rc::new(RefCell::new(Vec::new()));
+    let l = Rc::clone(&log);
+    tokio::task::spawn_local(async move {
+        let s = sub.async_stream();
+        futures::pin_mut!(s);
+        while let Some(r) = s.next().await {
+            if let Ok((_, info)) = r {
+                if let Some(t) = info.source_timestamp() {
+                    l.borrow_mut().push(t.to_nanos() as f64 * 1e-9);
+                }
+            }
+        }
+    });
+    Ok(log)
 }
 
 /// A randomly initialised actor of the paper's size (184 → 256 → 256 → 128 → 2, tanh): the same inference
