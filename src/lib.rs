@@ -23,4 +23,8 @@ pub mod rl;
 #[cfg(feature = "replay")]
 pub mod replay;
 
+/// Sim-in-the-loop over DDS: the simulator as a ROS 2 robot and `dfps-nav demo`.
+#[cfg(all(feature = "node", feature = "train"))]
+pub mod simrobot;
+
 pub use msg_bridge::contract;

@@ -42,6 +42,74 @@ enum Command {
     /// e.g. `dfps-nav node --ros-args --params-file launch_docs/config/local_planner.yaml`.
     #[cfg(feature = "node")]
     Node(NodeArgs),
+    /// The simulator as a ROS 2 robot: publishes /scan (360 beams), /odom, /tf, /tf_static, /clock and an A*
+    /// /plan, sends follow_path goals and drives on /cmd_vel, in lock-step on sim time, against a running node.
+    #[cfg(feature = "node")]
+    SimRobot(SimRobotArgs),
+    /// The closed loop in one process: the model in the local_planner node drives the sim-robot over DDS
+    /// (loopback only); prints SR/CR/SPL/SCT next to in-process runs and `eval` of the same episodes and
+    /// draws demo/episodes.svg.
+    #[cfg(feature = "node")]
+    Demo(DemoArgs),
+}
+
+#[cfg(feature = "node")]
+#[derive(clap::Args)]
+struct SimRobotArgs {
+    /// Scenario family: static, dynamic, static-noh, dynamic-noh.
+    #[arg(long, default_value = "dynamic")]
+    scenario: Scenario,
+    /// Number of episodes.
+    #[arg(long, default_value_t = 10)]
+    episodes: usize,
+    /// Seed of the episode set (the worlds `dfps-nav eval --seed S` runs).
+    #[arg(long, default_value_t = 777)]
+    seed: u64,
+    /// Simulator config TOML (defaults: the paper's Table I).
+    #[arg(long)]
+    sim_config: Option<PathBuf>,
+    /// Laser mount yaw in base_link (/tf_static), rad.
+    #[arg(long, default_value_t = std::f64::consts::PI)]
+    laser_mount_yaw: f64,
+    /// Expect geometry_msgs/Twist on /cmd_vel (node default) instead of TwistStamped (Jazzy's Nav2 default;
+    /// matched to each step by its stamp).
+    #[arg(long)]
+    twist: bool,
+    /// Seconds to wait for a step's cmd_vel before publishing the step again.
+    #[arg(long, default_value_t = 0.5)]
+    step_timeout: f64,
+    /// Write episodes.svg and episodes.json here.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+#[cfg(feature = "node")]
+#[derive(clap::Args)]
+struct DemoArgs {
+    /// Policy file (safetensors).
+    #[arg(long, default_value = "models/dfps_nav.safetensors")]
+    model: PathBuf,
+    /// Scenario families, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "static,dynamic")]
+    scenarios: Vec<Scenario>,
+    /// Episodes per scenario.
+    #[arg(long, default_value_t = 10)]
+    episodes: usize,
+    /// Seed of the episode set (the worlds `dfps-nav eval --seed S` runs).
+    #[arg(long, default_value_t = 777)]
+    seed: u64,
+    /// Output directory (episodes.svg, report.json).
+    #[arg(long, default_value = "demo")]
+    out: PathBuf,
+    /// DDS domain of the node and the sim-robot (always loopback only).
+    #[arg(long, default_value_t = 97)]
+    domain: u16,
+    /// Simulator config TOML (defaults: the paper's Table I).
+    #[arg(long)]
+    sim_config: Option<PathBuf>,
+    /// Print the report as one JSON object.
+    #[arg(long)]
+    json: bool,
 }
 
 #[cfg(feature = "replay")]
@@ -279,6 +347,50 @@ fn run(cli: Cli) -> Result<(), String> {
         Command::Node(a) => {
             dfps_nav::node::run::run_main(a.ros_args, dfps_nav::node::planner_api::load_planner)
                 .map_err(|e| e.to_string())?;
+        }
+        #[cfg(feature = "node")]
+        Command::SimRobot(a) => {
+            use dfps_nav::simrobot::{dds::DdsOptions, demo, SimRobotConfig};
+            let dds = dfps_nav::node::dds_env::DdsEnv::from_env().map_err(|e| e.to_string())?;
+            let mut opts = DdsOptions::new(dds);
+            opts.stamped_cmd_vel = !a.twist;
+            opts.step_timeout = std::time::Duration::from_secs_f64(a.step_timeout.max(0.01));
+            let o = demo::StandaloneOptions {
+                scenario: a.scenario,
+                episodes: a.episodes,
+                seed: a.seed,
+                sim: load_sim_config(a.sim_config.as_ref())?,
+                robot: SimRobotConfig { laser_mount_yaw: a.laser_mount_yaw, ..Default::default() },
+                dds: opts,
+                out: a.out,
+                progress: true,
+            };
+            print!("{}", demo::run_standalone(&o).map_err(|e| e.to_string())?);
+        }
+        #[cfg(feature = "node")]
+        Command::Demo(a) => {
+            // RustDDS reports entities dropped after their participant at shutdown as errors; they are noise here.
+            let _ = env_logger::Builder::from_env(
+                env_logger::Env::default().default_filter_or("warn,rustdds=off,ros2_client=off"),
+            )
+            .try_init();
+            let o = dfps_nav::simrobot::demo::DemoOptions {
+                model: a.model,
+                scenarios: a.scenarios,
+                episodes: a.episodes,
+                seed: a.seed,
+                out: a.out,
+                domain: a.domain,
+                sim: load_sim_config(a.sim_config.as_ref())?,
+                progress: !a.json,
+                ..Default::default()
+            };
+            let r = dfps_nav::simrobot::demo::run_demo(&o).map_err(|e| e.to_string())?;
+            if a.json {
+                println!("{}", serde_json::to_string(&r).map_err(|e| e.to_string())?);
+            } else {
+                print!("{}", r.summary());
+            }
         }
         #[cfg(feature = "node")]
         Command::Bench(BenchCommand::Node(a)) => {

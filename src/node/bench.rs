@@ -153,7 +153,7 @@ where
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
     let node_setup = setup.clone();
     let node = std::thread::spawn(move || {
-        let opts = RunOptions { tick_on_scan: true, record_timing: true };
+        let opts = RunOptions { tick_on_scan: true, record_timing: true, tick_on_clock: false };
         block_on_local(run_node(&node_setup, planner, opts, async {
             let _ = stop_rx.await;
         }))

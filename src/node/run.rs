@@ -162,6 +162,12 @@ pub struct RunOptions {
     pub tick_on_scan: bool,
     /// Record per-tick timings into [`RunStats`].
     pub record_timing: bool,
+    /// With `use_sim_time`: run one control step per `/clock` sample instead of on the wall-clock timer,
+    /// after every sensor sample that arrived before it. A simulator that publishes a step's scan, odometry
+    /// and TF, then its `/clock`, and waits for that step's `cmd_vel` (the sim-robot of `dfps-nav demo`)
+    /// then gets exactly one command per simulated step at whatever speed it runs — the lock-step that lets
+    /// a closed loop over DDS reproduce an in-process run. Ignored without `use_sim_time`.
+    pub tick_on_clock: bool,
 }
 
 /// What happened during a run (returned when the node stops).
@@ -519,21 +525,28 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     // /clock is read here rather than through ros2-client's built-in time source, which subscribes with
     // the type name builtin_interfaces/Time where simulators publish rosgraph_msgs/Clock.
     let sim_clock: Rc<std::cell::Cell<Option<f64>>> = Rc::new(std::cell::Cell::new(None));
+    // Signalled on every /clock sample (drives the control steps with `tick_on_clock`).
+    let clock_sample = Rc::new(tokio::sync::Notify::new());
     if p.use_sim_time {
         let clock_sub = subscribe::<Clock>(&mut node, "/clock", qos::CLOCK)?;
         let cell = Rc::clone(&sim_clock);
+        let sample = Rc::clone(&clock_sample);
         tokio::task::spawn_local(async move {
             let s = clock_sub.async_stream();
             futures::pin_mut!(s);
             while let Some(r) = s.next().await {
                 match r {
-                    Ok((Wire(c), _)) => cell.set(Some(c.clock.to_nanos() as f64 * 1e-9)),
+                    Ok((Wire(c), _)) => {
+                        cell.set(Some(c.clock.to_nanos() as f64 * 1e-9));
+                        sample.notify_one();
+                    }
                     Err(e) => debug!("/clock: {e:?}"),
                 }
             }
         });
     }
     let use_sim_time = p.use_sim_time;
+    let tick_on_clock = use_sim_time && opts.tick_on_clock;
     let mut waiting_for_clock_logged = false;
     let now_s = |node: &Node| {
         if use_sim_time {
@@ -583,28 +596,18 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
 
     loop {
         let mut scan_tick = None;
+        let mut timed_tick = false;
         tokio::select! {
             biased;
             _ = &mut shutdown => break,
-            _ = interval.tick() => {
+            _ = interval.tick(), if !tick_on_clock => {
                 if use_sim_time && sim_clock.get().is_none() {
                     if !std::mem::replace(&mut waiting_for_clock_logged, true) {
                         info!("use_sim_time: waiting for /clock before controlling");
                     }
                     continue;
                 }
-                let now = now_s(&node);
-                if opts.record_timing {
-                    stats.tick_times_s.push(start.elapsed().as_secs_f64());
-                }
-                stats.ticks += 1;
-                let out = ctl.tick(&mut planner, now);
-                if let Some((h, d, s)) = apply(out, &mut goals, &mut stats, now) {
-                    let fb = Wire(msgs::FollowPathFeedback { distance_to_goal: d, speed: s });
-                    if let Err(e) = server.publish_feedback(h, fb).await {
-                        debug!("follow_path: feedback not sent: {e:?}");
-                    }
-                }
+                timed_tick = true;
             }
             Some(r) = scan_stream.next() => match r {
                 Ok((Wire(scan), _)) => {
@@ -681,6 +684,22 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
                     apply(out, &mut goals, &mut stats, now);
                 }
             },
+            // Last in the biased order: every sensor sample already received is applied before the step.
+            _ = clock_sample.notified(), if tick_on_clock => timed_tick = true,
+        }
+        if timed_tick {
+            let now = now_s(&node);
+            if opts.record_timing {
+                stats.tick_times_s.push(start.elapsed().as_secs_f64());
+            }
+            stats.ticks += 1;
+            let out = ctl.tick(&mut planner, now);
+            if let Some((h, d, s)) = apply(out, &mut goals, &mut stats, now) {
+                let fb = Wire(msgs::FollowPathFeedback { distance_to_goal: d, speed: s });
+                if let Err(e) = server.publish_feedback(h, fb).await {
+                    debug!("follow_path: feedback not sent: {e:?}");
+                }
+            }
         }
         if let Some(taken) = scan_tick {
             let now = now_s(&node);

@@ -37,6 +37,25 @@ pub fn render_svg(path: &Path, world: &World, drawing: &SceneDrawing<'_>) -> Res
     root.present().map_err(|e| format!("cannot write {}: {e}", path.display()))
 }
 
+/// Render several scenes side by side into one SVG at `path`: `cols` panels per row, each `panel_px` square,
+/// in the order given (row by row).
+pub fn render_grid_svg(
+    path: &Path,
+    panels: &[(&World, SceneDrawing<'_>)],
+    cols: usize,
+    panel_px: u32,
+) -> Result<(), String> {
+    let cols = cols.clamp(1, panels.len().max(1));
+    let rows = panels.len().div_ceil(cols).max(1);
+    let root = SVGBackend::new(path, (cols as u32 * panel_px, rows as u32 * panel_px)).into_drawing_area();
+    let err = |e: String| format!("cannot draw {}: {e}", path.display());
+    root.fill(&WHITE).map_err(|e| err(e.to_string()))?;
+    for (area, (world, drawing)) in root.split_evenly((rows, cols)).iter().zip(panels) {
+        draw(area, world, drawing).map_err(|e| err(e.to_string()))?;
+    }
+    root.present().map_err(|e| format!("cannot write {}: {e}", path.display()))
+}
+
 fn draw<DB: DrawingBackend>(
     root: &DrawingArea<DB, plotters::coord::Shift>,
     world: &World,
@@ -44,8 +63,11 @@ fn draw<DB: DrawingBackend>(
 ) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
     root.fill(&WHITE)?;
     let h = world.half_size;
-    let margin = 20.0f32;
-    let scale = (PX as f32 - 2.0 * margin) / (2.0 * h);
+    // Sized from the area, so a panel of a grid is drawn like a whole picture (640 px: 20 px margin).
+    let (w_px, h_px) = root.dim_in_pixel();
+    let side = w_px.min(h_px) as f32;
+    let margin = 20.0f32 * side / PX as f32;
+    let scale = (side - 2.0 * margin) / (2.0 * h);
     let to_px =
         |x: f32, y: f32| -> (i32, i32) { ((margin + (x + h) * scale) as i32, (margin + (h - y) * scale) as i32) };
     // Map boundary.
