@@ -165,17 +165,30 @@ pub struct LoopRuns {
     pub node: RunStats,
 }
 
-/// Start the node (model `model`, loopback `domain`) on a thread, run `jobs` over DDS, stop the node, and
-/// run the same jobs in-process. `on_episode` sees each DDS episode as it ends.
-pub fn run_loops(
-    model: &std::path::Path,
-    domain: u16,
-    sim: &SimConfig,
-    robot: &SimRobotConfig,
-    jobs: &[Job],
-    node_params: &[String],
-    on_episode: impl FnMut(&EpisodeRun),
-) -> Result<LoopRuns, DemoError> {
+/// A closed-loop run: which node, which robot, which episodes.
+#[derive(Debug, Clone, Copy)]
+pub struct LoopSpec<'a> {
+    /// Policy file the node loads.
+    pub model: &'a std::path::Path,
+    /// DDS domain (loopback only).
+    pub domain: u16,
+    /// Simulator configuration.
+    pub sim: &'a SimConfig,
+    /// How the robot looks on the wire.
+    pub robot: &'a SimRobotConfig,
+    /// The episodes.
+    pub jobs: &'a [Job],
+    /// Extra node parameters (`name:=value`), given to the in-process reference too.
+    pub node_params: &'a [String],
+    /// The node steps on `/clock` (as fast as DDS answers); `false`: on its ordinary 10 Hz wall-clock timer,
+    /// as a separately started `local_planner` does (the loop then runs in real time).
+    pub tick_on_clock: bool,
+}
+
+/// Start the node on a thread, run the jobs over DDS, stop the node, and run the same jobs in-process.
+/// `on_episode` sees each DDS episode as it ends.
+pub fn run_loops(spec: &LoopSpec<'_>, on_episode: impl FnMut(&EpisodeRun)) -> Result<LoopRuns, DemoError> {
+    let LoopSpec { model, domain, sim, robot, jobs, node_params, tick_on_clock } = *spec;
     let dds_env = loopback(domain);
     let setup = NodeSetup::from_args_and_env(node_args(model, sim, node_params), dds_env.clone())?;
     let planner = load_planner(&setup).map_err(DemoError::Planner)?;
@@ -190,7 +203,7 @@ pub fn run_loops(
     let node = std::thread::Builder::new()
         .name("local_planner".into())
         .spawn(move || {
-            let opts = RunOptions { tick_on_clock: true, ..Default::default() };
+            let opts = RunOptions { tick_on_clock, ..Default::default() };
             block_on_local(run(&node_setup, planner, opts, async {
                 let _ = stop_rx.await;
             }))
@@ -224,7 +237,16 @@ pub fn run_demo(opts: &DemoOptions) -> Result<DemoReport, DemoError> {
     );
     bar.set_message("waiting for the node");
     let mut done: Vec<(Scenario, bool)> = Vec::new();
-    let loops = run_loops(&opts.model, opts.domain, &opts.sim, &opts.robot, &jobs, &opts.node_params, |r| {
+    let spec = LoopSpec {
+        model: &opts.model,
+        domain: opts.domain,
+        sim: &opts.sim,
+        robot: &opts.robot,
+        jobs: &jobs,
+        node_params: &opts.node_params,
+        tick_on_clock: true,
+    };
+    let loops = run_loops(&spec, |r| {
         done.push((r.scenario, r.record.outcome == crate::sim::Outcome::Success));
         let (n, k) =
             done.iter().filter(|(s, _)| *s == r.scenario).fold((0, 0), |(n, k), (_, ok)| (n + 1, k + *ok as usize));

@@ -1,0 +1,182 @@
+//! Sim-in-the-loop over DDS: the `local_planner` node (in-process, its own thread and DDS participant) drives
+//! the simulated robot (`dfps_nav::simrobot`) through the real ROS interfaces — 360-beam `/scan`, `/odom`,
+//! `/tf`, `/tf_static`, `/clock`, an A* plan sent as a `follow_path` goal, `cmd_vel` back — and the result is
+//! compared with the same episodes run in-process (the node's control logic called directly) and with
+//! `dfps-nav eval` (the policy on the simulator's own observation).
+//!
+//! The policy is the hand-made goal seeker (a PD law toward the local goal), not the shipped model: it
+//! succeeds in some episodes and fails in others, so agreement between the runs is not agreement on "always
+//! fails". Runs inside `unshare -rn` (loopback only) on ROS_DOMAIN_ID 65, like the node tests.
+
+mod common;
+mod node_support;
+
+use dfps_nav::sim::{Outcome, Scenario, SimConfig};
+use dfps_nav::simrobot::demo::{run_loops, LoopSpec};
+use dfps_nav::simrobot::report::metrics;
+use dfps_nav::simrobot::{Job, SimRobotConfig};
+use node_support::enter_netns;
+use std::time::Instant;
+
+const DOMAIN: u16 = 65;
+
+#[test]
+fn closed_loop_over_dds_matches_in_process_runs() {
+    if !enter_netns("closed_loop_over_dds_matches_in_process_runs", DOMAIN) {
+        return;
+    }
+    let t0 = Instant::now();
+    let dir = tempfile::tempdir().unwrap();
+    let model_path = dir.path().join("goal_seeker.safetensors");
+    common::goal_seeking_model(2.0, 1.5).save(&model_path).unwrap();
+    let sim = SimConfig::default();
+    let robot = SimRobotConfig::default();
+    let seed = 2026;
+    let per_scenario = 10;
+    let jobs = Job::set(&[Scenario::Static, Scenario::Dynamic], seed, per_scenario);
+
+    // A short look-ahead keeps the PD law on the A* path (at the default 0.8 m it cuts corners into obstacles
+    // and nearly always collides); the in-process run gets the same node parameters.
+    let params = ["lookahead_distance:=0.3".to_string()];
+    let mut seen = 0usize;
+    let spec = LoopSpec {
+        model: &model_path,
+        domain: DOMAIN,
+        sim: &sim,
+        robot: &robot,
+        jobs: &jobs,
+        node_params: &params,
+        tick_on_clock: true,
+    };
+    let loops = run_loops(&spec, |_| seen += 1).unwrap();
+    let dds = &loops.dds.runs;
+    let in_process = &loops.in_process;
+
+    // `dfps-nav eval` on the same seeds and episodes.
+    let model = dfps_nav::model::PolicyModel::load(&model_path).unwrap();
+    let mut eval_records = Vec::new();
+    for scenario in [Scenario::Static, Scenario::Dynamic] {
+        let opts = dfps_nav::eval::EvalOptions {
+            scenario,
+            episodes: per_scenario,
+            seed,
+            sim: sim.clone(),
+            ..Default::default()
+        };
+        eval_records.extend(dfps_nav::eval::evaluate(&model, &opts).unwrap().records);
+    }
+    let v_max = sim.contract.v_max;
+    let (m_dds, m_in) = (metrics(dds, v_max), metrics(in_process, v_max));
+    let m_eval = dfps_nav::eval::compute(&eval_records, v_max);
+    let outcomes = |r: &[dfps_nav::simrobot::EpisodeRun]| r.iter().map(|e| e.record.outcome).collect::<Vec<_>>();
+    eprintln!(
+        "DDS        SR {:.3} CR {:.3} SPL {:.3} SCT {:.3} {:?}",
+        m_dds.sr,
+        m_dds.cr,
+        m_dds.spl,
+        m_dds.sct,
+        outcomes(dds)
+    );
+    eprintln!(
+        "in-process SR {:.3} CR {:.3} SPL {:.3} SCT {:.3} {:?}",
+        m_in.sr,
+        m_in.cr,
+        m_in.spl,
+        m_in.sct,
+        outcomes(in_process)
+    );
+    eprintln!(
+        "eval       SR {:.3} CR {:.3} SPL {:.3} SCT {:.3} {:?}",
+        m_eval.sr,
+        m_eval.cr,
+        m_eval.spl,
+        m_eval.sct,
+        eval_records.iter().map(|r| r.outcome).collect::<Vec<_>>()
+    );
+    eprintln!(
+        "{} DDS steps in {:.1} s, {} commands, fastest {:.3} m/s, {} republished; test {:.1} s",
+        dds.iter().map(|r| r.record.steps).sum::<u32>(),
+        loops.dds_wall_s,
+        loops.dds.commands_received,
+        loops.dds.max_cmd_speed,
+        loops.dds.republished_steps,
+        t0.elapsed().as_secs_f64()
+    );
+
+    // Every episode ended, and as what it says.
+    assert_eq!((dds.len(), in_process.len(), seen), (jobs.len(), jobs.len(), jobs.len()));
+    for (job, run) in jobs.iter().zip(dds) {
+        assert_eq!((run.scenario, run.record.episode), (job.scenario, job.episode));
+        let r = run.record;
+        match r.outcome {
+            Outcome::Timeout => assert_eq!(r.steps, sim.horizon, "{job:?}"),
+            Outcome::Success | Outcome::Collision => assert!(r.steps < sim.horizon, "{job:?}"),
+        }
+        assert_eq!(run.commands, r.steps, "{job:?}: one command applied per simulated step");
+        assert_eq!(run.trajectory.len(), r.steps as usize + 1);
+    }
+    // No command, applied or not, exceeded the policy's speed limit. The planner clamps in f32, so a command
+    // at the limit may read 0.5 + 1 ulp (6e-8) once widened to the message's f64.
+    assert!(loops.dds.commands_received >= dds.iter().map(|r| r.commands as u64).sum::<u64>());
+    assert!(loops.dds.max_cmd_speed <= 0.5 + 1e-6, "a cmd_vel of {} m/s", loops.dds.max_cmd_speed);
+    assert!(loops.dds.max_cmd_speed > 0.3, "the robot never drove fast: {} m/s", loops.dds.max_cmd_speed);
+    assert!(dds.iter().all(|r| r.max_cmd_speed <= 0.5 + 1e-6));
+    // The comparison means something: the policy both succeeds and fails on this set.
+    assert!(m_in.sr > 0.0 && m_in.sr < 1.0, "in-process SR {} leaves nothing to compare", m_in.sr);
+    // The issue's criterion: SR over DDS within 10 points of in-process SR on the same seeds.
+    assert!((m_dds.sr - m_in.sr).abs() <= 0.10, "SR over DDS {} vs in-process {}", m_dds.sr, m_in.sr);
+    assert!((m_dds.cr - m_in.cr).abs() <= 0.10, "CR over DDS {} vs in-process {}", m_dds.cr, m_in.cr);
+    // Stronger: lock-step makes the DDS loop reproduce the in-process one episode by episode.
+    let same = dds.iter().zip(in_process).filter(|(a, b)| a.record.outcome == b.record.outcome).count();
+    assert!(same * 10 >= jobs.len() * 9, "only {same}/{} episodes ended the same way", jobs.len());
+    // The node stepped once per simulated step (lock-step on /clock), plus one for each cancel.
+    let steps: u64 = dds.iter().map(|r| r.record.steps as u64).sum();
+    assert!(loops.node.ticks >= steps, "node ran {} ticks for {steps} steps", loops.node.ticks);
+    assert!(t0.elapsed().as_secs() < 60, "took {:.1} s", t0.elapsed().as_secs_f64());
+}
+
+/// `dfps-nav sim-robot` against a node on its ordinary 10 Hz wall-clock timer (as a separately started
+/// `local_planner` with `use_sim_time` runs): the loop runs in real time, and each simulated step still gets
+/// exactly one command computed from that step's sensors, so the outcome is the in-process one.
+#[test]
+fn sim_robot_drives_a_wall_clock_node_in_real_time() {
+    const DOMAIN_RT: u16 = 66;
+    if !enter_netns("sim_robot_drives_a_wall_clock_node_in_real_time", DOMAIN_RT) {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let model_path = dir.path().join("goal_seeker.safetensors");
+    common::goal_seeking_model(2.0, 1.5).save(&model_path).unwrap();
+    let sim = SimConfig { horizon: 120, ..Default::default() };
+    let jobs = [
+        Job { scenario: Scenario::Static, seed: 2026, episode: 0 },
+        Job { scenario: Scenario::Static, seed: 2026, episode: 1 },
+    ];
+    let params = ["lookahead_distance:=0.3".to_string()];
+    let spec = LoopSpec {
+        model: &model_path,
+        domain: DOMAIN_RT,
+        sim: &sim,
+        robot: &SimRobotConfig::default(),
+        jobs: &jobs,
+        node_params: &params,
+        tick_on_clock: false,
+    };
+    let t0 = Instant::now();
+    let loops = run_loops(&spec, |_| {}).unwrap();
+    let wall = loops.dds_wall_s;
+    let steps: u32 = loops.dds.runs.iter().map(|r| r.record.steps).sum();
+    eprintln!(
+        "{steps} steps in {wall:.1} s; {:?}",
+        loops.dds.runs.iter().map(|r| r.record.outcome).collect::<Vec<_>>()
+    );
+    for (a, b) in loops.dds.runs.iter().zip(&loops.in_process) {
+        assert_eq!((a.record.outcome, a.record.steps), (b.record.outcome, b.record.steps));
+        assert_eq!(a.commands, a.record.steps);
+    }
+    assert!(loops.dds.max_cmd_speed <= 0.5 + 1e-6);
+    // About 10 steps per second of wall time: the node's timer sets the pace.
+    let rate = steps as f64 / wall;
+    assert!((5.0..=12.0).contains(&rate), "{rate:.1} steps/s");
+    assert!(t0.elapsed().as_secs() < 40);
+}
