@@ -9,6 +9,8 @@
 //! fails". Runs inside `unshare -rn` (loopback only) on ROS_DOMAIN_ID 65, like the node tests.
 
 mod common;
+// Only its network-namespace helper is used here, not the harness it re-exports.
+#[allow(unused_imports)]
 mod node_support;
 
 use dfps_nav::sim::{Outcome, Scenario, SimConfig};
