@@ -93,7 +93,7 @@ struct DemoArgs {
     #[arg(long, value_delimiter = ',', default_value = "static,dynamic")]
     scenarios: Vec<Scenario>,
     /// Episodes per scenario.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 20)]
     episodes: usize,
     /// Seed of the episode set (the worlds `dfps-nav eval --seed S` runs).
     #[arg(long, default_value_t = 777)]

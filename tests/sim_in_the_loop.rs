@@ -116,6 +116,11 @@ fn closed_loop_over_dds_matches_in_process_runs() {
         }
         assert_eq!(run.commands, r.steps, "{job:?}: one command applied per simulated step");
         assert_eq!(run.trajectory.len(), r.steps as usize + 1);
+        // Each episode starts at rest: its first command is one acceleration step, not the previous episode's
+        // last speed (the planner integrates from the measured velocity after a cancel).
+        let a_dt = (sim.contract.a_max * sim.contract.dt) as f64 + 1e-6;
+        let first = run.first_command.unwrap();
+        assert!(first[0].abs() <= a_dt && first[1].abs() <= a_dt, "{job:?}: first command {first:?}");
     }
     // No command, applied or not, exceeded the policy's speed limit. The planner clamps in f32, so a command
     // at the limit may read 0.5 + 1 ulp (6e-8) once widened to the message's f64.

@@ -315,9 +315,12 @@ impl Planner {
         Ok(())
     }
 
-    /// Forget the plan (the robot stops with [`StopReason::NoPlan`]).
+    /// Forget the plan (the robot stops with [`StopReason::NoPlan`]). The next plan's first command
+    /// integrates from the measured velocity, not from the last command before the stop: after a cancel or a
+    /// finished goal the robot has been told to stop, and a new goal must not start at the old speed.
     pub fn clear_plan(&mut self) {
         self.plan = None;
+        self.v_cmd = None;
     }
 
     /// Whether a plan is set.

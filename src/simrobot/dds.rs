@@ -124,6 +124,9 @@ pub struct DdsRun {
     pub max_cmd_speed: f64,
     /// Steps that had to be republished because no command came in time.
     pub republished_steps: u64,
+    /// Episodes whose goal the node ended before the simulator did (the robot then stood still); with a
+    /// node `xy_goal_tolerance` below the simulator's success radius this only happens on a node-side failure.
+    pub goals_ended_by_node: u64,
 }
 
 type Goal = Wire<msgs::FollowPathGoal>;
@@ -287,6 +290,7 @@ pub async fn run_episodes(
         let stamped_hint = if opts.stamped_cmd_vel { " and enable_stamped_cmd_vel:=true" } else { "" };
         let mut runs = Vec::with_capacity(jobs.len());
         let mut republished = 0u64;
+        let mut ended_by_node = 0u64;
         let mut sent_static = false;
         for job in jobs {
             let mut robot = SimRobot::new(sim, robot_cfg, job.scenario, job.seed, job.episode)?;
@@ -343,6 +347,7 @@ pub async fn run_episodes(
                         if !active {
                             // The node ended the goal and went quiet: a robot without commands stands still.
                             goal_over = true;
+                            ended_by_node += 1;
                             continue;
                         }
                         retries += 1;
@@ -378,6 +383,7 @@ pub async fn run_episodes(
             commands_received: received.get(),
             max_cmd_speed: max_speed.get(),
             republished_steps: republished,
+            goals_ended_by_node: ended_by_node,
         })
     }
     .await;

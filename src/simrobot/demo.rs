@@ -53,7 +53,7 @@ impl Default for DemoOptions {
         Self {
             model: PathBuf::from("models/dfps_nav.safetensors"),
             scenarios: vec![Scenario::Static, Scenario::Dynamic],
-            episodes: 10,
+            episodes: 20,
             seed: 777,
             out: PathBuf::from("demo"),
             domain: 97,
@@ -380,6 +380,13 @@ pub fn run_standalone(o: &StandaloneOptions) -> Result<String, DemoError> {
         run.max_cmd_speed,
         run.republished_steps
     );
+    if run.goals_ended_by_node > 0 {
+        s += &format!(
+            "  note: the node ended {} goals before the simulator ended the episode (the robot then stood still); \
+             run it with xy_goal_tolerance below the success radius ({} m), e.g. 0.04\n",
+            run.goals_ended_by_node, o.sim.reward.r_safe
+        );
+    }
     if let Some(dir) = &o.out {
         let svg = dir.join("episodes.svg");
         report::draw_episodes(&svg, &run.runs, 5).map_err(DemoError::Output)?;

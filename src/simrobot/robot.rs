@@ -96,6 +96,8 @@ pub struct EpisodeRun {
     pub max_cmd_speed: f64,
     /// `cmd_vel` messages applied.
     pub commands: u32,
+    /// The first command of the episode (the robot starts at rest, so within `a_max·dt` per axis).
+    pub first_command: Option<[f64; 2]>,
 }
 
 /// The robot of one episode.
@@ -112,6 +114,7 @@ pub struct SimRobot {
     dynamic: Vec<Vec<[f32; 2]>>,
     max_cmd_speed: f64,
     commands: u32,
+    first_command: Option<[f64; 2]>,
     record: Option<EpisodeRecord>,
 }
 
@@ -172,6 +175,7 @@ impl SimRobot {
             beams,
             max_cmd_speed: 0.0,
             commands: 0,
+            first_command: None,
             record: None,
         })
     }
@@ -312,6 +316,7 @@ impl SimRobot {
         }
         let cmd = if cmd.iter().all(|c| c.is_finite()) { cmd } else { [0.0, 0.0] };
         self.max_cmd_speed = self.max_cmd_speed.max(cmd[0].hypot(cmd[1]));
+        self.first_command.get_or_insert(cmd);
         self.commands += 1;
         let dt = self.env.config().contract.dt;
         let v = self.velocity();
@@ -347,6 +352,7 @@ impl SimRobot {
             dynamic: self.dynamic,
             max_cmd_speed: self.max_cmd_speed,
             commands: self.commands,
+            first_command: self.first_command,
         })
     }
 }
