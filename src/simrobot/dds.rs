@@ -267,11 +267,11 @@ pub async fn run_episodes(
         }
         loop {
             let missing: Vec<&str> = [
-                ("/scan", scan_pub.get_subscription_count(&node)),
-                ("/odom", odom_pub.get_subscription_count(&node)),
-                ("/tf", tf_pub.get_subscription_count(&node)),
-                ("/clock", clock_pub.get_subscription_count(&node)),
-                ("a /cmd_vel publisher", cmd_counts(&node)),
+                ("a /scan reader", scan_pub.get_subscription_count(&node)),
+                ("an /odom reader", odom_pub.get_subscription_count(&node)),
+                ("a /tf reader", tf_pub.get_subscription_count(&node)),
+                ("a /clock reader (use_sim_time)", clock_pub.get_subscription_count(&node)),
+                ("a /cmd_vel writer of the expected type", cmd_counts(&node)),
             ]
             .into_iter()
             .filter(|(_, n)| *n == 0)
@@ -281,7 +281,7 @@ pub async fn run_episodes(
                 break;
             }
             if t0.elapsed() > opts.discovery_timeout {
-                return Err(no_node(&format!("no subscriber for {}", missing.join(", "))));
+                return Err(no_node(&format!("found no {}", missing.join(", "))));
             }
             tokio::time::sleep(Duration::from_millis(20)).await;
         }

@@ -131,7 +131,7 @@ pub fn node_args(model: &std::path::Path, sim: &SimConfig, extra: &[String]) -> 
     for p in [
         "use_sim_time:=true".to_string(),
         "enable_stamped_cmd_vel:=true".to_string(),
-        format!("xy_goal_tolerance:={tol}"),
+        format!("xy_goal_tolerance:={tol:.4}"),
         format!("model_path:={}", model.display()),
     ]
     .into_iter()
