@@ -144,7 +144,9 @@ fn closed_loop_over_dds_matches_in_process_runs() {
 
 /// `dfps-nav sim-robot` against a node on its ordinary 10 Hz wall-clock timer (as a separately started
 /// `local_planner` with `use_sim_time` runs): the loop runs in real time, and each simulated step still gets
-/// exactly one command computed from that step's sensors, so the outcome is the in-process one.
+/// exactly one command computed from that step's sensors, so the outcome is the in-process one. (A timer
+/// tick can, rarely, fall between the arrival of a step's scan and of its clock; that tick's command is
+/// discarded by its stamp but its integration carries into the next, so steps may differ by a few.)
 #[test]
 fn sim_robot_drives_a_wall_clock_node_in_real_time() {
     const DOMAIN_RT: u16 = 66;
@@ -178,7 +180,8 @@ fn sim_robot_drives_a_wall_clock_node_in_real_time() {
         loops.dds.runs.iter().map(|r| r.record.outcome).collect::<Vec<_>>()
     );
     for (a, b) in loops.dds.runs.iter().zip(&loops.in_process) {
-        assert_eq!((a.record.outcome, a.record.steps), (b.record.outcome, b.record.steps));
+        assert_eq!(a.record.outcome, b.record.outcome);
+        assert!(a.record.steps.abs_diff(b.record.steps) <= 3, "{} vs {} steps", a.record.steps, b.record.steps);
         assert_eq!(a.commands, a.record.steps);
     }
     assert!(loops.dds.max_cmd_speed <= 0.5 + 1e-6);
