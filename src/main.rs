@@ -390,9 +390,12 @@ fn run(cli: Cli) -> Result<(), String> {
         }
         #[cfg(feature = "node")]
         Command::Demo(a) => {
-            // RustDDS reports entities dropped after their participant at shutdown as errors; they are noise here.
+            // RustDDS reports entities dropped after their participant at shutdown as errors, and the node's
+            // slow-poll watchdog guards a 10 Hz wall timer the demo's /clock-driven node does not use (at
+            // thousands of steps per second one poll handles many steps): noise here. RUST_LOG overrides.
             let _ = env_logger::Builder::from_env(
-                env_logger::Env::default().default_filter_or("warn,rustdds=off,ros2_client=off"),
+                env_logger::Env::default()
+                    .default_filter_or("warn,dfps_nav::node::run=error,rustdds=off,ros2_client=off"),
             )
             .try_init();
             let o = dfps_nav::simrobot::demo::DemoOptions {
