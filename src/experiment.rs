@@ -282,46 +282,48 @@ struct TableDef {
 }
 
 fn tables() -> Vec<TableDef> {
+    use Method::*;
     let main = |m: Method| -> Row {
         (m.label().to_string(), Box::new(move |r: &RunSpec| r.method == m && r.seg_len.is_none()))
     };
-    let mut v = Vec::new();
-    for (id, title, sc) in [
-        ("II", "Performance comparison in static environments", Scenario::Static),
-        ("III", "Performance comparison in dynamic environments", Scenario::Dynamic),
-    ] {
-        v.push(TableDef {
+    let by_method: [(&'static str, &'static str, Scenario, &[Method], &'static str); 4] = [
+        ("II", "Performance comparison in static environments", Scenario::Static, &[Ppo, PpoSil, Dfps], "Benchmarks"),
+        (
+            "III",
+            "Performance comparison in dynamic environments",
+            Scenario::Dynamic,
+            &[Ppo, PpoSil, Dfps],
+            "Benchmarks",
+        ),
+        ("V", "Ablation of DFPS-Nav components, static", Scenario::Static, &[Ppo, PpoFal, PpoPsil, Dfps], "Modules"),
+        ("VI", "Ablation of DFPS-Nav components, dynamic", Scenario::Dynamic, &[Ppo, PpoFal, PpoPsil, Dfps], "Modules"),
+    ];
+    let mut v: Vec<TableDef> = by_method
+        .into_iter()
+        .map(|(id, title, scenario, methods, first_col)| TableDef {
             id,
             title,
-            scenario: sc,
-            rows: vec![main(Method::Ppo), main(Method::PpoSil), main(Method::Dfps)],
-            first_col: "Benchmarks",
-        });
-    }
-    v.push(TableDef {
-        id: "IV",
-        title: "FAL segment length (DFPS-Nav, static)",
-        scenario: Scenario::Static,
-        rows: [5usize, 10, 15, 20]
-            .into_iter()
-            .map(|k| -> Row {
-                (k.to_string(), Box::new(move |r: &RunSpec| r.method == Method::Dfps && r.seg_len.unwrap_or(10) == k))
-            })
-            .collect(),
-        first_col: "Seg Len.",
-    });
-    for (id, title, sc) in [
-        ("V", "Ablation of DFPS-Nav components, static", Scenario::Static),
-        ("VI", "Ablation of DFPS-Nav components, dynamic", Scenario::Dynamic),
-    ] {
-        v.push(TableDef {
-            id,
-            title,
-            scenario: sc,
-            rows: vec![main(Method::Ppo), main(Method::PpoFal), main(Method::PpoPsil), main(Method::Dfps)],
-            first_col: "Modules",
-        });
-    }
+            scenario,
+            rows: methods.iter().map(|&m| main(m)).collect(),
+            first_col,
+        })
+        .collect();
+    // Table IV between III and V, as in the paper: the main DFPS-Nav run is the segment-length-10 row.
+    v.insert(
+        2,
+        TableDef {
+            id: "IV",
+            title: "FAL segment length (DFPS-Nav, static)",
+            scenario: Scenario::Static,
+            rows: [5usize, 10, 15, 20]
+                .into_iter()
+                .map(|k| -> Row {
+                    (k.to_string(), Box::new(move |r: &RunSpec| r.method == Dfps && r.seg_len.unwrap_or(10) == k))
+                })
+                .collect(),
+            first_col: "Seg Len.",
+        },
+    );
     v
 }
 
