@@ -155,6 +155,26 @@ pub struct ActScratch {
 }
 
 impl PolicyModel {
+    /// A randomly initialised actor of the paper's size (184 → 256 → 256 → 128 → 2, tanh) with an identity
+    /// normaliser: the same inference cost as a trained policy, for benchmarks and tests. `out_scale` scales
+    /// the output layer's initialisation (the trainer uses 0.01; 1.0 gives commands that vary with the input).
+    pub fn random(seed: u64, out_scale: f32) -> Self {
+        use rand::SeedableRng;
+        let contract = ObservationContract::default();
+        let d = contract.obs_dim();
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
+        Self {
+            actor: Mlp::new(&[d, 256, 256, 128, 2], Activation::Tanh, out_scale, &mut rng),
+            obs_mean: vec![0.0; d],
+            obs_var: vec![1.0; d],
+            obs_clip: 10.0,
+            norm_eps: 1e-8,
+            log_std: [0.0; 2],
+            contract,
+            info: ModelInfo::default(),
+        }
+    }
+
     /// Buffers for [`PolicyModel::act`].
     pub fn scratch(&self) -> ActScratch {
         ActScratch { input: vec![0.0; self.actor.inputs()], mlp: self.actor.scratch() }

@@ -412,26 +412,6 @@ fn record_source_stamps(node: &mut ros2_client::Node, topic: &str) -> Result<Rc<
     Ok(log)
 }
 
-/// A randomly initialised actor of the paper's size (184 → 256 → 256 → 128 → 2, tanh): the same inference
-/// cost as a trained policy, for timing only.
-pub fn random_model(seed: u64) -> crate::model::PolicyModel {
-    use crate::nn::{Activation, Mlp};
-    use rand::SeedableRng;
-    let contract = msg_bridge::contract::ObservationContract::default();
-    let d = contract.obs_dim();
-    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
-    crate::model::PolicyModel {
-        actor: Mlp::new(&[d, 256, 256, 128, 2], Activation::Tanh, 1.0, &mut rng),
-        obs_mean: vec![0.0; d],
-        obs_var: vec![1.0; d],
-        obs_clip: 10.0,
-        norm_eps: 1e-8,
-        log_std: [0.0; 2],
-        contract,
-        info: crate::model::ModelInfo::default(),
-    }
-}
-
 /// `dfps-nav bench node`: both phases with the real planner; phase 2 runs this executable as `… node`.
 /// Without `cfg.model`, a random actor of the paper's size is written to a temp file and used.
 pub fn run(cfg: &BenchConfig) -> Result<BenchResult, BenchError> {
@@ -439,7 +419,7 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchResult, BenchError> {
     let mut cfg = cfg.clone();
     let tmp = std::env::temp_dir().join(format!("dfps_nav_bench_model_{}.safetensors", std::process::id()));
     if cfg.model.is_none() {
-        random_model(0).save(&tmp).map_err(|e| BenchError::Failed(e.to_string()))?;
+        crate::model::PolicyModel::random(0, 1.0).save(&tmp).map_err(|e| BenchError::Failed(e.to_string()))?;
         cfg.model = Some(tmp.clone());
     }
     let r = run_with(&cfg, super::planner_api::load_planner, exe, vec!["node".into()]);

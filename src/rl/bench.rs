@@ -3,14 +3,11 @@
 
 use std::time::Instant;
 
-use rand::SeedableRng;
 use serde::Serialize;
 
 use super::config::TrainConfig;
-use super::experience::TrainRng;
 use super::train::{TrainError, Trainer};
-use crate::model::{ModelInfo, PolicyModel};
-use crate::nn::{Activation, Mlp};
+use crate::model::PolicyModel;
 
 /// Result of `bench train`.
 #[derive(Debug, Clone, Serialize)]
@@ -77,18 +74,7 @@ pub fn bench_train(cfg: TrainConfig, iterations: usize) -> Result<TrainBench, Tr
 
 /// The paper-sized actor (`184 → 256 → 256 → 128 → 2`, tanh) with fixed random weights, as benchmarked.
 pub fn bench_model() -> PolicyModel {
-    let mut rng = TrainRng::seed_from_u64(0);
-    let c = msg_bridge::contract::ObservationContract::default();
-    PolicyModel {
-        actor: Mlp::new(&[c.obs_dim(), 256, 256, 128, 2], Activation::Tanh, 0.01, &mut rng),
-        obs_mean: vec![0.0; c.obs_dim()],
-        obs_var: vec![1.0; c.obs_dim()],
-        obs_clip: 10.0,
-        norm_eps: 1e-8,
-        log_std: [0.0; 2],
-        contract: c,
-        info: ModelInfo::default(),
-    }
+    PolicyModel::random(0, 0.01)
 }
 
 /// Result of `bench infer`.

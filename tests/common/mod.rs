@@ -8,7 +8,6 @@ use msg_bridge::msgs::{
     Header, LaserScan, Odometry, Path, Point, Pose, PoseStamped, Quaternion, TFMessage, Time, Transform,
     TransformStamped, Vector3,
 };
-use rand::SeedableRng;
 
 /// A hand-built linear "policy": `a = k_goal · goal_rel − k_vel · v`, i.e. a PD controller toward the local
 /// goal. Not a trained model — a deterministic stand-in that lets plumbing tests check direction of travel.
@@ -34,19 +33,7 @@ pub fn goal_seeking_model(k_goal: f32, k_vel: f32) -> PolicyModel {
 
 /// A randomly initialised actor of the paper's size.
 pub fn random_model(seed: u64) -> PolicyModel {
-    let contract = ObservationContract::default();
-    let d = contract.obs_dim();
-    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
-    PolicyModel {
-        actor: Mlp::new(&[d, 256, 256, 128, 2], Activation::Tanh, 1.0, &mut rng),
-        obs_mean: vec![0.0; d],
-        obs_var: vec![1.0; d],
-        obs_clip: 10.0,
-        norm_eps: 1e-8,
-        log_std: [0.0; 2],
-        contract,
-        info: ModelInfo::default(),
-    }
+    PolicyModel::random(seed, 1.0)
 }
 
 pub fn t(secs: f64) -> Time {
