@@ -115,9 +115,7 @@ fn node_binary_remaps_drives_stops_serves_follow_path_and_exits_on_sigint() {
 
             // follow_path: drives, succeeds when odometry reaches the goal.
             world.borrow_mut().pose = [0.0, 0.0];
-            assert!(tokio::time::timeout(Duration::from_secs(10), client.goal_client().wait_for_service(&h))
-                .await
-                .is_ok());
+            assert!(poll_until_ready(Duration::from_secs(10), || client.goal_client().wait_for_service(&h)).await);
             let goal = || Wire(msgs::FollowPathGoal { path: straight_path([2.0, 0.0]), ..Default::default() });
             let (id, resp) =
                 tokio::time::timeout(Duration::from_secs(10), client.async_send_goal(goal())).await.unwrap().unwrap();

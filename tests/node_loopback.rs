@@ -220,8 +220,8 @@ fn node_follow_path_action_succeeds_cancels_fails_and_preempts() {
             )
             .unwrap();
         let (stop, join) = start_node(setup, seen);
-        let waited = tokio::time::timeout(Duration::from_secs(20), client.goal_client().wait_for_service(&h)).await;
-        assert!(waited.is_ok(), "follow_path action server not discovered within 20 s");
+        let waited = poll_until_ready(Duration::from_secs(20), || client.goal_client().wait_for_service(&h)).await;
+        assert!(waited, "follow_path action server not discovered within 20 s");
         tokio::time::sleep(Duration::from_millis(300)).await;
         let goal = |to: [f64; 2]| Wire(msgs::FollowPathGoal { path: straight_path(to), ..Default::default() });
         let send = |g: Goal| {

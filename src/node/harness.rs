@@ -199,6 +199,26 @@ pub fn record_cmd_vel(node: &mut Node, topic: &str) -> Result<CmdLog, NodeError>
     Ok(log)
 }
 
+/// Wait up to `total` for `ready()` to resolve — e.g. `|| client.goal_client().wait_for_service(&node)` —
+/// calling it afresh with 100 ms timeouts. ros2-client 0.12's `wait_for_service` learns of matches through a
+/// small event queue that can drop events in a discovery burst, so one long wait can miss a server that is
+/// there; each new call re-checks the match table. Returns whether it resolved in time.
+pub async fn poll_until_ready<F, Fut>(total: Duration, mut ready: F) -> bool
+where
+    F: FnMut() -> Fut,
+    Fut: std::future::Future,
+{
+    let end = Instant::now() + total;
+    loop {
+        if tokio::time::timeout(Duration::from_millis(100), ready()).await.is_ok() {
+            return true;
+        }
+        if Instant::now() >= end {
+            return false;
+        }
+    }
+}
+
 /// Wait (polling) until `cond` holds or `timeout` passes; returns whether it held.
 pub async fn wait_until(timeout: Duration, mut cond: impl FnMut() -> bool) -> bool {
     let end = Instant::now() + timeout;
