@@ -418,6 +418,9 @@ fn run(cli: Cli) -> Result<(), String> {
         }
         #[cfg(feature = "node")]
         Command::Bench(BenchCommand::Node(a)) => {
+            // The in-process node's warnings (slow polls) go to stderr; RUST_LOG overrides.
+            let _ = env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn,rustdds=off"))
+                .try_init();
             let cfg = dfps_nav::node::bench::BenchConfig {
                 ticks: a.ticks,
                 scan_hz: a.scan_hz,

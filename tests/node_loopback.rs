@@ -336,3 +336,42 @@ fn node_use_sim_time_waits_for_clock_then_drives() {
     })
     .unwrap();
 }
+
+/// Signals this thread's mask blocks, read from `/proc/self/task/TID/status` (`SigBlk`, a hex bit set).
+fn blocked_signals(task_status: &str) -> u64 {
+    let line = task_status.lines().find(|l| l.starts_with("SigBlk:")).expect("SigBlk line");
+    u64::from_str_radix(line.split_whitespace().nth(1).unwrap(), 16).unwrap()
+}
+
+/// RustDDS's event loop stops for good when `epoll_wait` returns EINTR, so a Ctrl-C that the kernel hands
+/// to one of its threads used to kill the participant: the final zero twist was lost and creating an entity
+/// afterwards deadlocked (seen in `dfps-nav bench node`). Every participant is built by `DdsEnv::context`
+/// with asynchronous signals blocked, so its threads never take them; the calling thread's mask is restored.
+#[test]
+fn dds_threads_never_take_async_signals() {
+    const DOMAIN: u16 = 67;
+    if !enter_netns("dds_threads_never_take_async_signals", DOMAIN) {
+        return;
+    }
+    let bit = |sig: i32| 1u64 << (sig - 1);
+    let (sigint, sigterm, sigchld, sigusr1, sigsegv) = (2, 15, 17, 10, 11);
+    let own = || blocked_signals(&std::fs::read_to_string("/proc/thread-self/status").unwrap());
+    let before = own();
+    let _ctx = dds(DOMAIN).context().unwrap();
+    assert_eq!(own(), before, "the caller's signal mask is restored");
+    let mut dds_threads = 0;
+    for task in std::fs::read_dir("/proc/self/task").unwrap() {
+        let dir = task.unwrap().path();
+        let comm = std::fs::read_to_string(dir.join("comm")).unwrap_or_default();
+        if !comm.starts_with("RustDDS") {
+            continue;
+        }
+        dds_threads += 1;
+        let m = blocked_signals(&std::fs::read_to_string(dir.join("status")).unwrap());
+        for (name, s) in [("SIGINT", sigint), ("SIGTERM", sigterm), ("SIGCHLD", sigchld), ("SIGUSR1", sigusr1)] {
+            assert!(m & bit(s) != 0, "{} does not block {name} (SigBlk {m:016x})", comm.trim());
+        }
+        assert!(m & bit(sigsegv) == 0, "{} must still take SIGSEGV (stack-overflow reports)", comm.trim());
+    }
+    assert!(dds_threads >= 2, "expected RustDDS's event-loop and discovery threads, found {dds_threads}");
+}

@@ -117,9 +117,63 @@ impl DdsEnv {
             // other hosts neither discover nor reach this participant.
             b = b.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]).same_host_loopback(true);
         }
-        let dp = b.build().map_err(|e| DdsEnvError::Participant { domain: self.domain_id, reason: e.to_string() })?;
+        // The participant's threads start inside `build()` and inherit this thread's signal mask.
+        let dp = {
+            let _blocked = AsyncSignalsBlocked::new();
+            b.build()
+        }
+        .map_err(|e| DdsEnvError::Participant { domain: self.domain_id, reason: e.to_string() })?;
         ros2_client::Context::from_domain_participant(dp)
             .map_err(|e| DdsEnvError::Participant { domain: self.domain_id, reason: format!("{e:?}") })
+    }
+}
+
+/// Blocks the asynchronous signals on the calling thread while alive; the previous mask returns on drop.
+///
+/// RustDDS 0.15's event loop ends for good when its `epoll_wait` returns EINTR (it logs "dp_event_loop poll
+/// failed: Interrupted system call"). Any signal with a handler that the kernel hands to that thread does
+/// this: the node's own Ctrl-C/SIGTERM handler, for one, so the final zero twist could be lost, and entity
+/// creation on the dead participant then deadlocks inside RustDDS. Threads inherit their creator's mask, so
+/// a participant built under this guard has threads that never take such signals; the kernel delivers them
+/// to the threads that did not block them (tokio's, which handles them). Fault signals (SIGSEGV and kin)
+/// stay unblocked so a crash in a DDS thread is still reported.
+struct AsyncSignalsBlocked {
+    #[cfg(unix)]
+    old: Option<nix::sys::signal::SigSet>,
+}
+
+impl AsyncSignalsBlocked {
+    fn new() -> Self {
+        #[cfg(unix)]
+        {
+            use nix::sys::signal::{pthread_sigmask, SigSet, SigmaskHow, Signal};
+            let mut set = SigSet::all();
+            for s in [
+                Signal::SIGSEGV,
+                Signal::SIGBUS,
+                Signal::SIGFPE,
+                Signal::SIGILL,
+                Signal::SIGTRAP,
+                Signal::SIGABRT,
+                Signal::SIGSYS,
+            ] {
+                set.remove(s);
+            }
+            let mut old = SigSet::empty();
+            let ok = pthread_sigmask(SigmaskHow::SIG_BLOCK, Some(&set), Some(&mut old)).is_ok();
+            Self { old: ok.then_some(old) }
+        }
+        #[cfg(not(unix))]
+        Self {}
+    }
+}
+
+impl Drop for AsyncSignalsBlocked {
+    fn drop(&mut self) {
+        #[cfg(unix)]
+        if let Some(old) = self.old.take() {
+            let _ = nix::sys::signal::pthread_sigmask(nix::sys::signal::SigmaskHow::SIG_SETMASK, Some(&old), None);
+        }
     }
 }
 
