@@ -198,13 +198,15 @@ pub fn run_study(spec: &Spec, opts: &StudyOptions) -> Result<(Vec<RunResult>, bo
         if let Some(k) = r.seg_len {
             overrides.push(format!("fal_segment_len={k}"));
         }
+        // A run with a checkpoint resumes under the config stored in it (the same spec wrote it).
+        let resume = dir.join(files::CHECKPOINT).exists();
         let topts = TrainOptions {
             config: r.config.clone().unwrap_or_else(|| r.method.default_config()),
             out: dir.clone(),
-            seed: Some(r.seed),
+            seed: (!resume).then_some(r.seed),
             steps: Some(spec.steps),
-            resume: dir.join(files::CHECKPOINT).exists(),
-            overrides,
+            resume,
+            overrides: if resume { Vec::new() } else { overrides },
             progress: opts.progress,
         };
         let modules =

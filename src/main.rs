@@ -162,9 +162,10 @@ struct NodeArgs {
 
 #[derive(clap::Args)]
 struct TrainArgs {
-    /// Experiment config (TOML), e.g. configs/ppo.toml.
-    #[arg(long, default_value = "configs/ppo.toml")]
-    config: PathBuf,
+    /// Experiment config (TOML), e.g. configs/ppo.toml [default: configs/ppo.toml]. Not with --resume: a
+    /// resumed run keeps the config stored in its checkpoint.
+    #[arg(long)]
+    config: Option<PathBuf>,
     /// Run directory (metrics.csv, curves.svg, checkpoint.safetensors, policy.safetensors).
     #[arg(long)]
     out: PathBuf,
@@ -482,8 +483,11 @@ fn run(cli: Cli) -> Result<(), String> {
             }
         }
         Command::Train(a) => {
+            if a.resume && a.config.is_some() {
+                eprintln!("note: --config is ignored with --resume; the run continues with its checkpoint's config");
+            }
             let opts = rl::train::TrainOptions {
-                config: a.config,
+                config: a.config.unwrap_or_else(|| PathBuf::from("configs/ppo.toml")),
                 out: a.out.clone(),
                 seed: a.seed,
                 steps: a.steps,

@@ -50,6 +50,10 @@ fn train_writes_run_directory_and_resume_continues() {
 
     opts.resume = true;
     opts.steps = Some(320);
+    // A resumed run keeps its own config: a --set (or --seed) that it would silently drop is an error.
+    let e = run(&opts, &|_| Ok(Vec::new())).err().expect("--resume with --set must fail").to_string();
+    assert!(e.contains("--set and --seed cannot change"), "{e}");
+    opts.overrides.clear();
     let t = run(&opts, &|_| Ok(Vec::new())).unwrap();
     assert_eq!((t.iteration, t.env_steps, t.cfg.epochs), (5, 320, 2), "resume keeps the run's config");
     let metrics = std::fs::read_to_string(out.join(files::METRICS)).unwrap();

@@ -385,6 +385,15 @@ pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer,
     let ck_path = opts.out.join(files::CHECKPOINT);
     let metrics_path = opts.out.join(files::METRICS);
     let mut trainer = if opts.resume {
+        // A resumed run continues its own config (stored in the checkpoint); silently dropping a change the
+        // user asked for would make the run look like something it is not.
+        if !opts.overrides.is_empty() || opts.seed.is_some() {
+            return Err(TrainError::Other(format!(
+                "--resume continues {} with the config stored in its checkpoint; --set and --seed cannot change \
+                 a run half-way (only --steps can extend it). Start a new run in another --out directory instead",
+                ck_path.display()
+            )));
+        }
         let ck = Checkpoint::load(&ck_path)?;
         let cfg = TrainConfig::from_toml_str(&ck.meta.config, &[], "checkpoint")?;
         let t = Trainer::from_checkpoint(ck, opts.steps, make_modules(&cfg).map_err(TrainError::Other)?)?;
