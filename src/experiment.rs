@@ -343,8 +343,141 @@ fn cell_3(x: Option<f64>) -> String {
     x.map_or("—".into(), |x| format!("{x:.3}"))
 }
 
-/// The report's Markdown, from the results on disk (pure apart from reading them; used by tests).
-pub fn report_markdown(spec: &Spec, results: &[RunResult], machine: &str) -> String {
+/// The first and last logged row of a run's `metrics.csv`, by column: the per-module diagnostics (entropy,
+/// buffer fills, FAL's imitate/avoid weight fractions) the report sets beside the evaluation.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TrainDiag {
+    /// First iteration's values.
+    pub first: BTreeMap<String, f64>,
+    /// Last iteration's values.
+    pub last: BTreeMap<String, f64>,
+}
+
+impl TrainDiag {
+    /// Parse a `metrics.csv` (header + rows); `None` without at least one row.
+    pub fn parse(csv: &str) -> Option<TrainDiag> {
+        let mut lines = csv.lines().filter(|l| !l.trim().is_empty());
+        let header: Vec<&str> = lines.next()?.split(',').collect();
+        let row = |l: &str| -> BTreeMap<String, f64> {
+            header.iter().zip(l.split(',')).filter_map(|(k, v)| Some((k.to_string(), v.trim().parse().ok()?))).collect()
+        };
+        let first = row(lines.next()?);
+        let last = lines.last().map_or_else(|| first.clone(), row);
+        Some(TrainDiag { first, last })
+    }
+}
+
+/// Pooled SR over runs: successes and episodes (SR × episodes, rounded, summed).
+fn pooled_sr(rs: &[&RunResult], sc: &str) -> Option<(usize, usize)> {
+    let ms: Vec<&Metrics> = rs.iter().filter_map(|r| r.eval.get(sc)).collect();
+    (!ms.is_empty())
+        .then(|| ms.iter().fold((0, 0), |(k, n), m| (k + (m.sr * m.episodes as f64).round() as usize, n + m.episodes)))
+}
+
+/// The issue's question in one line per scenario: does DFPS-Nav beat PPO by more than the intervals overlap?
+fn comparison_markdown(results: &[RunResult]) -> String {
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "## DFPS-Nav vs PPO
+"
+    );
+    let _ = writeln!(
+        md,
+        "Episodes pooled over the seeds (200 per seed), SR with its 95 % Wilson interval. A difference counts only \
+         when the intervals do not overlap.
+"
+    );
+    let _ = writeln!(md, "| scenario | PPO SR [95 % CI] | DFPS-Nav SR [95 % CI] | verdict |");
+    let _ = writeln!(md, "|---|---|---|---|");
+    for sc in [Scenario::Static, Scenario::Dynamic] {
+        let pick = |m: Method| -> Vec<&RunResult> {
+            results.iter().filter(|r| r.run.scenario == sc && r.run.method == m && r.run.seg_len.is_none()).collect()
+        };
+        let name = sc.name();
+        let cell = |p: Option<(usize, usize)>| {
+            p.map_or("not run yet".to_string(), |(k, n)| {
+                let ci = crate::eval::metrics::wilson_interval(k, n);
+                format!("{:.1}% [{:.1}, {:.1}] ({k}/{n})", 100.0 * k as f64 / n as f64, 100.0 * ci[0], 100.0 * ci[1])
+            })
+        };
+        let (ppo, dfps) = (pooled_sr(&pick(Method::Ppo), name), pooled_sr(&pick(Method::Dfps), name));
+        let verdict = match (ppo, dfps) {
+            (Some((kp, np)), Some((kd, nd))) => {
+                let (cp, cd) =
+                    (crate::eval::metrics::wilson_interval(kp, np), crate::eval::metrics::wilson_interval(kd, nd));
+                if cd[0] > cp[1] {
+                    "DFPS-Nav beats PPO beyond the interval overlap"
+                } else if cp[0] > cd[1] {
+                    "PPO beats DFPS-Nav beyond the interval overlap"
+                } else {
+                    "the intervals overlap: no difference shown at this budget"
+                }
+            }
+            _ => "—",
+        };
+        let _ = writeln!(md, "| {name} | {} | {} | {verdict} |", cell(ppo), cell(dfps));
+    }
+    md
+}
+
+/// Per-run training diagnostics: the stochastic policy's success during training next to the deterministic
+/// evaluation, entropy at start and end, and what PSIL, FAL and SIL held and weighted at the end.
+fn diagnostics_markdown(results: &[RunResult], diags: &BTreeMap<String, TrainDiag>) -> String {
+    let mut md = String::new();
+    let _ = writeln!(
+        md,
+        "## Per-module diagnostics (last training iteration)
+"
+    );
+    let _ = writeln!(
+        md,
+        "Train SR/CR: the rolling window of training episodes (stochastic policy, last iteration). Eval SR: the \
+         deterministic policy on the evaluation set. Entropy: of the Gaussian policy, first → last iteration. \
+         Fills are samples held; FAL imitate/avoid: the fraction of FAL's last draw weighted +1 (segments before \
+         a success) and −1 (before a failure), Eq. 6.
+"
+    );
+    let _ = writeln!(
+        md,
+        "| run | train SR | train CR | eval SR | entropy | PSIL fill | FAL fill | FAL imitate / avoid | SIL fill |"
+    );
+    let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|");
+    let pct = |x: Option<&f64>| x.map_or("—".to_string(), |x| format!("{:.1}%", 100.0 * x));
+    let num = |x: Option<&f64>| x.map_or("—".to_string(), |x| format!("{x:.0}"));
+    for r in results {
+        let Some(d) = diags.get(&r.run.name) else { continue };
+        let l = &d.last;
+        let fal = match (l.get("fal_imitate_frac"), l.get("fal_avoid_frac")) {
+            (Some(i), Some(a)) => format!("{:.1}% / {:.1}%", 100.0 * i, 100.0 * a),
+            _ => "—".to_string(),
+        };
+        let ent = match (d.first.get("entropy"), l.get("entropy")) {
+            (Some(a), Some(b)) => format!("{a:.2} → {b:.2}"),
+            _ => "—".to_string(),
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {ent} | {} | {} | {fal} | {} |",
+            r.run.name,
+            pct(l.get("success_rate")),
+            pct(l.get("collision_rate")),
+            pct(r.eval.get(r.run.scenario.name()).map(|m| &m.sr)),
+            num(l.get("psil_fill")),
+            num(l.get("fal_fill")),
+            num(l.get("sil_fill")),
+        );
+    }
+    md
+}
+
+/// The report's Markdown, from the results and training diagnostics on disk (pure; used by tests).
+pub fn report_markdown(
+    spec: &Spec,
+    results: &[RunResult],
+    diags: &BTreeMap<String, TrainDiag>,
+    machine: &str,
+) -> String {
     let mut md = String::new();
     let total_wall = results.iter().fold(0.0, |acc, r| acc + r.wall_s);
     let _ = writeln!(md, "# Results: the paper's Tables II–VI and Figs. 4–5 on our simulator\n");
@@ -413,6 +546,10 @@ pub fn report_markdown(spec: &Spec, results: &[RunResult], machine: &str) -> Str
         }
         let _ = writeln!(md, "\nSR/CR/SPL/SCT: mean over the seeds listed (each seed's SR in brackets).\n");
     }
+    md.push_str(&comparison_markdown(results));
+    md.push('\n');
+    md.push_str(&diagnostics_markdown(results, diags));
+    md.push('\n');
     let _ = writeln!(md, "## Fig. 4: training curves\n");
     for sc in ["static", "dynamic"] {
         let _ = writeln!(md, "![Fig. 4, {sc}](fig4_{sc}.svg)\n");
@@ -451,7 +588,14 @@ fn machine() -> String {
 pub fn write_report(spec: &Spec) -> Result<(), String> {
     let results = collect(spec);
     std::fs::create_dir_all(&spec.out).map_err(|e| format!("{}: {e}", spec.out.display()))?;
-    let md = report_markdown(spec, &results, &machine());
+    let diags: BTreeMap<String, TrainDiag> = results
+        .iter()
+        .filter_map(|r| {
+            let csv = std::fs::read_to_string(spec.run_dir(&r.run).join(files::METRICS)).ok()?;
+            Some((r.run.name.clone(), TrainDiag::parse(&csv)?))
+        })
+        .collect();
+    let md = report_markdown(spec, &results, &diags, &machine());
     crate::model::atomic_write(&spec.out.join("README.md"), md.as_bytes())
         .map_err(|e| format!("{}: {e}", spec.out.display()))?;
     for sc in [Scenario::Static, Scenario::Dynamic] {
@@ -534,7 +678,14 @@ mod tests {
             wall_s: 1800.0,
             eval: [("static".to_string(), metrics(sr)), ("static-noh".to_string(), metrics(sr / 2.0))].into(),
         };
-        let md = report_markdown(&s, &[res(0, 0.5), res(1, 0.7), res(2, 0.9)], "test machine");
+        let diag = TrainDiag::parse(
+            "iteration,entropy,success_rate,fal_imitate_frac,fal_avoid_frac\n1,0.8,0.1,0.2,0.8\n2,0.7,0.3,0.25,0.75\n",
+        )
+        .unwrap();
+        assert_eq!(diag.first["entropy"], 0.8);
+        assert_eq!(diag.last["success_rate"], 0.3);
+        let diags = [("d5".to_string(), diag)].into();
+        let md = report_markdown(&s, &[res(0, 0.5), res(1, 0.7), res(2, 0.9)], &diags, "test machine");
         // PPO in Table II: mean of 50 % and 70 %, seeds listed, † column from static-noh, paper beside it.
         assert!(
             md.contains("| PPO | 1 (50.0%), 2 (70.0%) | 60.0% | 40.0% | 0.300 | 0.240 | 30.0% | 70.0% | 57% | 15.5% |"),
@@ -544,5 +695,28 @@ mod tests {
         assert!(md.contains("| 5 | 1 (90.0%) | 90.0% |"), "{md}");
         assert!(md.contains("| Ours (DFPS-Nav) | not run yet | — |"), "{md}");
         assert!(md.contains("3 of 3 runs finished") && md.contains("1.5 h") && md.contains("test machine"));
+        // Diagnostics: the last row, the entropy's first → last, FAL's weight split.
+        assert!(md.contains("| d5 | 30.0% | — | 90.0% | 0.80 → 0.70 | — | — | 25.0% / 75.0% | — |"), "{md}");
+        // No main DFPS-Nav run on static: no verdict yet; PPO pooled over its two seeds (100 + 140 of 400).
+        assert!(md.contains("| static | 60.0% [55.1, 64.7] (240/400) | not run yet | — |"), "{md}");
+    }
+
+    #[test]
+    fn comparison_needs_intervals_apart() {
+        let s = spec(
+            "[[run]]\nname = \"p\"\nmethod = \"ppo\"\nscenario = \"static\"\nseed = 1\n\
+             [[run]]\nname = \"d\"\nmethod = \"dfps\"\nscenario = \"static\"\nseed = 1\n",
+        );
+        let res = |i: usize, sr: f64| RunResult {
+            run: s.runs[i].clone(),
+            env_steps: 10,
+            wall_s: 1.0,
+            eval: [("static".to_string(), Metrics { episodes: 200, ..metrics(sr) })].into(),
+        };
+        // 20 % vs 30 % of 200: intervals [15.1, 26.0] and [24.1, 36.7] overlap.
+        assert!(comparison_markdown(&[res(0, 0.2), res(1, 0.3)]).contains("the intervals overlap"));
+        // 20 % vs 40 %: apart.
+        assert!(comparison_markdown(&[res(0, 0.2), res(1, 0.4)]).contains("DFPS-Nav beats PPO beyond"));
+        assert!(comparison_markdown(&[res(0, 0.4), res(1, 0.2)]).contains("PPO beats DFPS-Nav beyond"));
     }
 }
