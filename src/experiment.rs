@@ -377,16 +377,11 @@ fn pooled_sr(rs: &[&RunResult], sc: &str) -> Option<(usize, usize)> {
 /// The issue's question in one line per scenario: does DFPS-Nav beat PPO by more than the intervals overlap?
 fn comparison_markdown(results: &[RunResult]) -> String {
     let mut md = String::new();
-    let _ = writeln!(
-        md,
-        "## DFPS-Nav vs PPO
-"
-    );
+    let _ = writeln!(md, "## DFPS-Nav vs PPO\n");
     let _ = writeln!(
         md,
         "Episodes pooled over the seeds (200 per seed), SR with its 95 % Wilson interval. A difference counts only \
-         when the intervals do not overlap.
-"
+         when the intervals do not overlap.\n"
     );
     let _ = writeln!(md, "| scenario | PPO SR [95 % CI] | DFPS-Nav SR [95 % CI] | verdict |");
     let _ = writeln!(md, "|---|---|---|---|");
@@ -425,18 +420,13 @@ fn comparison_markdown(results: &[RunResult]) -> String {
 /// evaluation, entropy at start and end, and what PSIL, FAL and SIL held and weighted at the end.
 fn diagnostics_markdown(results: &[RunResult], diags: &BTreeMap<String, TrainDiag>) -> String {
     let mut md = String::new();
-    let _ = writeln!(
-        md,
-        "## Per-module diagnostics (last training iteration)
-"
-    );
+    let _ = writeln!(md, "## Per-module diagnostics (last training iteration)\n");
     let _ = writeln!(
         md,
         "Train SR/CR: the rolling window of training episodes (stochastic policy, last iteration). Eval SR: the \
          deterministic policy on the evaluation set. Entropy: of the Gaussian policy, first → last iteration. \
-         Fills are samples held; FAL imitate/avoid: the fraction of FAL's last draw weighted +1 (segments before \
-         a success) and −1 (before a failure), Eq. 6.
-"
+         Fills are samples held. FAL imitate / avoid: the share of FAL's last draw (from failed trajectories) \
+         that carries an imitation weight (a rising-trend segment, Eq. 4–5) or an avoidance weight (a falling one).\n"
     );
     let _ = writeln!(
         md,
@@ -595,7 +585,10 @@ pub fn write_report(spec: &Spec) -> Result<(), String> {
             Some((r.run.name.clone(), TrainDiag::parse(&csv)?))
         })
         .collect();
-    let md = report_markdown(spec, &results, &diags, &machine());
+    let mut md = report_markdown(spec, &results, &diags, &machine());
+    if spec.out.join("FINDINGS.md").exists() {
+        md.push_str("\nWhat these numbers show, and why (written by hand): [FINDINGS.md](FINDINGS.md).\n");
+    }
     crate::model::atomic_write(&spec.out.join("README.md"), md.as_bytes())
         .map_err(|e| format!("{}: {e}", spec.out.display()))?;
     for sc in [Scenario::Static, Scenario::Dynamic] {
