@@ -362,7 +362,7 @@ impl TrainDiag {
             header.iter().zip(l.split(',')).filter_map(|(k, v)| Some((k.to_string(), v.trim().parse().ok()?))).collect()
         };
         let first = row(lines.next()?);
-        let last = lines.last().map_or_else(|| first.clone(), row);
+        let last = lines.next_back().map_or_else(|| first.clone(), row);
         Some(TrainDiag { first, last })
     }
 }
