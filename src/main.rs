@@ -272,6 +272,10 @@ struct EvalArgs {
     /// Print one JSON object instead of a table.
     #[arg(long)]
     json: bool,
+    /// Diagnostic: sample actions from the Gaussian policy instead of taking its mean (the node and the
+    /// reported numbers use the mean). Reproducible: the noise is seeded per episode.
+    #[arg(long)]
+    stochastic: bool,
 }
 
 #[derive(Subcommand)]
@@ -554,6 +558,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 sim: load_sim_config(a.sim_config.as_ref())?,
                 render_dir: a.render.clone(),
                 progress: !a.json,
+                stochastic: a.stochastic,
                 ..Default::default()
             };
             let r =
@@ -563,7 +568,14 @@ fn run(cli: Cli) -> Result<(), String> {
             } else {
                 let m = &r.metrics;
                 let pct = |x: f64| 100.0 * x;
-                println!("{} on {} ({} episodes, seed {})", a.model.display(), r.scenario, m.episodes, r.seed);
+                println!(
+                    "{} on {} ({} episodes, seed {}, {} policy)",
+                    a.model.display(),
+                    r.scenario,
+                    m.episodes,
+                    r.seed,
+                    r.policy
+                );
                 println!("  SR  {:5.1}%  (95% CI {:.1}–{:.1})", pct(m.sr), pct(m.sr_ci[0]), pct(m.sr_ci[1]));
                 println!("  CR  {:5.1}%  (95% CI {:.1}–{:.1})", pct(m.cr), pct(m.cr_ci[0]), pct(m.cr_ci[1]));
                 println!("  timeout {:5.1}%", pct(m.timeout));

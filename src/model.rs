@@ -183,6 +183,23 @@ impl PolicyModel {
     /// Deterministic action (the Gaussian mean, clipped per axis to ±a_max) for one raw observation laid out
     /// as in `msg_bridge::contract`. Allocation-free; rejects wrong lengths and non-finite values.
     pub fn act(&self, obs: &[f32], scratch: &mut ActScratch) -> Result<[f32; 2], ModelError> {
+        let m = self.mean(obs, scratch)?;
+        let a = self.contract.a_max;
+        Ok([m[0].clamp(-a, a), m[1].clamp(-a, a)])
+    }
+
+    /// A sample of the Gaussian policy, `mean + σ·z` for standard-normal `z`, clipped like [`PolicyModel::act`]:
+    /// the actions the trainer explores with. For diagnostics only (`dfps-nav eval --stochastic`); the node and
+    /// the reported evaluations use [`PolicyModel::act`].
+    pub fn act_sampled(&self, obs: &[f32], scratch: &mut ActScratch, z: [f32; 2]) -> Result<[f32; 2], ModelError> {
+        let m = self.mean(obs, scratch)?;
+        let a = self.contract.a_max;
+        let s = |i: usize| (m[i] + self.log_std[i].exp() * z[i]).clamp(-a, a);
+        Ok([s(0), s(1)])
+    }
+
+    /// The actor's raw output (the Gaussian mean) for one raw observation.
+    fn mean(&self, obs: &[f32], scratch: &mut ActScratch) -> Result<[f32; 2], ModelError> {
         let d = self.actor.inputs();
         if obs.len() != d {
             return Err(ModelError::ObsLen { got: obs.len(), expected: d });
@@ -196,8 +213,7 @@ impl PolicyModel {
             *dst = ((x - m) / (v + self.norm_eps).sqrt()).clamp(-self.obs_clip, self.obs_clip);
         }
         let out = self.actor.forward_one(&scratch.input, &mut scratch.mlp);
-        let a = self.contract.a_max;
-        Ok([out[0].clamp(-a, a), out[1].clamp(-a, a)])
+        Ok([out[0], out[1]])
     }
 
     /// Error unless this model was trained for `expected`.

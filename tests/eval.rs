@@ -34,6 +34,24 @@ fn same_seed_same_result_and_a_real_policy_scores() {
 }
 
 #[test]
+fn stochastic_eval_samples_the_gaussian_reproducibly() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("pd.safetensors");
+    let mut model = common::goal_seeking_model(2.0, 1.5);
+    model.log_std = [-1.0, -1.0];
+    model.save(&path).unwrap();
+    let sampled = EvalOptions { stochastic: true, ..opts(777, 20) };
+    let a = evaluate_file(&path, &sampled).unwrap();
+    let b = evaluate_file(&path, &sampled).unwrap();
+    assert_eq!(a.records, b.records, "same seed, same noise, same episodes");
+    let mean = evaluate_file(&path, &opts(777, 20)).unwrap();
+    assert_ne!(a.records, mean.records, "sampled actions drive other paths than the mean");
+    let json: serde_json::Value = serde_json::to_value(&a).unwrap();
+    assert_eq!(json["policy"], "sampled");
+    assert_eq!(serde_json::to_value(&mean).unwrap()["policy"], "mean");
+}
+
+#[test]
 fn render_writes_success_and_failure_drawings() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("pd.safetensors");

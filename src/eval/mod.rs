@@ -37,6 +37,9 @@ pub struct EvalOptions {
     pub render_per_outcome: usize,
     /// Show a progress bar on stderr.
     pub progress: bool,
+    /// Sample actions from the Gaussian policy instead of taking its mean: a diagnostic of how much the
+    /// exploration noise the trainer saw is worth (`--stochastic`). Seeded per episode, so still reproducible.
+    pub stochastic: bool,
 }
 
 impl Default for EvalOptions {
@@ -49,6 +52,7 @@ impl Default for EvalOptions {
             render_dir: None,
             render_per_outcome: 4,
             progress: false,
+            stochastic: false,
         }
     }
 }
@@ -77,6 +81,8 @@ pub struct EvalReport {
     pub scenario: String,
     /// Episode-set seed.
     pub seed: u64,
+    /// `"mean"` (the deterministic policy, as deployed) or `"sampled"` (`--stochastic`).
+    pub policy: &'static str,
     /// Per-episode records, in episode order.
     #[serde(skip)]
     pub records: Vec<EpisodeRecord>,
@@ -90,8 +96,12 @@ struct Rollout {
     dynamic: Vec<Vec<[f32; 2]>>,
 }
 
-/// Run episode `i` of the set to its end with the deterministic policy.
+/// Run episode `i` of the set to its end with the deterministic policy (or a sampled one, `opts.stochastic`).
 fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: bool) -> Result<Rollout, EvalError> {
+    use rand::SeedableRng;
+    // One noise stream per episode, so the result does not depend on how rayon splits the episodes.
+    let mut rng =
+        crate::rl::experience::TrainRng::seed_from_u64(opts.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
     let mut env = Env::new(&opts.sim, opts.scenario, opts.seed, EVAL_ENV_INDEX)?;
     env.reset_to(i as u64)?;
     let world = env.world().clone();
@@ -101,7 +111,12 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
     let mut dynamic: Vec<Vec<[f32; 2]>> = world.dynamic.iter().map(|d| vec![[d.disc.x, d.disc.y]]).collect();
     loop {
         env.observe(&mut obs);
-        let a = model.act(&obs, &mut scratch)?;
+        let a = if opts.stochastic {
+            let (z0, z1) = crate::rl::rollout::standard_normal_pair(&mut rng);
+            model.act_sampled(&obs, &mut scratch, [z0, z1])?
+        } else {
+            model.act(&obs, &mut scratch)?
+        };
         let r = env.step(a);
         if keep_path {
             agent.push(env.position());
@@ -144,6 +159,7 @@ pub fn evaluate(model: &PolicyModel, opts: &EvalOptions) -> Result<EvalReport, E
         metrics: compute(&records, opts.sim.contract.v_max),
         scenario: opts.scenario.to_string(),
         seed: opts.seed,
+        policy: if opts.stochastic { "sampled" } else { "mean" },
         records,
     })
 }
