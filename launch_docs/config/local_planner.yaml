@@ -40,5 +40,10 @@ dfps_nav_local_planner:
     failure_tolerance: 0.5
     # follow_path: abort with CONTROLLER_TIMED_OUT if the goal is not reached in this time (0 = never), s.
     goal_timeout: 0.0
+    # follow_path: abort with FAILED_TO_MAKE_PROGRESS if, while driving, the distance to the goal has not
+    # shrunk by progress_distance for this long (0 = off; Nav2's progress checker uses 10 s), s.
+    progress_timeout: 0.0
+    # How much closer to the goal counts as progress, m.
+    progress_distance: 0.25
     # FollowPath action message layout: jazzy (also iron, kilted, rolling) or humble.
     nav2_distro: jazzy

@@ -37,3 +37,7 @@ dfps_nav_local_planner:
     odom_frame: odom
     global_frame: map
     nav2_distro: jazzy
+    # The node replaces controller_server and with it Nav2's progress checker: abort a stuck goal with
+    # FAILED_TO_MAKE_PROGRESS after 10 s (Nav2's movement_time_allowance), so the BT backs up, spins, replans.
+    progress_timeout: 10.0
+    progress_distance: 0.25

@@ -61,6 +61,9 @@ enum Mode<H> {
         started: f64,
         /// Since when the planner has produced no valid control (stale inputs, TF, invalid input).
         failing_since: Option<f64>,
+        /// The progress checkpoint `(time, distance to goal)`: reset whenever the distance has shrunk by
+        /// `progress_distance`, and cleared while the robot is stopped (progress is measured while driving).
+        progress: Option<(f64, f32)>,
     },
 }
 
@@ -71,6 +74,22 @@ pub struct GoalLimits {
     pub failure_tolerance: f64,
     /// Seconds before an unfinished goal is aborted (0: never).
     pub goal_timeout: f64,
+    /// Seconds of driving without `progress_distance` of progress before a goal is aborted (0: never).
+    pub progress_timeout: f64,
+    /// Metres the distance to the goal must shrink to count as progress.
+    pub progress_distance: f64,
+}
+
+impl GoalLimits {
+    /// The limits the node's parameters ask for.
+    pub fn from_params(p: &super::params::NodeParams) -> Self {
+        Self {
+            failure_tolerance: p.failure_tolerance,
+            goal_timeout: p.goal_timeout,
+            progress_timeout: p.progress_timeout,
+            progress_distance: p.progress_distance,
+        }
+    }
 }
 
 /// The control state machine.
@@ -158,7 +177,7 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
         }
         let res = if path.poses.is_empty() { Err("the path has no poses".to_string()) } else { planner.set_plan(path) };
         match res {
-            Ok(()) => self.mode = Mode::Action { goal, started: now, failing_since: None },
+            Ok(()) => self.mode = Mode::Action { goal, started: now, failing_since: None, progress: None },
             Err(e) => {
                 planner.clear_plan();
                 self.owe_stop |= self.is_active();
@@ -218,10 +237,37 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                 out.cmd_vel = Some(if v[0].is_finite() && v[1].is_finite() { v } else { [0.0, 0.0] });
                 out.local_goal = Some(cmd.local_goal);
                 self.status(&mut out, "driving", || "driving".into());
-                if let Mode::Action { goal, started, ref mut failing_since } = self.mode {
+                if let Mode::Action { goal, started, ref mut failing_since, ref mut progress } = self.mode {
                     *failing_since = None;
-                    out.feedback = Some((goal, cmd.distance_to_goal as f32, cmd.speed));
-                    if self.limits.goal_timeout > 0.0 && now - started > self.limits.goal_timeout {
+                    let d = cmd.distance_to_goal as f32;
+                    out.feedback = Some((goal, d, cmd.speed));
+                    let (t0, d0) = *progress.get_or_insert((now, d));
+                    let stalled = self.limits.progress_timeout > 0.0 && now - t0 > self.limits.progress_timeout;
+                    if f64::from(d) <= f64::from(d0) - self.limits.progress_distance {
+                        *progress = Some((now, d));
+                    } else if stalled {
+                        // Nav2's progress checker, folded into the controller it replaces: the BT then runs
+                        // its recovery (back up, spin, replan) instead of waiting for the goal timeout.
+                        out.finished = Some(Finished {
+                            goal,
+                            end: GoalEnd::Aborted {
+                                code: FollowPathResult::FAILED_TO_MAKE_PROGRESS,
+                                message: format!(
+                                    "no progress: {:.2} m from the goal, {:.2} m {:.1} s ago (progress_distance = \
+                                     {} m, progress_timeout = {} s)",
+                                    d,
+                                    d0,
+                                    now - t0,
+                                    self.limits.progress_distance,
+                                    self.limits.progress_timeout
+                                ),
+                            },
+                        });
+                    }
+                    if out.finished.is_none()
+                        && self.limits.goal_timeout > 0.0
+                        && now - started > self.limits.goal_timeout
+                    {
                         out.finished = Some(Finished {
                             goal,
                             end: GoalEnd::Aborted {
@@ -248,7 +294,8 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                         out.finished = Some(Finished { goal: *goal, end: GoalEnd::Succeeded });
                         out.feedback = Some((*goal, 0.0, 0.0));
                     }
-                    (Mode::Action { goal, started, failing_since }, r) => {
+                    (Mode::Action { goal, started, failing_since, progress }, r) => {
+                        *progress = None;
                         let since = *failing_since.get_or_insert(now);
                         let code = match r {
                             StopReason::Tf(_) => FollowPathResult::TF_ERROR,
@@ -358,7 +405,8 @@ mod tests {
         msgs::Path { poses: vec![msgs::PoseStamped::default()], ..Default::default() }
     }
 
-    const LIM: GoalLimits = GoalLimits { failure_tolerance: 0.3, goal_timeout: 0.0 };
+    const LIM: GoalLimits =
+        GoalLimits { failure_tolerance: 0.3, goal_timeout: 0.0, progress_timeout: 0.0, progress_distance: 0.25 };
 
     #[test]
     fn topic_mode_drives_then_stops_once_at_goal() {
@@ -397,7 +445,12 @@ mod tests {
     fn tf_fault_maps_to_tf_error_and_goal_success() {
         let mut p =
             Scripted { next: Some(Decision::Stop(StopReason::Tf("no map->odom".into()))), ..Default::default() };
-        let mut c = Controller::<u32>::new(GoalLimits { failure_tolerance: 0.0, goal_timeout: 0.0 });
+        let mut c = Controller::<u32>::new(GoalLimits {
+            failure_tolerance: 0.0,
+            goal_timeout: 0.0,
+            progress_timeout: 0.0,
+            progress_distance: 0.25,
+        });
         c.on_new_goal(&mut p, 1, path(), 0.0);
         let f = c.tick(&mut p, 0.1).finished.unwrap();
         assert!(matches!(f.end, GoalEnd::Aborted { code: FollowPathResult::TF_ERROR, .. }));
@@ -411,7 +464,12 @@ mod tests {
     #[test]
     fn preempt_cancel_invalid_path_and_timeout() {
         let mut p = Scripted { next: Some(drive(0.2)), ..Default::default() };
-        let mut c = Controller::<u32>::new(GoalLimits { failure_tolerance: 0.3, goal_timeout: 5.0 });
+        let mut c = Controller::<u32>::new(GoalLimits {
+            failure_tolerance: 0.3,
+            goal_timeout: 5.0,
+            progress_timeout: 0.0,
+            progress_distance: 0.25,
+        });
         c.on_new_goal(&mut p, 1, path(), 0.0);
         let ended = c.on_new_goal(&mut p, 2, path(), 0.5);
         assert_eq!(ended.len(), 1);
@@ -436,6 +494,45 @@ mod tests {
             GoalEnd::Aborted { code: FollowPathResult::CONTROLLER_TIMED_OUT, .. }
         ));
         assert_eq!(o.cmd_vel, Some([0.0, 0.0]), "a timed-out goal stops the robot in the same tick");
+    }
+
+    fn drive_at(distance: f64) -> Decision {
+        match drive(0.3) {
+            Decision::Drive(c) => Decision::Drive(Command { distance_to_goal: distance, ..c }),
+            d => d,
+        }
+    }
+
+    #[test]
+    fn no_progress_aborts_with_failed_to_make_progress() {
+        let lim = GoalLimits { progress_timeout: 5.0, progress_distance: 0.25, ..LIM };
+        let mut p = Scripted { next: Some(drive_at(2.0)), ..Default::default() };
+        let mut c = Controller::<u32>::new(lim);
+        c.on_new_goal(&mut p, 1, path(), 0.0);
+        // Closing in by 0.1 m per second: progress (0.25 m) every 2.5 s, never aborted.
+        for i in 0..12 {
+            p.next = Some(drive_at(2.0 - 0.1 * f64::from(i)));
+            assert!(c.tick(&mut p, f64::from(i)).finished.is_none(), "aborted at {i} s despite progress");
+        }
+        // Stuck at 0.9 m (the last checkpoint: 1.1 m at 9 s): aborted once more than 5 s pass without progress.
+        p.next = Some(drive_at(0.9));
+        assert!(c.tick(&mut p, 13.0).finished.is_none());
+        assert!(c.tick(&mut p, 14.0).finished.is_none());
+        let o = c.tick(&mut p, 14.5);
+        let end = o.finished.expect("no progress for 5.5 s").end;
+        assert!(matches!(end, GoalEnd::Aborted { code: FollowPathResult::FAILED_TO_MAKE_PROGRESS, .. }), "{end:?}");
+        assert_eq!(o.cmd_vel, Some([0.0, 0.0]), "the abort stops the robot in the same tick");
+        // A stop (here a stale scan) restarts the clock: progress is measured while driving.
+        c.on_new_goal(&mut p, 2, path(), 20.0);
+        assert!(c.tick(&mut p, 20.0).finished.is_none());
+        p.next = Some(Decision::Stop(StopReason::StaleScan(0.25)));
+        assert!(c.tick(&mut p, 24.0).finished.is_none());
+        p.next = Some(drive_at(0.9));
+        assert!(c.tick(&mut p, 26.0).finished.is_none(), "the clock restarted at 26 s");
+        // Off (0): never aborted for lack of progress.
+        let mut c = Controller::<u32>::new(LIM);
+        c.on_new_goal(&mut p, 3, path(), 0.0);
+        assert!(c.tick(&mut p, 0.0).finished.is_none() && c.tick(&mut p, 1000.0).finished.is_none());
     }
 
     #[test]

@@ -59,6 +59,12 @@ pub struct NodeParams {
     pub failure_tolerance: f64,
     /// A `follow_path` goal not reached within this time is aborted (0: no limit), s.
     pub goal_timeout: f64,
+    /// A `follow_path` goal whose remaining distance has not shrunk by `progress_distance` for this long is
+    /// aborted with FAILED_TO_MAKE_PROGRESS (0: off), s. The job of Nav2's progress checker, which this node
+    /// replaces along with the controller server.
+    pub progress_timeout: f64,
+    /// Progress that resets the `progress_timeout` clock: this much less distance to the goal, m.
+    pub progress_distance: f64,
     /// FollowPath action layout: `jazzy` (default; also Iron, Kilted) or `humble`.
     pub nav2_distro: String,
 }
@@ -87,6 +93,8 @@ impl Default for NodeParams {
             enable_stamped_cmd_vel: false,
             failure_tolerance: 0.5,
             goal_timeout: 0.0,
+            progress_timeout: 0.0,
+            progress_distance: 0.25,
             nav2_distro: "jazzy".into(),
         }
     }
@@ -222,6 +230,17 @@ impl NodeParams {
                 default: f(d.goal_timeout),
             },
             ParamSpec {
+                name: "progress_timeout",
+                doc: "follow_path aborts (FAILED_TO_MAKE_PROGRESS) if the distance to the goal has not shrunk by \
+                      progress_distance in this time (0 = off), s",
+                default: f(d.progress_timeout),
+            },
+            ParamSpec {
+                name: "progress_distance",
+                doc: "how much closer to the goal counts as progress for progress_timeout, m",
+                default: f(d.progress_distance),
+            },
+            ParamSpec {
                 name: "nav2_distro",
                 doc: "FollowPath action layout: jazzy (also iron, kilted) or humble",
                 default: s(&d.nav2_distro),
@@ -278,6 +297,8 @@ impl NodeParams {
                 "enable_stamped_cmd_vel" => p.enable_stamped_cmd_vel = as_bool()?,
                 "failure_tolerance" => p.failure_tolerance = as_f64()?,
                 "goal_timeout" => p.goal_timeout = as_f64()?,
+                "progress_timeout" => p.progress_timeout = as_f64()?,
+                "progress_distance" => p.progress_distance = as_f64()?,
                 "nav2_distro" => p.nav2_distro = as_str()?.to_ascii_lowercase(),
                 other => {
                     warnings.push(format!("parameter `{other}` (from {src}) is not a parameter of this node; ignored"))
@@ -320,6 +341,8 @@ impl NodeParams {
         pos("tf_timeout", self.tf_timeout, 10.0, "s")?;
         nonneg("failure_tolerance", self.failure_tolerance, 60.0, "s")?;
         nonneg("goal_timeout", self.goal_timeout, 86_400.0, "s")?;
+        nonneg("progress_timeout", self.progress_timeout, 3_600.0, "s")?;
+        pos("progress_distance", self.progress_distance, 10.0, "m")?;
         for (name, v) in
             [("base_frame", &self.base_frame), ("odom_frame", &self.odom_frame), ("global_frame", &self.global_frame)]
         {

@@ -368,6 +368,8 @@ fn current_values(p: &NodeParams) -> BTreeMap<String, ParameterValue> {
         ("enable_stamped_cmd_vel", B(p.enable_stamped_cmd_vel)),
         ("failure_tolerance", D(p.failure_tolerance)),
         ("goal_timeout", D(p.goal_timeout)),
+        ("progress_timeout", D(p.progress_timeout)),
+        ("progress_distance", D(p.progress_distance)),
         ("nav2_distro", S(p.nav2_distro.clone())),
     ]
     .into_iter()
@@ -575,8 +577,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         p.control_frequency
     );
 
-    let mut ctl =
-        Controller::<u64>::new(GoalLimits { failure_tolerance: p.failure_tolerance, goal_timeout: p.goal_timeout });
+    let mut ctl = Controller::<u64>::new(GoalLimits::from_params(p));
     let mut goals: Vec<(u64, ExecutingGoalHandle<L::Goal>)> = Vec::new();
     let mut next_key = 0u64;
     let mut stats = RunStats::default();

@@ -192,8 +192,7 @@ pub fn run_loops(spec: &LoopSpec<'_>, on_episode: impl FnMut(&EpisodeRun)) -> Re
     let dds_env = loopback(domain);
     let setup = NodeSetup::from_args_and_env(node_args(model, sim, node_params), dds_env.clone())?;
     let planner = load_planner(&setup).map_err(DemoError::Planner)?;
-    let limits =
-        GoalLimits { failure_tolerance: setup.params.failure_tolerance, goal_timeout: setup.params.goal_timeout };
+    let limits = GoalLimits::from_params(&setup.params);
     let mut reference =
         Planner::load(model, planner_config(&setup.params)).map_err(|e| DemoError::Planner(e.to_string()))?;
 
