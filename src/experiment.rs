@@ -367,11 +367,14 @@ impl TrainDiag {
     }
 }
 
-/// Pooled SR over runs: successes and episodes (SR × episodes, rounded, summed).
-fn pooled_sr(rs: &[&RunResult], sc: &str) -> Option<(usize, usize)> {
+/// Pooled SR over runs: successes and episodes (SR × episodes, rounded, summed) and their 95 % Wilson interval.
+fn pooled_sr(rs: &[&RunResult], sc: &str) -> Option<(usize, usize, [f64; 2])> {
     let ms: Vec<&Metrics> = rs.iter().filter_map(|r| r.eval.get(sc)).collect();
-    (!ms.is_empty())
-        .then(|| ms.iter().fold((0, 0), |(k, n), m| (k + (m.sr * m.episodes as f64).round() as usize, n + m.episodes)))
+    (!ms.is_empty()).then(|| {
+        let (k, n) =
+            ms.iter().fold((0, 0), |(k, n), m| (k + (m.sr * m.episodes as f64).round() as usize, n + m.episodes));
+        (k, n, crate::eval::metrics::wilson_interval(k, n))
+    })
 }
 
 /// The question in one line per scenario: does DFPS-Nav beat PPO by more than the intervals overlap?
@@ -390,17 +393,14 @@ fn comparison_markdown(results: &[RunResult]) -> String {
             results.iter().filter(|r| r.run.scenario == sc && r.run.method == m && r.run.seg_len.is_none()).collect()
         };
         let name = sc.name();
-        let cell = |p: Option<(usize, usize)>| {
-            p.map_or("not run yet".to_string(), |(k, n)| {
-                let ci = crate::eval::metrics::wilson_interval(k, n);
+        let cell = |p: Option<(usize, usize, [f64; 2])>| {
+            p.map_or("not run yet".to_string(), |(k, n, ci)| {
                 format!("{:.1}% [{:.1}, {:.1}] ({k}/{n})", 100.0 * k as f64 / n as f64, 100.0 * ci[0], 100.0 * ci[1])
             })
         };
         let (ppo, dfps) = (pooled_sr(&pick(Method::Ppo), name), pooled_sr(&pick(Method::Dfps), name));
         let verdict = match (ppo, dfps) {
-            (Some((kp, np)), Some((kd, nd))) => {
-                let (cp, cd) =
-                    (crate::eval::metrics::wilson_interval(kp, np), crate::eval::metrics::wilson_interval(kd, nd));
+            (Some((.., cp)), Some((.., cd))) => {
                 if cd[0] > cp[1] {
                     "DFPS-Nav beats PPO beyond the interval overlap"
                 } else if cp[0] > cd[1] {

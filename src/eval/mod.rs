@@ -100,8 +100,9 @@ struct Rollout {
 fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: bool) -> Result<Rollout, EvalError> {
     use rand::SeedableRng;
     // One noise stream per episode, so the result does not depend on how rayon splits the episodes.
-    let mut rng =
-        crate::rl::experience::TrainRng::seed_from_u64(opts.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15));
+    let mut rng = opts.stochastic.then(|| {
+        crate::rl::experience::TrainRng::seed_from_u64(opts.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15))
+    });
     let mut env = Env::new(&opts.sim, opts.scenario, opts.seed, EVAL_ENV_INDEX)?;
     env.reset_to(i as u64)?;
     let world = env.world().clone();
@@ -111,11 +112,12 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
     let mut dynamic: Vec<Vec<[f32; 2]>> = world.dynamic.iter().map(|d| vec![[d.disc.x, d.disc.y]]).collect();
     loop {
         env.observe(&mut obs);
-        let a = if opts.stochastic {
-            let (z0, z1) = crate::rl::rollout::standard_normal_pair(&mut rng);
-            model.act_sampled(&obs, &mut scratch, [z0, z1])?
-        } else {
-            model.act(&obs, &mut scratch)?
+        let a = match rng.as_mut() {
+            Some(rng) => {
+                let (z0, z1) = crate::rl::rollout::standard_normal_pair(rng);
+                model.act_sampled(&obs, &mut scratch, [z0, z1])?
+            }
+            None => model.act(&obs, &mut scratch)?,
         };
         let r = env.step(a);
         if keep_path {

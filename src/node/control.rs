@@ -63,7 +63,7 @@ enum Mode<H> {
         failing_since: Option<f64>,
         /// The progress checkpoint `(time, distance to goal)`: reset whenever the distance has shrunk by
         /// `progress_distance`, and cleared while the robot is stopped (progress is measured while driving).
-        progress: Option<(f64, f32)>,
+        progress: Option<(f64, f64)>,
     },
 }
 
@@ -90,6 +90,17 @@ impl GoalLimits {
             progress_distance: p.progress_distance,
         }
     }
+}
+
+/// The `goal_timeout` abort of `goal` (started at `started`), if that much time has passed by `now`.
+fn timed_out<H>(limits: &GoalLimits, goal: H, started: f64, now: f64) -> Option<Finished<H>> {
+    (limits.goal_timeout > 0.0 && now - started > limits.goal_timeout).then(|| Finished {
+        goal,
+        end: GoalEnd::Aborted {
+            code: FollowPathResult::CONTROLLER_TIMED_OUT,
+            message: format!("goal not reached within goal_timeout = {} s", limits.goal_timeout),
+        },
+    })
 }
 
 /// The control state machine.
@@ -239,11 +250,11 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                 self.status(&mut out, "driving", || "driving".into());
                 if let Mode::Action { goal, started, ref mut failing_since, ref mut progress } = self.mode {
                     *failing_since = None;
-                    let d = cmd.distance_to_goal as f32;
-                    out.feedback = Some((goal, d, cmd.speed));
+                    let d = cmd.distance_to_goal;
+                    out.feedback = Some((goal, d as f32, cmd.speed));
                     let (t0, d0) = *progress.get_or_insert((now, d));
                     let stalled = self.limits.progress_timeout > 0.0 && now - t0 > self.limits.progress_timeout;
-                    if f64::from(d) <= f64::from(d0) - self.limits.progress_distance {
+                    if d <= d0 - self.limits.progress_distance {
                         *progress = Some((now, d));
                     } else if stalled {
                         // Nav2's progress checker, folded into the controller it replaces: the BT then runs
@@ -264,20 +275,8 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                             },
                         });
                     }
-                    if out.finished.is_none()
-                        && self.limits.goal_timeout > 0.0
-                        && now - started > self.limits.goal_timeout
-                    {
-                        out.finished = Some(Finished {
-                            goal,
-                            end: GoalEnd::Aborted {
-                                code: FollowPathResult::CONTROLLER_TIMED_OUT,
-                                message: format!(
-                                    "goal not reached within goal_timeout = {} s",
-                                    self.limits.goal_timeout
-                                ),
-                            },
-                        });
+                    if out.finished.is_none() {
+                        out.finished = timed_out(&self.limits, goal, started, now);
                     }
                 }
             }
@@ -314,17 +313,8 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                                     ),
                                 },
                             });
-                        } else if self.limits.goal_timeout > 0.0 && now - *started > self.limits.goal_timeout {
-                            out.finished = Some(Finished {
-                                goal: *goal,
-                                end: GoalEnd::Aborted {
-                                    code: FollowPathResult::CONTROLLER_TIMED_OUT,
-                                    message: format!(
-                                        "goal not reached within goal_timeout = {} s",
-                                        self.limits.goal_timeout
-                                    ),
-                                },
-                            });
+                        } else {
+                            out.finished = timed_out(&self.limits, *goal, *started, now);
                         }
                     }
                     _ => {}
@@ -445,12 +435,7 @@ mod tests {
     fn tf_fault_maps_to_tf_error_and_goal_success() {
         let mut p =
             Scripted { next: Some(Decision::Stop(StopReason::Tf("no map->odom".into()))), ..Default::default() };
-        let mut c = Controller::<u32>::new(GoalLimits {
-            failure_tolerance: 0.0,
-            goal_timeout: 0.0,
-            progress_timeout: 0.0,
-            progress_distance: 0.25,
-        });
+        let mut c = Controller::<u32>::new(GoalLimits { failure_tolerance: 0.0, ..LIM });
         c.on_new_goal(&mut p, 1, path(), 0.0);
         let f = c.tick(&mut p, 0.1).finished.unwrap();
         assert!(matches!(f.end, GoalEnd::Aborted { code: FollowPathResult::TF_ERROR, .. }));
@@ -464,12 +449,7 @@ mod tests {
     #[test]
     fn preempt_cancel_invalid_path_and_timeout() {
         let mut p = Scripted { next: Some(drive(0.2)), ..Default::default() };
-        let mut c = Controller::<u32>::new(GoalLimits {
-            failure_tolerance: 0.3,
-            goal_timeout: 5.0,
-            progress_timeout: 0.0,
-            progress_distance: 0.25,
-        });
+        let mut c = Controller::<u32>::new(GoalLimits { goal_timeout: 5.0, ..LIM });
         c.on_new_goal(&mut p, 1, path(), 0.0);
         let ended = c.on_new_goal(&mut p, 2, path(), 0.5);
         assert_eq!(ended.len(), 1);
