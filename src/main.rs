@@ -244,6 +244,9 @@ struct BenchInferArgs {
     /// Calls timed.
     #[arg(long, default_value_t = 20000)]
     calls: usize,
+    /// Planner steps timed after a 100 ms sleep each (the node's situation: one step per control period).
+    #[arg(long, default_value_t = 50)]
+    sleep_calls: usize,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -466,7 +469,7 @@ fn run(cli: Cli) -> Result<(), String> {
         }
         Command::Bench(BenchCommand::Infer(a)) => {
             let r = rl::bench::bench_infer(a.calls);
-            let s = dfps_nav::planner::bench::bench_step(rl::bench::bench_model(), a.calls);
+            let s = dfps_nav::planner::bench::bench_step(rl::bench::bench_model(), a.calls, a.sleep_calls);
             if a.json {
                 let mut v = serde_json::to_value(&r).map_err(|e| e.to_string())?;
                 if let (Some(o), serde_json::Value::Object(extra)) =
@@ -483,6 +486,10 @@ fn run(cli: Cli) -> Result<(), String> {
                     s.step_us_p99,
                     s.step_calls,
                     100.0 * s.step_drive_fraction
+                );
+                println!(
+                    "Planner::step after a 100 ms sleep (as in the node): p50 {:.2} µs, p99 {:.2} µs over {} calls",
+                    s.step_after_sleep_us_p50, s.step_after_sleep_us_p99, s.step_after_sleep_calls
                 );
             }
         }

@@ -81,10 +81,17 @@ pub struct BenchResult {
     pub rss_mb: f64,
     /// Peak resident set of the node process, MB.
     pub rss_peak_mb: f64,
-    /// CPU time of the node process over phase 2 / wall time, in % of one core.
+    /// CPU time of the node process (all threads, the scheduler's nanosecond account) over phase 2 / wall
+    /// time, in % of one core. On a VM this includes time the host took the vCPU away mid-run, so it
+    /// varies from run to run; `wakeups_per_s` does not.
     pub cpu_percent_one_core: f64,
     /// CPU of the node process with no traffic at all (DDS discovery, its timer), % of one core.
     pub cpu_idle_percent_one_core: f64,
+    /// Voluntary context switches per second of all the node's threads over phase 2: how often it
+    /// sleeps and wakes, the main cost of an otherwise idle 10 Hz loop (see docs/performance.md).
+    pub wakeups_per_s: f64,
+    /// The same with no traffic.
+    pub wakeups_idle_per_s: f64,
     /// The node exited 0 after SIGINT and a final zero twist arrived.
     pub clean_shutdown: bool,
     /// Phase 1: polls that held the node's one thread longer than `SLOW_POLL` (10 ms), per task name, as
@@ -99,7 +106,7 @@ impl BenchResult {
             "scan→cmd_vel latency over {} ticks: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; in-process 10 Hz timer \
              jitter p99 {:.2} ms; node process at 10 Hz: cmd_vel {:.2} Hz, period jitter p50 {:.2} / p99 {:.2} / max {:.2} ms \
              (source stamps p99 {:.2} ms; a bare sleep loop p99 {:.2} ms), RSS {:.1} MB \
-             (peak {:.1}), CPU {:.2}% of one core ({:.2}% idle), clean shutdown: {}",
+             (peak {:.1}), CPU {:.2}% of one core ({:.2}% idle), {:.1} wake-ups/s ({:.1} idle), clean shutdown: {}",
             self.ticks,
             self.tick_latency_us_p50,
             self.tick_latency_us_p99,
@@ -115,6 +122,8 @@ impl BenchResult {
             self.rss_peak_mb,
             self.cpu_percent_one_core,
             self.cpu_idle_percent_one_core,
+            self.wakeups_per_s,
+            self.wakeups_idle_per_s,
             self.clean_shutdown
         )
     }
@@ -209,6 +218,8 @@ where
         rss_peak_mb: p2.rss_peak_mb,
         cpu_percent_one_core: p2.cpu_percent,
         cpu_idle_percent_one_core: p2.cpu_idle_percent,
+        wakeups_per_s: p2.wakeups_per_s,
+        wakeups_idle_per_s: p2.wakeups_idle_per_s,
         clean_shutdown: p2.clean,
         slow_polls: stats.slow_polls.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
     })
@@ -271,11 +282,56 @@ struct Phase2 {
     rss_peak_mb: f64,
     cpu_percent: f64,
     cpu_idle_percent: f64,
+    wakeups_per_s: f64,
+    wakeups_idle_per_s: f64,
     clean: bool,
 }
 
-/// CPU seconds (user + system) of process `pid`.
-fn cpu_seconds(pid: u32) -> Option<f64> {
+/// CPU time and wake-ups of every thread of a process at one moment.
+#[derive(Debug, Clone, Copy)]
+struct ProcSample {
+    /// On-CPU seconds, all threads (the scheduler's nanosecond account, `schedstat`; the tick-sampled
+    /// `utime + stime` where that is missing).
+    cpu_s: f64,
+    /// Voluntary context switches, all threads: each is one sleep and one wake-up.
+    wakeups: u64,
+}
+
+impl ProcSample {
+    fn read(pid: u32) -> Result<ProcSample, BenchError> {
+        let fail = || BenchError::Failed(format!("cannot read /proc/{pid} (the node exited?)"));
+        let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).map_err(|_| fail())?;
+        let (mut cpu_s, mut wakeups, mut all_schedstat) = (0.0, 0u64, true);
+        for t in tasks.flatten() {
+            let dir = t.path();
+            match std::fs::read_to_string(dir.join("schedstat")) {
+                Ok(st) => {
+                    cpu_s += st.split_whitespace().next().and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0) * 1e-9
+                }
+                Err(_) => all_schedstat = false,
+            }
+            if let Ok(st) = std::fs::read_to_string(dir.join("status")) {
+                wakeups += st
+                    .lines()
+                    .find_map(|l| l.strip_prefix("voluntary_ctxt_switches:"))
+                    .and_then(|v| v.trim().parse::<u64>().ok())
+                    .unwrap_or(0);
+            }
+        }
+        if !all_schedstat {
+            cpu_s = cpu_seconds_from_stat(pid).ok_or_else(fail)?;
+        }
+        Ok(ProcSample { cpu_s, wakeups })
+    }
+
+    /// (CPU in % of one core, wake-ups per second) from `self` to `later`, `secs` apart.
+    fn rates(&self, later: &ProcSample, secs: f64) -> (f64, f64) {
+        ((later.cpu_s - self.cpu_s) / secs * 100.0, later.wakeups.saturating_sub(self.wakeups) as f64 / secs)
+    }
+}
+
+/// CPU seconds (user + system) of process `pid` from `/proc/PID/stat` (clock-tick resolution).
+fn cpu_seconds_from_stat(pid: u32) -> Option<f64> {
     let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
     // Fields after the parenthesised command name; utime and stime are fields 14 and 15 (1-based).
     let rest = &stat[stat.rfind(')')? + 2..];
@@ -328,15 +384,14 @@ async fn phase2(
     let r = async {
         // Idle first: the node with no traffic (only DDS discovery and its own timer).
         tokio::time::sleep(Duration::from_secs(2)).await;
-        let idle0 = cpu_seconds(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc stat".into()))?;
+        let idle0 = ProcSample::read(pid)?;
         let ti = Instant::now();
         tokio::time::sleep(Duration::from_secs(IDLE_SECS)).await;
-        let idle1 = cpu_seconds(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc stat".into()))?;
-        let idle = (idle1 - idle0) / ti.elapsed().as_secs_f64() * 100.0;
+        let idle = idle0.rates(&ProcSample::read(pid)?, ti.elapsed().as_secs_f64());
         harness::spawn_robot_at(&mut h, Rc::clone(&world), 10.0)?;
         wait_for_commands(&plan_pub, &cmd, Duration::from_secs(30)).await?;
         tokio::time::sleep(Duration::from_secs(1)).await;
-        let cpu0 = cpu_seconds(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc stat".into()))?;
+        let cpu0 = ProcSample::read(pid)?;
         let t0 = Instant::now();
         let n0 = cmd.borrow().len();
         let s0 = stamps.borrow().len();
@@ -345,12 +400,12 @@ async fn phase2(
         tokio::time::sleep(Duration::from_secs_f64(cfg.jitter_secs)).await;
         let base_times = baseline.join().unwrap_or_default();
         let wall = t0.elapsed().as_secs_f64();
-        let cpu1 = cpu_seconds(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc stat".into()))?;
+        let busy = cpu0.rates(&ProcSample::read(pid)?, wall);
         let (rss, peak) =
             rss_mb(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc status".into()))?;
         let times: Vec<f64> = cmd.borrow()[n0..].iter().map(|(t, _)| t.duration_since(t0).as_secs_f64()).collect();
         let src: Vec<f64> = stamps.borrow()[s0..].to_vec();
-        Ok::<_, BenchError>((times, src, base_times, wall, (cpu1 - cpu0) / wall * 100.0, rss, peak, idle))
+        Ok::<_, BenchError>((times, src, base_times, wall, busy, rss, peak, idle))
     }
     .await;
     // SIGINT, as Ctrl-C or `ros2 launch` would send.
@@ -362,7 +417,7 @@ async fn phase2(
         .map_err(|e| BenchError::Failed(format!("waiting for the node: {e}")))?;
     harness::wait_until(Duration::from_secs(1), || cmd.borrow().len() > n_before).await;
     let final_zero = cmd.borrow().last().is_some_and(|(_, v)| *v == [0.0, 0.0]) && cmd.borrow().len() > n_before;
-    let (times, src, base_times, wall, cpu, rss, peak, idle) = r?;
+    let (times, src, base_times, wall, busy, rss, peak, idle) = r?;
     let jit = jitter_ms(&times, 0.1);
     let src_jit = jitter_ms(&src, 0.1);
     Ok(Phase2 {
@@ -375,8 +430,10 @@ async fn phase2(
         baseline_jitter_p99: quantile(&jitter_ms(&base_times, 0.1), 0.99),
         rss_mb: rss,
         rss_peak_mb: peak,
-        cpu_percent: cpu,
-        cpu_idle_percent: idle,
+        cpu_percent: busy.0,
+        cpu_idle_percent: idle.0,
+        wakeups_per_s: busy.1,
+        wakeups_idle_per_s: idle.1,
         clean: status.success() && final_zero,
     })
 }

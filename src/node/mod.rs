@@ -19,6 +19,7 @@ pub mod params;
 pub mod planner_api;
 pub mod qos;
 pub mod run;
+pub mod ticker;
 
 use serde::{Deserialize, Serialize};
 

@@ -1,9 +1,11 @@
 //! The async node: DDS entities, the control loop, the `follow_path` action server and shutdown.
 //!
 //! Everything runs on one thread (a tokio current-thread runtime with a `LocalSet`): the control loop owns
-//! the planner and handles each incoming message as it arrives, so no locks are needed and a tick always
-//! sees the freshest inputs. Side tasks only do what may block on a remote peer: accepting goals,
-//! answering cancel requests and delivering results (a result is sent only after the client asks for it).
+//! the planner, so no locks are needed. It wakes once per control period (a kernel timer, see
+//! [`super::ticker`]), drains every input reader, steps the planner on the freshest inputs and publishes;
+//! it does not wake per incoming message (that doubled the node's wake-ups and CPU time at 10 Hz). Side
+//! tasks only do what may block on a remote peer: accepting goals, answering cancel requests and
+//! delivering results (a result is sent only after the client asks for it).
 
 use super::args::{self, RosArgs, RosArgsError};
 use super::control::{Controller, Finished, GoalEnd, GoalLimits, TickOutput};
@@ -187,6 +189,8 @@ pub struct RunStats {
     /// Polls that held the node's thread longer than [`SLOW_POLL`], per task: (count, longest in ms). The
     /// 10 Hz timer can only fire late when something blocks the one thread, so this names the culprit.
     pub slow_polls: BTreeMap<&'static str, (u64, f64)>,
+    /// Control periods skipped because the thread woke late (missed ticks are skipped, not bunched).
+    pub ticks_missed: u64,
 }
 
 /// A single poll longer than this is logged and counted in [`RunStats::slow_polls`].
@@ -617,17 +621,27 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
             node.time_now_not_simulated().to_nanos() as f64 * 1e-9
         }
     };
-    let publish = RefCell::new(Publisher { cmd: cmd_pub, goal: goal_pub, base_frame: p.base_frame.clone() });
+    let publish = RefCell::new(Publisher {
+        cmd: cmd_pub,
+        goal: goal_pub,
+        base_frame: p.base_frame.clone(),
+        goal_unheard: std::cell::Cell::new(0),
+    });
 
-    let mut interval = tokio::time::interval(Duration::from_secs_f64(1.0 / p.control_frequency));
-    interval.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-    let scan_stream = scan_sub.async_stream();
-    let odom_stream = odom_sub.async_stream();
-    let plan_stream = plan_sub.async_stream();
-    let tf_stream = tf_sub.async_stream();
-    let tf_static_stream = tf_static_sub.async_stream();
-    let limit_stream = limit_sub.async_stream();
-    futures::pin_mut!(scan_stream, odom_stream, plan_stream, tf_stream, tf_static_stream, limit_stream);
+    let mut ticker = super::ticker::Ticker::new(Duration::from_secs_f64(1.0 / p.control_frequency));
+    debug!("control tick: {}", if ticker.is_timerfd() { "timerfd" } else { "tokio interval" });
+    let inputs = Inputs {
+        scan: scan_sub,
+        odom: odom_sub,
+        plan: plan_sub,
+        tf: tf_sub,
+        tf_static: tf_static_sub,
+        limit: limit_sub,
+        wall_arrival: !use_sim_time,
+    };
+    // Only the latency benchmark wakes per scan; otherwise the readers are drained once per step.
+    let scan_stream = inputs.scan.async_stream();
+    futures::pin_mut!(scan_stream);
     let shutdown = shutdown.fuse();
     futures::pin_mut!(shutdown);
 
@@ -646,7 +660,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
             }
         }
         if let Some(g) = out.local_goal {
-            publish.borrow().local_goal(g, now);
+            publish.borrow().local_goal(g, now, &node);
         }
         let fb =
             out.feedback.and_then(|(k, d, s)| goals.iter().find(|(gk, _)| *gk == k).map(|(_, h)| (h.clone(), d, s)));
@@ -662,95 +676,62 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         tokio::select! {
             biased;
             _ = &mut shutdown => break,
-            _ = interval.tick(), if !tick_on_clock => {
+            missed = ticker.tick(), if !tick_on_clock => {
                 if use_sim_time && sim_clock.get().is_none() {
                     if !std::mem::replace(&mut waiting_for_clock_logged, true) {
                         info!("use_sim_time: waiting for /clock before controlling");
                     }
                     continue;
                 }
+                stats.ticks_missed += missed - 1;
                 timed_tick = true;
             }
-            Some(r) = scan_stream.next() => match r {
-                Ok((Wire(scan), _)) => {
+            Some(r) = scan_stream.next(), if opts.tick_on_scan => match r {
+                Ok((Wire(scan), info)) => {
                     let taken = Instant::now();
                     stats.scans += 1;
-                    planner.on_scan(&scan, now_s(&node));
-                    if opts.tick_on_scan {
-                        scan_tick = Some(taken);
-                    }
+                    let now = now_s(&node);
+                    planner.on_scan(&scan, inputs.arrival(now, &info, &node));
+                    scan_tick = Some(taken);
                 }
                 Err(e) => throttle.report("scan", format!("{e:?}")),
             },
-            Some(r) = odom_stream.next() => match r {
-                Ok((Wire(odom), _)) => planner.on_odom(&odom, now_s(&node)),
-                Err(e) => throttle.report("odom", format!("{e:?}")),
-            },
-            Some(r) = tf_stream.next() => match r {
-                Ok((Wire(tf), _)) => {
-                    planner.on_tf(&tf, false);
-                    for e in planner.take_tf_errors() {
-                        throttle.report("tf", e);
-                    }
-                }
-                Err(e) => throttle.report("tf", format!("{e:?}")),
-            },
-            Some(r) = tf_static_stream.next() => match r {
-                Ok((Wire(tf), _)) => {
-                    planner.on_tf(&tf, true);
-                    for e in planner.take_tf_errors() {
-                        throttle.report("tf_static", e);
-                    }
-                }
-                Err(e) => throttle.report("tf_static", format!("{e:?}")),
-            },
-            Some(r) = limit_stream.next() => match r {
-                Ok((Wire(l), _)) => {
-                    if let Err(e) = planner.on_speed_limit(&l) {
-                        throttle.report("speed_limit", format!("ignored: {e}"));
-                    }
-                }
-                Err(e) => throttle.report("speed_limit", format!("{e:?}")),
-            },
-            Some(r) = plan_stream.next() => match r {
-                Ok((Wire(path), _)) => {
-                    if let Some(l) = ctl.on_plan_topic(&mut planner, path) {
-                        info!("{l}");
-                    }
-                }
-                Err(e) => throttle.report("plan", format!("{e:?}")),
-            },
-            Some(ev) = ev_rx.recv() => match ev {
-                ActionEvent::Goal { handle, path } => {
-                    let key = next_key;
-                    next_key += 1;
-                    info!("follow_path: new goal {:?} with {} poses", handle.goal_id(), path.poses.len());
-                    goals.push((key, handle));
-                    for f in ctl.on_new_goal(&mut planner, key, path, now_s(&node)) {
-                        info!("follow_path: goal ended: {:?}", f.end);
-                        finish(&mut goals, &res_tx, f);
-                    }
-                }
-                ActionEvent::Cancel(ids) => {
-                    for id in ids {
-                        if let Some(key) = goals.iter().find(|(_, h)| h.goal_id() == id).map(|(k, _)| *k) {
-                            if let Some(f) = ctl.on_cancel(&mut planner, key) {
-                                info!("follow_path: goal {id:?} canceled; stopping");
-                                finish(&mut goals, &res_tx, f);
-                            }
+            Some(ev) = ev_rx.recv() => {
+                inputs.drain(&mut planner, &mut ctl, now_s(&node), &node, &mut throttle, &mut stats);
+                match ev {
+                    ActionEvent::Goal { handle, path } => {
+                        let key = next_key;
+                        next_key += 1;
+                        info!("follow_path: new goal {:?} with {} poses", handle.goal_id(), path.poses.len());
+                        goals.push((key, handle));
+                        for f in ctl.on_new_goal(&mut planner, key, path, now_s(&node)) {
+                            info!("follow_path: goal ended: {:?}", f.end);
+                            finish(&mut goals, &res_tx, f);
                         }
                     }
-                    // Stop now rather than at the next tick.
-                    let now = now_s(&node);
-                    let out = ctl.tick(&mut planner, now);
-                    apply(out, &mut goals, &mut stats, now);
+                    ActionEvent::Cancel(ids) => {
+                        for id in ids {
+                            if let Some(key) = goals.iter().find(|(_, h)| h.goal_id() == id).map(|(k, _)| *k) {
+                                if let Some(f) = ctl.on_cancel(&mut planner, key) {
+                                    info!("follow_path: goal {id:?} canceled; stopping");
+                                    finish(&mut goals, &res_tx, f);
+                                }
+                            }
+                        }
+                        // Stop now rather than at the next tick.
+                        let now = now_s(&node);
+                        let out = ctl.tick(&mut planner, now);
+                        apply(out, &mut goals, &mut stats, now);
+                    }
                 }
             },
-            // Last in the biased order: every sensor sample already received is applied before the step.
+            // With tick_on_clock the simulator has published the step's sensor samples before its /clock
+            // sample, so the drain below sees all of them.
             _ = clock_sample.notified(), if tick_on_clock => timed_tick = true,
         }
         if timed_tick {
             let now = now_s(&node);
+            inputs.drain(&mut planner, &mut ctl, now, &node, &mut throttle, &mut stats);
             if opts.record_timing {
                 stats.tick_times_s.push(start.elapsed().as_secs_f64());
             }
@@ -765,6 +746,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         }
         if let Some(taken) = scan_tick {
             let now = now_s(&node);
+            inputs.drain(&mut planner, &mut ctl, now, &node, &mut throttle, &mut stats);
             stats.ticks += 1;
             let out = ctl.tick(&mut planner, now);
             apply(out, &mut goals, &mut stats, now);
@@ -791,6 +773,99 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     Ok(stats)
 }
 
+/// Samples taken from one reader per drain at most; more than a reader's history holds, so a drain always
+/// empties it, and a bound in case a publisher outruns the loop.
+const MAX_DRAIN: usize = 256;
+
+/// The node's input subscriptions. The control loop does not wake for each sample: it drains every reader
+/// just before each control step (and before handling an action event), so the thread wakes once per tick
+/// however many sensors publish. Each sample keeps the time it arrived (its DDS receive timestamp), so the
+/// planner's `scan_timeout` and `odom_timeout` still count from arrival, not from the drain.
+struct Inputs {
+    scan: ros2_client::Subscription<Wire<msgs::LaserScan>>,
+    odom: ros2_client::Subscription<Wire<msgs::Odometry>>,
+    plan: ros2_client::Subscription<Wire<msgs::Path>>,
+    tf: ros2_client::Subscription<Wire<msgs::TFMessage>>,
+    tf_static: ros2_client::Subscription<Wire<msgs::TFMessage>>,
+    limit: ros2_client::Subscription<Wire<msgs::SpeedLimit>>,
+    /// ROS time is the wall clock, the clock of DDS receive timestamps (false with `use_sim_time`: a
+    /// sample's arrival is then the simulated time of the drain).
+    wall_arrival: bool,
+}
+
+impl Inputs {
+    /// The ROS time a sample arrived: its receive timestamp when that is on the node's clock, never later
+    /// than `now`.
+    fn arrival(&self, now: f64, info: &ros2_client::MessageInfo, node: &Node) -> f64 {
+        if !self.wall_arrival {
+            return now;
+        }
+        match info.received_timestamp() {
+            // `now` may come from an earlier clock read than the wall clock here; keep both on one base.
+            Some(t) => {
+                let age = (node.time_now_not_simulated().to_nanos() - t.to_nanos()) as f64 * 1e-9;
+                now - age.max(0.0)
+            }
+            None => now,
+        }
+    }
+
+    /// Apply every sample received since the last drain, oldest first: static transforms and transforms
+    /// (a scan's or a plan's frame may need them), odometry, scans, speed limits, then the plan.
+    fn drain<P: PlannerCore>(
+        &self,
+        planner: &mut P,
+        ctl: &mut Controller<u64>,
+        now: f64,
+        node: &Node,
+        throttle: &mut Throttle,
+        stats: &mut RunStats,
+    ) {
+        fn each<T: RosMessage + 'static>(
+            sub: &ros2_client::Subscription<Wire<T>>,
+            topic: &'static str,
+            throttle: &mut Throttle,
+            mut f: impl FnMut(T, ros2_client::MessageInfo),
+        ) {
+            for _ in 0..MAX_DRAIN {
+                match sub.take() {
+                    Ok(Some((Wire(m), info))) => f(m, info),
+                    Ok(None) => return,
+                    // The reader has moved past the bad sample; go on with the next.
+                    Err(e) => throttle.report(topic, format!("{e:?}")),
+                }
+            }
+        }
+        each(&self.tf_static, "tf_static", throttle, |tf, _| planner.on_tf(&tf, true));
+        for e in planner.take_tf_errors() {
+            throttle.report("tf_static", e);
+        }
+        each(&self.tf, "tf", throttle, |tf, _| planner.on_tf(&tf, false));
+        for e in planner.take_tf_errors() {
+            throttle.report("tf", e);
+        }
+        each(&self.odom, "odom", throttle, |odom, info| planner.on_odom(&odom, self.arrival(now, &info, node)));
+        each(&self.scan, "scan", throttle, |scan, info| {
+            stats.scans += 1;
+            planner.on_scan(&scan, self.arrival(now, &info, node));
+        });
+        let mut rejected = Vec::new();
+        each(&self.limit, "speed_limit", throttle, |l, _| {
+            if let Err(e) = planner.on_speed_limit(&l) {
+                rejected.push(e);
+            }
+        });
+        for e in rejected {
+            throttle.report("speed_limit", format!("ignored: {e}"));
+        }
+        each(&self.plan, "plan", throttle, |path, _| {
+            if let Some(l) = ctl.on_plan_topic(planner, path) {
+                info!("{l}");
+            }
+        });
+    }
+}
+
 fn finish<G: Clone>(
     goals: &mut Vec<(u64, ExecutingGoalHandle<G>)>,
     res_tx: &mpsc::UnboundedSender<(ExecutingGoalHandle<G>, GoalEnd)>,
@@ -806,7 +881,13 @@ struct Publisher {
     cmd: CmdVelPub,
     goal: ros2_client::Publisher<Wire<msgs::PoseStamped>>,
     base_frame: String,
+    /// `local_goal`s skipped since the last one written while no subscriber was matched.
+    goal_unheard: std::cell::Cell<u32>,
 }
+
+/// With no matched `local_goal` subscriber, write one in this many (a DDS write wakes RustDDS's event loop
+/// even when nobody listens; the occasional write keeps RViz fed should a match event be missed).
+const UNHEARD_GOAL_EVERY: u32 = 10;
 
 impl Publisher {
     /// Publish a body-frame velocity; returns whether the write succeeded (failures are logged).
@@ -830,7 +911,16 @@ impl Publisher {
         }
     }
 
-    fn local_goal(&self, g: [f64; 2], now: f64) {
+    /// Publish the lookahead point for RViz: every tick while someone subscribes, else one tick in
+    /// [`UNHEARD_GOAL_EVERY`].
+    fn local_goal(&self, g: [f64; 2], now: f64, node: &Node) {
+        if self.goal.get_subscription_count(node) == 0 {
+            let n = self.goal_unheard.get();
+            self.goal_unheard.set((n + 1) % UNHEARD_GOAL_EVERY);
+            if n != 0 {
+                return;
+            }
+        }
         let msg = msgs::PoseStamped {
             header: self.header(now),
             pose: msgs::Pose {

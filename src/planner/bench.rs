@@ -21,6 +21,13 @@ pub struct StepBench {
     pub step_calls: usize,
     /// Fraction of timed calls that produced a drive command (1.0: every call ran the full pipeline).
     pub step_drive_fraction: f64,
+    /// Median of the same step when the thread slept one 100 ms control period before it, µs: what a
+    /// step costs in the node, where caches and branch predictors have gone cold in between.
+    pub step_after_sleep_us_p50: f64,
+    /// 99th percentile of that, µs.
+    pub step_after_sleep_us_p99: f64,
+    /// Steps timed after a sleep.
+    pub step_after_sleep_calls: usize,
 }
 
 fn tf(stamp: Time, parent: &str, child: &str, x: f64, y: f64, yaw: f64) -> TransformStamped {
@@ -31,8 +38,9 @@ fn tf(stamp: Time, parent: &str, child: &str, x: f64, y: f64, yaw: f64) -> Trans
     }
 }
 
-/// Time `calls` planner steps with `model`, feeding a fresh 360-beam scan, odometry and TF before each.
-pub fn bench_step(model: PolicyModel, calls: usize) -> StepBench {
+/// Time `calls` planner steps with `model` back to back, then `sleep_calls` steps each after a 100 ms sleep,
+/// feeding a fresh 360-beam scan, odometry and TF before each.
+pub fn bench_step(model: PolicyModel, calls: usize, sleep_calls: usize) -> StepBench {
     let mut p = Planner::new(model, PlannerConfig::default()).expect("default config is valid");
     p.on_tf(
         &TFMessage { transforms: vec![tf(Time::default(), "base_link", "laser", 0.05, 0.0, std::f64::consts::PI)] },
@@ -71,8 +79,12 @@ pub fn bench_step(model: PolicyModel, calls: usize) -> StepBench {
         ..Default::default()
     };
     let mut us = Vec::with_capacity(calls);
+    let mut slept = Vec::with_capacity(sleep_calls);
     let mut drives = 0usize;
-    for k in 0..calls + 100 {
+    for k in 0..calls + 100 + sleep_calls {
+        if k >= calls + 100 {
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        }
         let now = Time::from_nanos(k as i64 * 100_000_000);
         let x = (k % 20) as f64 * 0.02;
         p.on_tf(
@@ -89,18 +101,25 @@ pub fn bench_step(model: PolicyModel, calls: usize) -> StepBench {
         let t0 = Instant::now();
         let d = p.step(now);
         let dt = t0.elapsed().as_secs_f64() * 1e6;
-        if k >= 100 {
+        if k >= calls + 100 {
+            slept.push(dt);
+        } else if k >= 100 {
             us.push(dt);
             drives += matches!(d, super::Decision::Drive(_)) as usize;
         }
         std::hint::black_box(d);
     }
-    us.sort_by(|a, b| a.total_cmp(b));
-    let q = |f: f64| us[((us.len() as f64 - 1.0) * f).round() as usize];
+    fn q(v: &mut [f64], f: f64) -> f64 {
+        v.sort_by(|a, b| a.total_cmp(b));
+        v.get(((v.len() as f64 - 1.0) * f).round() as usize).copied().unwrap_or(f64::NAN)
+    }
     StepBench {
-        step_us_p50: q(0.5),
-        step_us_p99: q(0.99),
+        step_us_p50: q(&mut us, 0.5),
+        step_us_p99: q(&mut us, 0.99),
         step_calls: us.len(),
         step_drive_fraction: drives as f64 / us.len().max(1) as f64,
+        step_after_sleep_us_p50: q(&mut slept, 0.5),
+        step_after_sleep_us_p99: q(&mut slept, 0.99),
+        step_after_sleep_calls: slept.len(),
     }
 }
