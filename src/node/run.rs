@@ -593,24 +593,42 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     let sim_clock: Rc<std::cell::Cell<Option<f64>>> = Rc::new(std::cell::Cell::new(None));
     // Signalled on every /clock sample (drives the control steps with `tick_on_clock`).
     let clock_sample = Rc::new(tokio::sync::Notify::new());
+    // Without lock-step the latest /clock sample is read at each tick (simulators publish /clock at up to
+    // 1 kHz; waking for each would cost more than the control loop); with it, every sample wakes the loop.
+    let mut clock_reader = None;
     if p.use_sim_time {
         let clock_sub = subscribe::<Clock>(&mut node, "/clock", qos::CLOCK)?;
-        let cell = Rc::clone(&sim_clock);
-        let sample = Rc::clone(&clock_sample);
-        spawn_watched("/clock", log, async move {
-            let s = clock_sub.async_stream();
-            futures::pin_mut!(s);
-            while let Some(r) = s.next().await {
-                match r {
-                    Ok((Wire(c), _)) => {
-                        cell.set(Some(c.clock.to_nanos() as f64 * 1e-9));
-                        sample.notify_one();
+        if opts.tick_on_clock {
+            let cell = Rc::clone(&sim_clock);
+            let sample = Rc::clone(&clock_sample);
+            spawn_watched("/clock", log, async move {
+                let s = clock_sub.async_stream();
+                futures::pin_mut!(s);
+                while let Some(r) = s.next().await {
+                    match r {
+                        Ok((Wire(c), _)) => {
+                            cell.set(Some(c.clock.to_nanos() as f64 * 1e-9));
+                            sample.notify_one();
+                        }
+                        Err(e) => debug!("/clock: {e:?}"),
                     }
-                    Err(e) => debug!("/clock: {e:?}"),
                 }
-            }
-        });
+            });
+        } else {
+            clock_reader = Some(clock_sub);
+        }
     }
+    // Bring the simulated clock up to the newest /clock sample received (no-op without a reader).
+    let refresh_clock = || {
+        let Some(sub) = &clock_reader else { return };
+        for _ in 0..MAX_DRAIN {
+            match sub.take() {
+                Ok(Some((Wire(c), _))) => sim_clock.set(Some(c.clock.to_nanos() as f64 * 1e-9)),
+                Ok(None) => return,
+                Err(e) => debug!("/clock: {e:?}"),
+            }
+        }
+    };
     let use_sim_time = p.use_sim_time;
     let tick_on_clock = use_sim_time && opts.tick_on_clock;
     let mut waiting_for_clock_logged = false;
@@ -677,6 +695,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
             biased;
             _ = &mut shutdown => break,
             missed = ticker.tick(), if !tick_on_clock => {
+                refresh_clock();
                 if use_sim_time && sim_clock.get().is_none() {
                     if !std::mem::replace(&mut waiting_for_clock_logged, true) {
                         info!("use_sim_time: waiting for /clock before controlling");
@@ -697,6 +716,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
                 Err(e) => throttle.report("scan", format!("{e:?}")),
             },
             Some(ev) = ev_rx.recv() => {
+                refresh_clock();
                 inputs.drain(&mut planner, &mut ctl, now_s(&node), &node, &mut throttle, &mut stats);
                 match ev {
                     ActionEvent::Goal { handle, path } => {
