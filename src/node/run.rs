@@ -290,6 +290,12 @@ pub struct Clock {
 impl RosMessage for Clock {
     const TYPE_NAME: &'static str = "rosgraph_msgs/msg/Clock";
 }
+impl Clock {
+    /// The simulated time in seconds, the node's ROS time with `use_sim_time`.
+    fn seconds(&self) -> f64 {
+        self.clock.to_nanos() as f64 * 1e-9
+    }
+}
 
 enum ActionEvent<G> {
     Goal { handle: ExecutingGoalHandle<G>, path: msgs::Path },
@@ -607,7 +613,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
                 while let Some(r) = s.next().await {
                     match r {
                         Ok((Wire(c), _)) => {
-                            cell.set(Some(c.clock.to_nanos() as f64 * 1e-9));
+                            cell.set(Some(c.seconds()));
                             sample.notify_one();
                         }
                         Err(e) => debug!("/clock: {e:?}"),
@@ -620,13 +626,8 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     }
     // Bring the simulated clock up to the newest /clock sample received (no-op without a reader).
     let refresh_clock = || {
-        let Some(sub) = &clock_reader else { return };
-        for _ in 0..MAX_DRAIN {
-            match sub.take() {
-                Ok(Some((Wire(c), _))) => sim_clock.set(Some(c.clock.to_nanos() as f64 * 1e-9)),
-                Ok(None) => return,
-                Err(e) => debug!("/clock: {e:?}"),
-            }
+        if let Some(sub) = &clock_reader {
+            drain_reader(sub, |c, _| sim_clock.set(Some(c.seconds())), |e| debug!("/clock: {e:?}"));
         }
     };
     let use_sim_time = p.use_sim_time;
@@ -710,14 +711,14 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
                     let taken = Instant::now();
                     stats.scans += 1;
                     let now = now_s(&node);
-                    planner.on_scan(&scan, inputs.arrival(now, &info, &node));
+                    planner.on_scan(&scan, inputs.arrival(now, &info));
                     scan_tick = Some(taken);
                 }
                 Err(e) => throttle.report("scan", format!("{e:?}")),
             },
             Some(ev) = ev_rx.recv() => {
                 refresh_clock();
-                inputs.drain(&mut planner, &mut ctl, now_s(&node), &node, &mut throttle, &mut stats);
+                inputs.drain(&mut planner, &mut ctl, now_s(&node), &mut throttle, &mut stats);
                 match ev {
                     ActionEvent::Goal { handle, path } => {
                         let key = next_key;
@@ -751,7 +752,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         }
         if timed_tick {
             let now = now_s(&node);
-            inputs.drain(&mut planner, &mut ctl, now, &node, &mut throttle, &mut stats);
+            inputs.drain(&mut planner, &mut ctl, now, &mut throttle, &mut stats);
             if opts.record_timing {
                 stats.tick_times_s.push(start.elapsed().as_secs_f64());
             }
@@ -766,7 +767,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         }
         if let Some(taken) = scan_tick {
             let now = now_s(&node);
-            inputs.drain(&mut planner, &mut ctl, now, &node, &mut throttle, &mut stats);
+            inputs.drain(&mut planner, &mut ctl, now, &mut throttle, &mut stats);
             stats.ticks += 1;
             let out = ctl.tick(&mut planner, now);
             apply(out, &mut goals, &mut stats, now);
@@ -793,6 +794,24 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     Ok(stats)
 }
 
+/// Hand every sample waiting in `sub` to `f` (errors to `on_err`; the reader has then moved past the bad
+/// sample), at most [`MAX_DRAIN`] of them.
+fn drain_reader<T: 'static>(
+    sub: &ros2_client::Subscription<Wire<T>>,
+    mut f: impl FnMut(T, ros2_client::MessageInfo),
+    mut on_err: impl FnMut(ros2_client::ReadError),
+) where
+    Wire<T>: serde::de::DeserializeOwned,
+{
+    for _ in 0..MAX_DRAIN {
+        match sub.take() {
+            Ok(Some((Wire(m), info))) => f(m, info),
+            Ok(None) => return,
+            Err(e) => on_err(e),
+        }
+    }
+}
+
 /// Samples taken from one reader per drain at most; more than a reader's history holds, so a drain always
 /// empties it, and a bound in case a publisher outruns the loop.
 const MAX_DRAIN: usize = 256;
@@ -816,17 +835,10 @@ struct Inputs {
 impl Inputs {
     /// The ROS time a sample arrived: its receive timestamp when that is on the node's clock, never later
     /// than `now`.
-    fn arrival(&self, now: f64, info: &ros2_client::MessageInfo, node: &Node) -> f64 {
-        if !self.wall_arrival {
-            return now;
-        }
+    fn arrival(&self, now: f64, info: &ros2_client::MessageInfo) -> f64 {
         match info.received_timestamp() {
-            // `now` may come from an earlier clock read than the wall clock here; keep both on one base.
-            Some(t) => {
-                let age = (node.time_now_not_simulated().to_nanos() - t.to_nanos()) as f64 * 1e-9;
-                now - age.max(0.0)
-            }
-            None => now,
+            Some(t) if self.wall_arrival => (t.to_nanos() as f64 * 1e-9).min(now),
+            _ => now,
         }
     }
 
@@ -837,52 +849,56 @@ impl Inputs {
         planner: &mut P,
         ctl: &mut Controller<u64>,
         now: f64,
-        node: &Node,
         throttle: &mut Throttle,
         stats: &mut RunStats,
     ) {
-        fn each<T: RosMessage + 'static>(
-            sub: &ros2_client::Subscription<Wire<T>>,
-            topic: &'static str,
-            throttle: &mut Throttle,
-            mut f: impl FnMut(T, ros2_client::MessageInfo),
-        ) {
-            for _ in 0..MAX_DRAIN {
-                match sub.take() {
-                    Ok(Some((Wire(m), info))) => f(m, info),
-                    Ok(None) => return,
-                    // The reader has moved past the bad sample; go on with the next.
-                    Err(e) => throttle.report(topic, format!("{e:?}")),
-                }
-            }
-        }
-        each(&self.tf_static, "tf_static", throttle, |tf, _| planner.on_tf(&tf, true));
+        drain_reader(
+            &self.tf_static,
+            |tf, _| planner.on_tf(&tf, true),
+            |e| throttle.report("tf_static", format!("{e:?}")),
+        );
         for e in planner.take_tf_errors() {
             throttle.report("tf_static", e);
         }
-        each(&self.tf, "tf", throttle, |tf, _| planner.on_tf(&tf, false));
+        drain_reader(&self.tf, |tf, _| planner.on_tf(&tf, false), |e| throttle.report("tf", format!("{e:?}")));
         for e in planner.take_tf_errors() {
             throttle.report("tf", e);
         }
-        each(&self.odom, "odom", throttle, |odom, info| planner.on_odom(&odom, self.arrival(now, &info, node)));
-        each(&self.scan, "scan", throttle, |scan, info| {
-            stats.scans += 1;
-            planner.on_scan(&scan, self.arrival(now, &info, node));
-        });
+        drain_reader(
+            &self.odom,
+            |odom, info| planner.on_odom(&odom, self.arrival(now, &info)),
+            |e| throttle.report("odom", format!("{e:?}")),
+        );
+        drain_reader(
+            &self.scan,
+            |scan, info| {
+                stats.scans += 1;
+                planner.on_scan(&scan, self.arrival(now, &info));
+            },
+            |e| throttle.report("scan", format!("{e:?}")),
+        );
         let mut rejected = Vec::new();
-        each(&self.limit, "speed_limit", throttle, |l, _| {
-            if let Err(e) = planner.on_speed_limit(&l) {
-                rejected.push(e);
-            }
-        });
+        drain_reader(
+            &self.limit,
+            |l, _| {
+                if let Err(e) = planner.on_speed_limit(&l) {
+                    rejected.push(e);
+                }
+            },
+            |e| throttle.report("speed_limit", format!("{e:?}")),
+        );
         for e in rejected {
             throttle.report("speed_limit", format!("ignored: {e}"));
         }
-        each(&self.plan, "plan", throttle, |path, _| {
-            if let Some(l) = ctl.on_plan_topic(planner, path) {
-                info!("{l}");
-            }
-        });
+        drain_reader(
+            &self.plan,
+            |path, _| {
+                if let Some(l) = ctl.on_plan_topic(planner, path) {
+                    info!("{l}");
+                }
+            },
+            |e| throttle.report("plan", format!("{e:?}")),
+        );
     }
 }
 

@@ -15,6 +15,7 @@ use std::time::Duration;
 /// A periodic tick with skip-on-miss semantics.
 pub struct Ticker {
     inner: Inner,
+    period: Duration,
 }
 
 enum Inner {
@@ -29,7 +30,7 @@ impl Ticker {
     pub fn new(period: Duration) -> Ticker {
         #[cfg(any(target_os = "linux", target_os = "android"))]
         match timerfd(period) {
-            Ok(fd) => return Ticker { inner: Inner::TimerFd(fd) },
+            Ok(fd) => return Ticker { inner: Inner::TimerFd(fd), period },
             Err(e) => log::warn!("cannot use a timerfd for the control tick ({e}); using tokio's timer"),
         }
         Ticker::with_tokio_timer(period)
@@ -37,9 +38,7 @@ impl Ticker {
 
     /// A ticker on `tokio::time::interval` (the portable fallback; also used by tests).
     pub fn with_tokio_timer(period: Duration) -> Ticker {
-        let mut iv = tokio::time::interval_at(tokio::time::Instant::now() + period, period);
-        iv.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
-        Ticker { inner: Inner::Interval(iv) }
+        Ticker { inner: tokio_interval(period), period }
     }
 
     /// Whether this ticker is the kernel timer (for logs and the benchmark).
@@ -58,7 +57,7 @@ impl Ticker {
                     Err(e) => {
                         // The reactor is gone (runtime shutting down); fall back rather than spin.
                         log::warn!("control tick: timerfd wait failed ({e}); using tokio's timer");
-                        self.inner = Inner::Interval(tokio::time::interval(Duration::from_millis(100)));
+                        self.inner = tokio_interval(self.period);
                         return 1;
                     }
                 };
@@ -70,7 +69,7 @@ impl Ticker {
                     }
                     Err(e) => {
                         log::warn!("control tick: reading the timerfd failed ({e}); using tokio's timer");
-                        self.inner = Inner::Interval(tokio::time::interval(Duration::from_millis(100)));
+                        self.inner = tokio_interval(self.period);
                         return 1;
                     }
                 }
@@ -83,6 +82,13 @@ impl Ticker {
             }
         }
     }
+}
+
+/// `tokio::time::interval` with the ticker's semantics: first tick one period from now, missed ticks skipped.
+fn tokio_interval(period: Duration) -> Inner {
+    let mut iv = tokio::time::interval_at(tokio::time::Instant::now() + period, period);
+    iv.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Skip);
+    Inner::Interval(iv)
 }
 
 #[cfg(any(target_os = "linux", target_os = "android"))]
