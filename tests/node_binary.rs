@@ -5,7 +5,8 @@
 //! `local_planner --ros-args --params-file launch_docs/config/local_planner.yaml -r cmd_vel:=/robot/cmd_vel`
 //! must publish on the remapped topic only, at 10 ± 1 Hz, never faster than 0.5 m/s, toward the goal in
 //! free space, stop within 0.3 s of the scan stopping and at the goal, serve `follow_path` (success when
-//! odometry reaches the goal, cancel stops the robot), and on SIGINT publish a final zero twist and exit 0.
+//! odometry reaches the goal, cancel stops the robot) and the parameter services, and on SIGINT publish a
+//! final zero twist and exit 0.
 //!
 //! The model is a hand-built goal-seeking linear policy (`tests/common`), not a trained one: a random
 //! actor would not point at the goal, and this test checks the node's plumbing and safety behaviour.
@@ -18,7 +19,11 @@ use dfps_nav::node::Wire;
 use msg_bridge::msgs::{self, FollowPathResult};
 use node_support::*;
 use ros2_client::action::GoalStatusEnum;
-use ros2_client::{ActionTypeName, Name, ServiceMapping};
+use ros2_client::parameters::raw::{self, ParameterType};
+use ros2_client::rcl_interfaces::{
+    GetParametersRequest, GetParametersResponse, SetParametersRequest, SetParametersResponse,
+};
+use ros2_client::{ActionTypeName, Name, ServiceMapping, ServiceTypeName};
 use std::cell::RefCell;
 use std::io::Read;
 use std::process::{Command, Stdio};
@@ -162,6 +167,66 @@ fn node_binary_remaps_drives_stops_serves_follow_path_and_exits_on_sigint() {
                     .is_some_and(|(t, v)| *t > t_cancel && norm(*v) == 0.0))
                 .await
             );
+
+            // Parameter services, as `ros2 param get/set` call them (Fast DDS's service layout here; the
+            // Cyclone layout is covered by node_cyclone_peer): `-p` wins over the params file, and a change
+            // at run time is refused with the reason.
+            let svc = |name: &str, ty: &str| {
+                (
+                    Name::parse(&format!("/dfps_nav_local_planner/{name}")).unwrap(),
+                    ServiceTypeName::new("rcl_interfaces", ty),
+                )
+            };
+            let q = dfps_nav::node::qos::SERVICE;
+            let (n, t) = svc("get_parameters", "GetParameters");
+            let get = h
+                .create_client::<GetParametersRequest, GetParametersResponse>(
+                    ServiceMapping::Enhanced,
+                    &n,
+                    &t,
+                    q.clone(),
+                    q.clone(),
+                )
+                .unwrap();
+            let (n, t) = svc("set_parameters", "SetParameters");
+            let set = h
+                .create_client::<SetParametersRequest, SetParametersResponse>(
+                    ServiceMapping::Enhanced,
+                    &n,
+                    &t,
+                    q.clone(),
+                    q,
+                )
+                .unwrap();
+            assert!(
+                poll_until_ready(Duration::from_secs(10), || get.wait_for_service(&h)).await,
+                "get_parameters not found"
+            );
+            assert!(
+                poll_until_ready(Duration::from_secs(10), || set.wait_for_service(&h)).await,
+                "set_parameters not found"
+            );
+            let names = vec!["model_path".to_string(), "max_speed".to_string(), "no_such".to_string()];
+            let v =
+                tokio::time::timeout(Duration::from_secs(10), get.async_call_service(GetParametersRequest { names }))
+                    .await
+                    .unwrap()
+                    .unwrap()
+                    .values;
+            let types: Vec<u8> = v.iter().map(|v| v.ptype).collect();
+            assert_eq!(types, vec![ParameterType::STRING, ParameterType::DOUBLE, ParameterType::NOT_SET]);
+            assert_eq!((v[0].string_value.as_str(), v[1].double_value), (model.to_str().unwrap(), 0.5));
+            let change =
+                raw::Parameter { name: "max_speed".into(), value: ros2_client::ParameterValue::Double(0.3).into() };
+            let r = tokio::time::timeout(
+                Duration::from_secs(10),
+                set.async_call_service(SetParametersRequest { parameter: vec![change] }),
+            )
+            .await
+            .unwrap()
+            .unwrap()
+            .results;
+            assert!(r.len() == 1 && !r[0].successful && r[0].reason.contains("restart"), "set max_speed: {r:?}");
         }
         .await;
 
@@ -175,6 +240,11 @@ fn node_binary_remaps_drives_stops_serves_follow_path_and_exits_on_sigint() {
         assert!(wait_until(Duration::from_secs(1), || cmd.borrow().len() > n).await, "no final twist; log:\n{log}");
         assert_eq!(cmd.borrow().last().unwrap().1, [0.0, 0.0]);
         assert!(log.contains("cmd_vel=/robot/cmd_vel"), "startup line must show the remap; log:\n{log}");
+        // A clean run logs no errors: not for an unheard `local_goal` at every tick, not for entities that
+        // outlive the participant at shutdown. (RustDDS's `leave_multicast_group` on exit is its own.)
+        let errors: Vec<&str> =
+            log.lines().filter(|l| l.contains(" ERROR ") && !l.contains("leave_multicast_group")).collect();
+        assert!(errors.is_empty(), "{} error lines, first: {:?}", errors.len(), &errors[..errors.len().min(3)]);
         result
     });
     let _ = std::fs::remove_dir_all(&dir);

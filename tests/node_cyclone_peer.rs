@@ -3,7 +3,8 @@
 //! `launch_docs/interop/cyclone_peer.py`, which publishes a 360-beam scan, odometry, `/tf`, a latched
 //! `/tf_static` and a plan through Cyclone DDS's C library exactly as rmw_cyclonedds lays them out
 //! (`rt/` topics, `pkg::msg::dds_::Type_` names, XCDR1) and demands `cmd_vel` at 10 ± 1 Hz, ≤ 0.5 m/s,
-//! toward the goal.
+//! toward the goal. A second run drives the `follow_path` action and the parameter services the same way,
+//! with rmw_cyclonedds's service layout.
 //!
 //! Needs Python's `cyclonedds` package (`pip install cyclonedds`; `.ci/run` installs it when pip can).
 //! Without it the test says so on stderr and passes: it cannot check anything then.
@@ -27,17 +28,17 @@ fn cyclone_available() -> bool {
         .unwrap_or(false)
 }
 
-#[test]
-fn node_drives_from_a_cyclone_dds_peer() {
-    const DOMAIN: u16 = 68;
+/// Start the Cyclone peer with `scenario`, then the real `local_planner` (with `RMW_IMPLEMENTATION` set as a
+/// Cyclone system sets it), and demand that the peer passes and the node leaves cleanly on SIGINT.
+fn run_against_cyclone_peer(test: &str, domain: u16, scenario: &str) {
     if !cyclone_available() {
-        eprintln!("SKIPPED node_drives_from_a_cyclone_dds_peer: python3 with the cyclonedds package is not installed");
+        eprintln!("SKIPPED {test}: python3 with the cyclonedds package is not installed");
         return;
     }
-    if !enter_netns("node_drives_from_a_cyclone_dds_peer", DOMAIN) {
+    if !enter_netns(test, domain) {
         return;
     }
-    let dir = std::env::temp_dir().join(format!("dfps_nav_cyclone_{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("dfps_nav_cyclone_{scenario}_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let model = dir.join("goal_seeking.safetensors");
     common::goal_seeking_model(2.0, 1.0).save(&model).unwrap();
@@ -45,7 +46,7 @@ fn node_drives_from_a_cyclone_dds_peer() {
     // The peer starts first, so its latched /tf_static reaches the node only as a late joiner would get it.
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/launch_docs/interop/cyclone_peer.py");
     let peer = Command::new("python3")
-        .arg(script)
+        .args([script, scenario])
         .env("CYCLONE_PEER_SECS", "8")
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
@@ -54,6 +55,7 @@ fn node_drives_from_a_cyclone_dds_peer() {
     std::thread::sleep(Duration::from_secs(1));
     let mut node = Command::new(env!("CARGO_BIN_EXE_local_planner"))
         .args(["--ros-args", "-p", &format!("model_path:={}", model.display())])
+        .env("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")
         .env("RUST_LOG", "warn")
         .spawn()
         .expect("start local_planner");
@@ -66,4 +68,18 @@ fn node_drives_from_a_cyclone_dds_peer() {
     eprintln!("{stdout}");
     assert!(out.status.success(), "the Cyclone DDS peer failed ({}):\n{stdout}\n{stderr}", out.status);
     assert!(node_status.success(), "local_planner exited with {node_status} after SIGINT");
+}
+
+/// Topics: scan, odometry, TF and a plan in; `cmd_vel` at 10 ± 1 Hz, ≤ 0.5 m/s, toward the goal.
+#[test]
+fn node_drives_from_a_cyclone_dds_peer() {
+    run_against_cyclone_peer("node_drives_from_a_cyclone_dds_peer", 68, "drive");
+}
+
+/// Services and actions, with rmw_cyclonedds's request header: `get_parameters` / `list_parameters` as
+/// `ros2 param` calls them, and a `follow_path` goal that succeeds at the goal and one that is cancelled
+/// to a stop, as Nav2's bt_navigator sends them.
+#[test]
+fn follow_path_and_parameters_from_a_cyclone_dds_peer() {
+    run_against_cyclone_peer("follow_path_and_parameters_from_a_cyclone_dds_peer", 69, "follow_path");
 }

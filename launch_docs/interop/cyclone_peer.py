@@ -1,20 +1,31 @@
 #!/usr/bin/env python3
 """Drive the local planner from a Cyclone DDS peer, the DDS most ROS 2 robots run (rmw_cyclonedds_cpp).
 
-A wire-compatibility check against a DDS implementation other than the node's own RustDDS: this script
-publishes ROS 2 topics exactly as rmw_cyclonedds does (DDS topic `rt/<name>`, type
-`<pkg>::msg::dds_::<Type>_`, XCDR1 data) -- a 360-beam scan in free space, odometry, /tf, a latched
-/tf_static and a 2 m straight plan -- and subscribes to `cmd_vel` with ROS's default reliable QoS. It passes
-when the node's commands arrive at 10 +- 1 Hz, never exceed 0.5 m/s and point toward the goal.
+A wire-compatibility check against a DDS implementation other than the node's own RustDDS. This script
+speaks ROS 2 exactly as rmw_cyclonedds does: topics are DDS topics `rt/<name>` of type
+`<pkg>::msg::dds_::<Type>_` in XCDR1; a service is a request topic `rq/<name>Request` and a reply topic
+`rr/<name>Reply` whose samples start with rmw_cyclonedds's request header (the client's 64-bit id and a
+sequence number, echoed in the reply). Two scenarios:
+
+* `drive` (default): publish a 360-beam scan in free space, odometry, /tf, a latched /tf_static and a 2 m
+  straight plan on `plan`; pass when `cmd_vel` (read with ROS's default reliable QoS) arrives at 10 +- 1 Hz,
+  never exceeds 0.5 m/s and points toward the goal.
+* `follow_path`: what Nav2's bt_navigator and `ros2 param` do. Read parameters through the node's
+  `get_parameters` / `list_parameters` services; send a `follow_path` goal and move a simulated robot by
+  the commands until the action SUCCEEDS at the goal; send a second goal, cancel it, and pass when it ends
+  CANCELED and the commands drop to zero.
 
     pip install cyclonedds        # the C library comes inside the wheel
-    ROS_DOMAIN_ID=42 ROS_LOCALHOST_ONLY=1 local_planner &      # or: dfps-nav node
-    ROS_DOMAIN_ID=42 ROS_LOCALHOST_ONLY=1 python3 launch_docs/interop/cyclone_peer.py
+    export ROS_DOMAIN_ID=42 ROS_LOCALHOST_ONLY=1 RMW_IMPLEMENTATION=rmw_cyclonedds_cpp
+    local_planner &               # or: dfps-nav node
+    python3 launch_docs/interop/cyclone_peer.py [drive|follow_path]
 
+RMW_IMPLEMENTATION=rmw_cyclonedds_cpp tells the node to use Cyclone's service layout; topics need nothing.
 Exit status 0 on pass, 1 on fail (with the reason), 2 when cyclonedds is not installed.
 """
 import math
 import os
+import random
 import sys
 import time
 from dataclasses import dataclass, field
@@ -33,7 +44,7 @@ try:
     from cyclonedds.domain import DomainParticipant
     from cyclonedds.idl import IdlStruct
     from cyclonedds.idl import annotations as annotate
-    from cyclonedds.idl.types import array, float32, float64, int32, sequence, uint32
+    from cyclonedds.idl.types import array, float32, float64, int8, int32, int64, sequence, uint8, uint16, uint32, uint64
     from cyclonedds.pub import DataWriter
     from cyclonedds.sub import DataReader
     from cyclonedds.topic import Topic
@@ -173,6 +184,180 @@ class LaserScan(IdlStruct, typename=ros("sensor_msgs", "LaserScan")):
     intensities: sequence[float32] = field(default_factory=list)
 
 
+
+def ros_if(pkg, kind, name):
+    """The DDS type name of an action or service part, e.g. `nav2_msgs::action::dds_::FollowPath_Goal_`."""
+    return f"{pkg}::{kind}::dds_::{name}_"
+
+
+@dataclass
+@annotate.final
+class UUID(IdlStruct, typename=ros("unique_identifier_msgs", "UUID")):
+    uuid: array[uint8, 16] = field(default_factory=lambda: [0] * 16)
+
+
+@dataclass
+@annotate.final
+class Empty(IdlStruct, typename=ros("std_msgs", "Empty")):
+    structure_needs_at_least_one_member: uint8 = 0
+
+
+@dataclass
+@annotate.final
+class FollowPathGoal(IdlStruct, typename=ros_if("nav2_msgs", "action", "FollowPath_Goal")):
+    """Jazzy's layout (the node's default `nav2_distro`); Humble has no `progress_checker_id`."""
+
+    path: Path = field(default_factory=Path)
+    controller_id: str = ""
+    goal_checker_id: str = ""
+    progress_checker_id: str = ""
+
+
+@dataclass
+@annotate.final
+class FollowPathResult(IdlStruct, typename=ros_if("nav2_msgs", "action", "FollowPath_Result")):
+    result: Empty = field(default_factory=Empty)
+    error_code: uint16 = 0
+    error_msg: str = ""
+
+
+@dataclass
+@annotate.final
+class FollowPathFeedback(IdlStruct, typename=ros_if("nav2_msgs", "action", "FollowPath_Feedback")):
+    distance_to_goal: float32 = 0.0
+    speed: float32 = 0.0
+
+
+@dataclass
+@annotate.final
+class FeedbackMessage(IdlStruct, typename=ros_if("nav2_msgs", "action", "FollowPath_FeedbackMessage")):
+    goal_id: UUID = field(default_factory=UUID)
+    feedback: FollowPathFeedback = field(default_factory=FollowPathFeedback)
+
+
+@dataclass
+@annotate.final
+class GoalInfo(IdlStruct, typename=ros("action_msgs", "GoalInfo")):
+    goal_id: UUID = field(default_factory=UUID)
+    stamp: Time = field(default_factory=Time)
+
+
+# Requests and replies. `guid` and `seq` are rmw_cyclonedds's `cdds_request_header_t` (uint64 client id,
+# int64 sequence number), serialised in front of the ROS request in the same CDR stream; the server copies
+# both into its reply and the client keeps only replies carrying its own id.
+
+
+@dataclass
+@annotate.final
+class SendGoalRequest(IdlStruct, typename=ros_if("nav2_msgs", "action", "FollowPath_SendGoal_Request")):
+    guid: uint64 = 0
+    seq: int64 = 0
+    goal_id: UUID = field(default_factory=UUID)
+    goal: FollowPathGoal = field(default_factory=FollowPathGoal)
+
+
+@dataclass
+@annotate.final
+class SendGoalResponse(IdlStruct, typename=ros_if("nav2_msgs", "action", "FollowPath_SendGoal_Response")):
+    guid: uint64 = 0
+    seq: int64 = 0
+    accepted: bool = False
+    stamp: Time = field(default_factory=Time)
+
+
+@dataclass
+@annotate.final
+class GetResultRequest(IdlStruct, typename=ros_if("nav2_msgs", "action", "FollowPath_GetResult_Request")):
+    guid: uint64 = 0
+    seq: int64 = 0
+    goal_id: UUID = field(default_factory=UUID)
+
+
+@dataclass
+@annotate.final
+class GetResultResponse(IdlStruct, typename=ros_if("nav2_msgs", "action", "FollowPath_GetResult_Response")):
+    guid: uint64 = 0
+    seq: int64 = 0
+    status: int8 = 0
+    result: FollowPathResult = field(default_factory=FollowPathResult)
+
+
+@dataclass
+@annotate.final
+class CancelGoalRequest(IdlStruct, typename=ros_if("action_msgs", "srv", "CancelGoal_Request")):
+    guid: uint64 = 0
+    seq: int64 = 0
+    goal_info: GoalInfo = field(default_factory=GoalInfo)
+
+
+@dataclass
+@annotate.final
+class CancelGoalResponse(IdlStruct, typename=ros_if("action_msgs", "srv", "CancelGoal_Response")):
+    guid: uint64 = 0
+    seq: int64 = 0
+    return_code: int8 = 0
+    goals_canceling: sequence[GoalInfo] = field(default_factory=list)
+
+
+@dataclass
+@annotate.final
+class ParameterValue(IdlStruct, typename=ros("rcl_interfaces", "ParameterValue")):
+    type: uint8 = 0
+    bool_value: bool = False
+    integer_value: int64 = 0
+    double_value: float64 = 0.0
+    string_value: str = ""
+    byte_array_value: sequence[uint8] = field(default_factory=list)
+    bool_array_value: sequence[bool] = field(default_factory=list)
+    integer_array_value: sequence[int64] = field(default_factory=list)
+    double_array_value: sequence[float64] = field(default_factory=list)
+    string_array_value: sequence[str] = field(default_factory=list)
+
+
+@dataclass
+@annotate.final
+class GetParametersRequest(IdlStruct, typename=ros_if("rcl_interfaces", "srv", "GetParameters_Request")):
+    guid: uint64 = 0
+    seq: int64 = 0
+    names: sequence[str] = field(default_factory=list)
+
+
+@dataclass
+@annotate.final
+class GetParametersResponse(IdlStruct, typename=ros_if("rcl_interfaces", "srv", "GetParameters_Response")):
+    guid: uint64 = 0
+    seq: int64 = 0
+    values: sequence[ParameterValue] = field(default_factory=list)
+
+
+@dataclass
+@annotate.final
+class ListParametersRequest(IdlStruct, typename=ros_if("rcl_interfaces", "srv", "ListParameters_Request")):
+    guid: uint64 = 0
+    seq: int64 = 0
+    prefixes: sequence[str] = field(default_factory=list)
+    depth: uint64 = 0
+
+
+@dataclass
+@annotate.final
+class ListParametersResult(IdlStruct, typename=ros("rcl_interfaces", "ListParametersResult")):
+    names: sequence[str] = field(default_factory=list)
+    prefixes: sequence[str] = field(default_factory=list)
+
+
+@dataclass
+@annotate.final
+class ListParametersResponse(IdlStruct, typename=ros_if("rcl_interfaces", "srv", "ListParameters_Response")):
+    guid: uint64 = 0
+    seq: int64 = 0
+    result: ListParametersResult = field(default_factory=ListParametersResult)
+
+
+# action_msgs/GoalStatus codes and rcl_interfaces/ParameterType.PARAMETER_DOUBLE
+SUCCEEDED, CANCELED, PARAMETER_DOUBLE = 4, 5, 3
+
+
 XCDR1 = Policy.DataRepresentation(use_cdrv0_representation=True)  # what rmw_cyclonedds writes
 
 
@@ -186,58 +371,121 @@ def stamp(t):
     return Time(sec=int(t), nanosec=int((t % 1.0) * 1e9))
 
 
-def tf(parent, child, x, t):
-    return TransformStamped(Header(stamp(t), parent), child, Transform(Vector3(x, 0.0, 0.0), Quaternion()))
+def tf(parent, child, x, y, t):
+    return TransformStamped(Header(stamp(t), parent), child, Transform(Vector3(x, y, 0.0), Quaternion()))
 
 
-def main():
-    domain = int(os.environ.get("ROS_DOMAIN_ID", "0"))
-    secs = float(os.environ.get("CYCLONE_PEER_SECS", "8"))
-    dp = DomainParticipant(domain)
-
-    def writer(name, ty, q):
-        return DataWriter(dp, Topic(dp, "rt/" + name, ty, qos=q), qos=q)
-
-    scan_w = writer("scan", LaserScan, qos(False, depth=5))
-    odom_w = writer("odom", Odometry, qos(True))
-    tf_w = writer("tf", TFMessage, qos(True, depth=100))
-    tf_static_w = writer("tf_static", TFMessage, qos(True, latched=True, depth=1))
-    plan_w = writer("plan", Path, qos(True, depth=1))
-    cmd_q = qos(True)
-    cmd_r = DataReader(dp, Topic(dp, "rt/cmd_vel", Twist, qos=cmd_q), qos=cmd_q)
-
-    tf_static_w.write(TFMessage([tf("base_link", "laser", 0.0, time.time())]))
-    goal = 2.0
-    plan = Path(
-        Header(stamp(time.time()), "map"),
-        [PoseStamped(Header(stamp(time.time()), "map"), Pose(Point(0.05 * i, 0.0, 0.0))) for i in range(41)],
+def straight_plan(x0, x1, n=41):
+    now = stamp(time.time())
+    return Path(
+        Header(now, "map"),
+        [PoseStamped(Header(now, "map"), Pose(Point(x0 + (x1 - x0) * i / (n - 1), 0.0, 0.0))) for i in range(n)],
     )
-    cmds = []  # (arrival time, vx, vy)
-    t_end = time.time() + secs
-    k = 0
-    while time.time() < t_end:
-        now = time.time()
-        if k % 10 == 0:  # the plan, once a second (a late-matching node still gets one)
-            plan_w.write(plan)
+
+
+class World:
+    """The robot's side of the wire: scan, odometry and TF at 10 Hz, `cmd_vel` read back.
+
+    With `moving`, a holonomic robot follows the last command (map = odom, laser at the base origin), so
+    the node's goal checks see the robot arrive; without, it stays at the origin."""
+
+    def __init__(self, dp, moving):
+        def writer(name, ty, q):
+            return DataWriter(dp, Topic(dp, "rt/" + name, ty, qos=q), qos=q)
+
+        self.scan_w = writer("scan", LaserScan, qos(False, depth=5))
+        self.odom_w = writer("odom", Odometry, qos(True))
+        self.tf_w = writer("tf", TFMessage, qos(True, depth=100))
+        self.plan_w = writer("plan", Path, qos(True, depth=1))
+        cmd_q = qos(True)
+        self.cmd_r = DataReader(dp, Topic(dp, "rt/cmd_vel", Twist, qos=cmd_q), qos=cmd_q)
+        tf_static_w = writer("tf_static", TFMessage, qos(True, latched=True, depth=1))
+        tf_static_w.write(TFMessage([tf("base_link", "laser", 0.0, 0.0, time.time())]))
+        self._keep = tf_static_w  # a latched writer must outlive the samples it keeps for late joiners
+        self.moving = moving
+        self.x = self.y = self.vx = self.vy = 0.0
+        self.cmds = []  # (arrival time, vx, vy)
+
+    def publish(self, now):
         n = 360
-        scan_w.write(
+        self.scan_w.write(
             LaserScan(
                 Header(stamp(now), "laser"),
                 -math.pi, math.pi - 2 * math.pi / n, 2 * math.pi / n, 0.0, 0.1, 0.1, 12.0,
                 [5.0] * n, [],
             )
         )
-        odom_w.write(Odometry(Header(stamp(now), "odom"), "base_link"))
-        tf_w.write(TFMessage([tf("map", "odom", 0.0, now), tf("odom", "base_link", 0.0, now)]))
-        k += 1
-        while time.time() < now + 0.1:
-            for s in cmd_r.take(N=100):
-                cmds.append((time.time(), s.linear.x, s.linear.y))
-            time.sleep(0.005)
+        odom = Odometry(Header(stamp(now), "odom"), "base_link")
+        odom.pose.pose.position = Point(self.x, self.y, 0.0)
+        odom.twist.twist.linear = Vector3(self.vx, self.vy, 0.0)
+        self.odom_w.write(odom)
+        self.tf_w.write(TFMessage([tf("map", "odom", 0.0, 0.0, now), tf("odom", "base_link", self.x, self.y, now)]))
 
-    driving = [c for c in cmds if abs(c[1]) + abs(c[2]) > 1e-6]
+    def run(self, secs, until=lambda: False, on_tick=lambda k: None):
+        """Publish at 10 Hz and collect commands for `secs`, or until `until()` holds; True if it did."""
+        t_end = time.time() + secs
+        k = 0
+        last = time.time()
+        while time.time() < t_end:
+            now = time.time()
+            on_tick(k)
+            self.publish(now)
+            k += 1
+            while time.time() < now + 0.1:
+                for s in self.cmd_r.take(N=100):
+                    self.cmds.append((time.time(), s.linear.x, s.linear.y))
+                    if self.moving:
+                        self.vx, self.vy = s.linear.x, s.linear.y
+                t = time.time()
+                if self.moving:
+                    self.x += self.vx * (t - last)
+                    self.y += self.vy * (t - last)
+                last = t
+                if until():
+                    return True
+                time.sleep(0.005)
+        return False
+
+    def cmds_after(self, t):
+        return [c for c in self.cmds if c[0] > t]
+
+
+class ServiceClient:
+    """A ROS 2 service client laid out as rmw_cyclonedds_cpp lays one out (see the module doc)."""
+
+    def __init__(self, dp, name, request, reply):
+        q = qos(True)
+        self.request = request
+        self.w = DataWriter(dp, Topic(dp, f"rq/{name}Request", request, qos=q), qos=q)
+        self.r = DataReader(dp, Topic(dp, f"rr/{name}Reply", reply, qos=q), qos=q)
+        self.name = name
+        self.guid = random.getrandbits(63) | 1
+        self.seq = 0
+        self.replies = {}
+
+    def matched(self):
+        return bool(self.w.get_matched_subscriptions()) and bool(self.r.get_matched_publications())
+
+    def send(self, **fields):
+        self.seq += 1
+        self.w.write(self.request(guid=self.guid, seq=self.seq, **fields))
+        return self.seq
+
+    def reply(self, seq):
+        for s in self.r.take(N=100):
+            if s.guid == self.guid:  # as rmw_cyclonedds: replies to other clients are not ours
+                self.replies[s.seq] = s
+        return self.replies.pop(seq, None)
+
+
+def drive(dp, domain, secs):
+    world = World(dp, moving=False)
+    plan = straight_plan(0.0, 2.0)
+    # the plan, once a second (a late-matching node still gets one)
+    world.run(secs, on_tick=lambda k: world.plan_w.write(plan) if k % 10 == 0 else None)
+    driving = [c for c in world.cmds if abs(c[1]) + abs(c[2]) > 1e-6]
     if len(driving) < 10:
-        print(f"FAIL: {len(cmds)} cmd_vel received, {len(driving)} non-zero; is the node on domain {domain}?")
+        print(f"FAIL: {len(world.cmds)} cmd_vel received, {len(driving)} non-zero; is the node on domain {domain}?")
         return 1
     span = driving[-1][0] - driving[0][0]
     rate = (len(driving) - 1) / span if span > 0 else 0.0
@@ -250,6 +498,132 @@ def main():
     ok = 9.0 <= rate <= 11.0 and vmax <= 0.5 + 1e-6 and toward >= 0.9
     print("PASS" if ok else "FAIL")
     return 0 if ok else 1
+
+
+class Failed(Exception):
+    pass
+
+
+def check(ok, what):
+    if not ok:
+        raise Failed(what)
+
+
+def follow_path(dp, domain, node):
+    world = World(dp, moving=True)
+    action = "follow_path/_action/"
+    send_goal = ServiceClient(dp, action + "send_goal", SendGoalRequest, SendGoalResponse)
+    get_result = ServiceClient(dp, action + "get_result", GetResultRequest, GetResultResponse)
+    cancel = ServiceClient(dp, action + "cancel_goal", CancelGoalRequest, CancelGoalResponse)
+    get_params = ServiceClient(dp, node + "/get_parameters", GetParametersRequest, GetParametersResponse)
+    list_params = ServiceClient(dp, node + "/list_parameters", ListParametersRequest, ListParametersResponse)
+    fb_q = qos(True, depth=500)  # keep every feedback message of a goal
+    feedback_r = DataReader(dp, Topic(dp, "rt/" + action + "feedback", FeedbackMessage, qos=fb_q), qos=fb_q)
+    clients = [send_goal, get_result, cancel, get_params, list_params]
+    if not world.run(20.0, until=lambda: all(c.matched() for c in clients)):
+        missing = [c.name for c in clients if not c.matched()]
+        raise Failed(f"services not matched within 20 s: {missing}; is the node on domain {domain}?")
+
+    def await_reply(client, seq, timeout):
+        box = []
+
+        def arrived():
+            reply = client.reply(seq)
+            if reply is not None:
+                box.append(reply)
+            return bool(box)
+
+        world.run(timeout, until=arrived)
+        return box[0] if box else None
+
+    def call(client, timeout=5.0, **fields):
+        reply = await_reply(client, client.send(**fields), timeout)
+        check(reply is not None, f"no reply from {client.name} within {timeout} s")
+        return reply
+
+    def goal(x_end):
+        goal_id = UUID(list(random.randbytes(16)))
+        plan = straight_plan(world.x, x_end)
+        reply = call(send_goal, goal_id=goal_id, goal=FollowPathGoal(plan))
+        check(reply.accepted, f"goal to x = {x_end} rejected")
+        return goal_id, get_result.send(goal_id=goal_id)
+
+    # Goal 1: 1 m straight ahead; drive until the action succeeds.
+    goal_id, result_seq = goal(1.0)
+    t0 = time.time()
+    res = await_reply(get_result, result_seq, 20.0)
+    check(res is not None, f"goal 1: no result within 20 s; robot at ({world.x:.2f}, {world.y:.2f}), "
+          f"{len(world.cmds_after(t0))} cmd_vel since the goal, last {world.cmds[-1:]}")
+    t_done = time.time()
+    fb = [m.feedback for m in feedback_r.take(N=1000) if list(m.goal_id.uuid) == list(goal_id.uuid)]
+    err1 = math.hypot(world.x - 1.0, world.y)
+    check(res.status == SUCCEEDED and res.result.error_code == 0,
+          f"goal 1 ended with status {res.status}, error {res.result.error_code} {res.result.error_msg!r}")
+    check(len(fb) >= 5 and fb[0].distance_to_goal > fb[-1].distance_to_goal,
+          f"goal 1 feedback: {[round(f.distance_to_goal, 2) for f in fb]}")
+    world.run(1.0)
+    moving_after = [c for c in world.cmds_after(t_done + 0.3) if c[1] or c[2]]
+    last = world.cmds[-1]
+    check(not moving_after and not (last[1] or last[2]),
+          f"{len(moving_after)} non-zero cmd_vel later than 0.3 s after success, last {last}")
+    print(f"cyclone peer: goal 1 SUCCEEDED after {t_done - t0:.1f} s, {err1:.3f} m from the goal, "
+          f"{len(fb)} feedback messages (distance {fb[0].distance_to_goal:.2f} -> {fb[-1].distance_to_goal:.2f} m)")
+
+    # Goal 2: 1.5 m further; cancel it while the robot drives.
+    goal_id, result_seq = goal(world.x + 1.5)
+    t_goal = time.time()
+    world.run(1.5)
+    driving = [c for c in world.cmds_after(t_goal) if c[1] > 0.05]
+    check(len(driving) >= 5, f"goal 2: only {len(driving)} driving commands in 1.5 s")
+    t_cancel = time.time()
+    reply = call(cancel, goal_info=GoalInfo(goal_id, Time()))
+    canceling = [list(g.goal_id.uuid) for g in reply.goals_canceling]
+    check(reply.return_code == 0 and list(goal_id.uuid) in canceling,
+          f"cancel answered return_code {reply.return_code}, canceling {len(canceling)} goals")
+    res = await_reply(get_result, result_seq, 5.0)
+    check(res is not None, "goal 2: no result within 5 s of the cancel")
+    check(res.status == CANCELED, f"goal 2 ended with status {res.status}, not CANCELED")
+    world.run(1.0)
+    # The node publishes a zero twist when it stops (and then stays quiet, as Nav2's controller does).
+    after = world.cmds_after(t_cancel)
+    stops = [c for c in after if not (c[1] or c[2])]
+    moving_late = [c for c in world.cmds_after(t_cancel + 0.3) if c[1] or c[2]]
+    check(stops and stops[0][0] <= t_cancel + 0.3 and not moving_late and not (after[-1][1] or after[-1][2]),
+          f"after the cancel: first zero cmd_vel at +{stops[0][0] - t_cancel if stops else float('nan'):.2f} s, "
+          f"{len(moving_late)} non-zero later than 0.3 s")
+    print(f"cyclone peer: goal 2 CANCELED after {t_cancel - t_goal:.1f} s of driving; "
+          f"zero cmd_vel {stops[0][0] - t_cancel:.2f} s after the cancel request, none moving after")
+    # ros2 param get / list (after the action: a failure here must not hide one there)
+    names = ["max_speed", "control_frequency", "xy_goal_tolerance"]
+    values = call(get_params, names=names).values
+    check(len(values) == 3 and all(v.type == PARAMETER_DOUBLE for v in values), f"get_parameters {names}: {values}")
+    max_speed, freq, tol = (v.double_value for v in values)
+    check(max_speed == 0.5 and freq == 10.0 and 0.0 < tol < 1.0, f"parameter values {max_speed} {freq} {tol}")
+    listed = call(list_params, prefixes=[], depth=0).result.names
+    check({"model_path", "max_speed", "use_sim_time"} <= set(listed), f"list_parameters gave {listed}")
+    print(f"cyclone peer: get_parameters max_speed={max_speed} control_frequency={freq} "
+          f"xy_goal_tolerance={tol}; list_parameters gave {len(listed)} names")
+
+    check(err1 <= tol + 0.05, f"goal 1 succeeded {err1:.3f} m from the goal (xy_goal_tolerance {tol})")
+    return 0
+
+
+def main():
+    domain = int(os.environ.get("ROS_DOMAIN_ID", "0"))
+    scenario = sys.argv[1] if len(sys.argv) > 1 else "drive"
+    dp = DomainParticipant(domain)
+    if scenario == "drive":
+        return drive(dp, domain, float(os.environ.get("CYCLONE_PEER_SECS", "8")))
+    if scenario == "follow_path":
+        try:
+            follow_path(dp, domain, os.environ.get("CYCLONE_PEER_NODE", "dfps_nav_local_planner"))
+        except Failed as e:
+            print(f"FAIL: {e}")
+            return 1
+        print("PASS")
+        return 0
+    print(f"cyclone_peer.py: unknown scenario {scenario!r} (drive or follow_path)", file=sys.stderr)
+    return 2
 
 
 if __name__ == "__main__":

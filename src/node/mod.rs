@@ -5,6 +5,7 @@
 //!
 //! - [`args`]: the ROS command line (`--ros-args`, `-p`, `--params-file`, `-r`, `__node:=`, `__ns:=`).
 //! - [`params`]: typed, validated, documented parameters.
+//! - [`param_services`]: the ROS parameter services (`ros2 param`), with the RMW's service mapping.
 //! - [`dds_env`]: `ROS_DOMAIN_ID`, `ROS_LOCALHOST_ONLY`, `ROS_AUTOMATIC_DISCOVERY_RANGE`.
 //! - [`qos`]: the QoS of every topic, chosen to match Nav2's and the usual drivers' endpoints.
 //! - [`control`]: goal handling and the per-tick safety rules, free of I/O.
@@ -15,6 +16,7 @@ pub mod bench;
 pub mod control;
 pub mod dds_env;
 pub mod harness;
+pub mod param_services;
 pub mod params;
 pub mod planner_api;
 pub mod qos;

@@ -14,6 +14,7 @@
 //! | `/clock` (reader, use_sim_time) | best effort | volatile | last 1 | rclcpp ClockQoS; Gazebo/ros_gz bridges |
 //! | `cmd_vel` (writer)  | reliable    | volatile        | last 1  | base controllers (default reliable readers) and best-effort readers |
 //! | `local_goal` (writer)| reliable   | volatile        | last 1  | RViz (either reliability)                 |
+//! | services (parameters, `follow_path`) | reliable | volatile | last 10 | rclcpp's service clients (`ServicesQoS`) |
 
 use ros2_client::qos::{Durability, History, QosProfile, Reliability, WhenFull};
 use std::time::Duration;
@@ -52,10 +53,13 @@ pub const CLOCK: QosProfile = reader(false, Durability::Volatile, 1);
 /// would not match), volatile, keep last 1.
 pub const COMMAND: QosProfile = reader(true, Durability::Volatile, 1);
 
+/// Services (the parameter services): rclcpp's `ServicesQoS` (reliable, volatile, keep last 10).
+pub const SERVICE: QosProfile = reader(true, Durability::Volatile, 10);
+
 /// The `follow_path` action's endpoints, as rclcpp's action defaults: services reliable volatile, feedback
 /// reliable volatile, status reliable transient local (action clients read status transient local).
 pub fn action_server() -> ros2_client::action::ActionServerQosPolicies {
-    let service = reader(true, Durability::Volatile, 10);
+    let service = SERVICE;
     ros2_client::action::ActionServerQosPolicies {
         goal_service: service.clone(),
         result_service: service.clone(),
@@ -67,7 +71,7 @@ pub fn action_server() -> ros2_client::action::ActionServerQosPolicies {
 
 /// Client-side counterpart of [`action_server`], for tests and tools.
 pub fn action_client() -> ros2_client::action::ActionClientQosPolicies {
-    let service = reader(true, Durability::Volatile, 10);
+    let service = SERVICE;
     ros2_client::action::ActionClientQosPolicies {
         goal_service: service.clone(),
         result_service: service.clone(),

@@ -10,6 +10,7 @@
 use super::args::{self, RosArgs, RosArgsError};
 use super::control::{Controller, Finished, GoalEnd, GoalLimits, TickOutput};
 use super::dds_env::{DdsEnv, DdsEnvError};
+use super::param_services::{ParamServices, ParamTable};
 use super::params::{NodeParams, ParamError};
 use super::planner_api::PlannerCore;
 use super::{qos, Wire};
@@ -340,21 +341,10 @@ pub(crate) fn publisher<T: RosMessage + 'static>(
     create(&format!("publisher on {topic}"), node.create_publisher::<Wire<T>>(&t, Some(qos)))
 }
 
-/// Declare every parameter on the ROS node with its start-up value; run-time changes are refused.
-fn node_options(p: &NodeParams) -> NodeOptions {
-    let values = current_values(p);
-    let mut o = NodeOptions::new().enable_rosout(false).start_parameter_services(true);
-    for (k, v) in &values {
-        o = o.declare_parameter(k, v.clone());
-    }
-    let initial = values.clone();
-    o.parameter_validator(Box::new(move |name: &str, value: &ParameterValue| match initial.get(name) {
-        Some(v) if v == value => Ok(()),
-        Some(_) => Err(format!(
-            "{name} is read once at start-up; set it in the params file or with `-p {name}:=…` and restart the node"
-        )),
-        None => Err(format!("{name} is not a parameter of this node")),
-    }))
+/// The ROS node's options. Its parameter services are this crate's own ([`ParamServices`]): ros2-client's
+/// would always use Fast DDS's service mapping.
+fn node_options() -> NodeOptions {
+    NodeOptions::new().enable_rosout(false).start_parameter_services(false)
 }
 
 fn current_values(p: &NodeParams) -> BTreeMap<String, ParameterValue> {
@@ -462,7 +452,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     let tp = &setup.topics;
     let node_name = NodeName::new(&setup.namespace, &setup.name)
         .map_err(|e| NodeError::Name { name: setup.name.clone(), reason: format!("{e:?}") })?;
-    let mut node = create("the ROS node", ctx.new_node(node_name, node_options(p)))?;
+    let mut node = create("the ROS node", ctx.new_node(node_name, node_options()))?;
 
     let scan_sub = subscribe::<msgs::LaserScan>(&mut node, &tp.scan, qos::SCAN)?;
     let odom_sub = subscribe::<msgs::Odometry>(&mut node, &tp.odom, qos::ODOM)?;
@@ -486,8 +476,13 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         ),
     )?;
     let server = Rc::new(AsyncActionServer::new(server));
+    let params =
+        create("the parameter services", ParamServices::create(&mut node, setup.dds.service_mapping, qos::SERVICE))?;
+    // Tasks that hold DDS entities; they end before the node does (see the end of this function).
+    let mut background =
+        vec![spawn_watched("parameter services", log, params.serve(ParamTable::new(current_values(p))))];
     let spinner = create("the node spinner", node.spinner())?;
-    spawn_watched("ROS spinner", log, async move {
+    let spinner = spawn_watched("ROS spinner", log, async move {
         if let Err(e) = spinner.spin().await {
             error!("ROS spinner stopped: {e:?}");
         }
@@ -499,7 +494,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     {
         let server = Rc::clone(&server);
         let tx = ev_tx.clone();
-        spawn_watched("follow_path goals", log, async move {
+        background.push(spawn_watched("follow_path goals", log, async move {
             loop {
                 let h = match server.receive_new_goal().await {
                     Ok(h) => h,
@@ -525,12 +520,12 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
                     Err(e) => warn!("follow_path: starting a goal failed: {e:?}"),
                 }
             }
-        });
+        }));
     }
     {
         let server = Rc::clone(&server);
         let tx = ev_tx.clone();
-        spawn_watched("follow_path cancels", log, async move {
+        background.push(spawn_watched("follow_path cancels", log, async move {
             loop {
                 match server.receive_cancel_request().await {
                     Ok(c) => {
@@ -545,12 +540,12 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
                     Err(e) => warn!("follow_path: receiving a cancel request failed: {e:?}"),
                 }
             }
-        });
+        }));
     }
     // Results go out one at a time: ros2-client's send_result_response waits for the client's
     // get_result request, and concurrent waits could swallow each other's requests.
     let (res_tx, mut res_rx) = mpsc::unbounded_channel::<(ExecutingGoalHandle<L::Goal>, GoalEnd)>();
-    let results_done = {
+    let mut results_done = {
         let server = Rc::clone(&server);
         spawn_watched("follow_path results", log, async move {
             while let Some((handle, end)) = res_rx.recv().await {
@@ -607,7 +602,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         if opts.tick_on_clock {
             let cell = Rc::clone(&sim_clock);
             let sample = Rc::clone(&clock_sample);
-            spawn_watched("/clock", log, async move {
+            background.push(spawn_watched("/clock", log, async move {
                 let s = clock_sub.async_stream();
                 futures::pin_mut!(s);
                 while let Some(r) = s.next().await {
@@ -619,7 +614,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
                         Err(e) => debug!("/clock: {e:?}"),
                     }
                 }
-            });
+            }));
         } else {
             clock_reader = Some(clock_sub);
         }
@@ -640,12 +635,16 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
             node.time_now_not_simulated().to_nanos() as f64 * 1e-9
         }
     };
-    let publish = RefCell::new(Publisher {
+    let publish = Publisher {
         cmd: cmd_pub,
         goal: goal_pub,
         base_frame: p.base_frame.clone(),
+        goal_matched: std::cell::Cell::new(false),
         goal_unheard: std::cell::Cell::new(0),
-    });
+    };
+    // Until a `local_goal` subscriber has matched once, ros2-client does not know the writer and logs an
+    // error for every subscriber count asked; so ask only after this resolves.
+    let mut goal_heard = Box::pin(publish.goal.wait_for_subscription(&node).fuse());
 
     let mut ticker = super::ticker::Ticker::new(Duration::from_secs_f64(1.0 / p.control_frequency));
     debug!("control tick: {}", if ticker.is_timerfd() { "timerfd" } else { "tokio interval" });
@@ -674,12 +673,12 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
             info!("{l}");
         }
         if let Some(v) = out.cmd_vel {
-            if publish.borrow().cmd_vel(v, now) {
+            if publish.cmd_vel(v, now) {
                 stats.cmd_vel_published += 1;
             }
         }
         if let Some(g) = out.local_goal {
-            publish.borrow().local_goal(g, now, &node);
+            publish.local_goal(g, now, &node);
         }
         let fb =
             out.feedback.and_then(|(k, d, s)| goals.iter().find(|(gk, _)| *gk == k).map(|(_, h)| (h.clone(), d, s)));
@@ -716,6 +715,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
                 }
                 Err(e) => throttle.report("scan", format!("{e:?}")),
             },
+            () = &mut goal_heard, if !publish.goal_matched.get() => publish.goal_matched.set(true),
             Some(ev) = ev_rx.recv() => {
                 refresh_clock();
                 inputs.drain(&mut planner, &mut ctl, now_s(&node), &mut throttle, &mut stats);
@@ -782,15 +782,30 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         finish(&mut goals, &res_tx, f);
     }
     let now = now_s(&node);
-    if publish.borrow().cmd_vel([0.0, 0.0], now) {
+    if publish.cmd_vel([0.0, 0.0], now) {
         stats.cmd_vel_published += 1;
     }
     info!("shutting down: published a final zero twist on {}", tp.cmd_vel);
     drop(res_tx);
     // Give a pending result (for the aborted goal) a moment to reach its client.
-    let _ = tokio::time::timeout(Duration::from_millis(500), results_done).await;
+    let _ = tokio::time::timeout(Duration::from_millis(500), &mut results_done).await;
     // Let the reliable writer deliver the final stop before the participant goes away.
     tokio::time::sleep(Duration::from_millis(100)).await;
+    // End the tasks, so that their readers, writers and servers go before the participant:
+    // an entity dropped after its participant makes RustDDS log an error for each.
+    if !results_done.is_finished() {
+        background.push(results_done); // polled to completion above would panic if awaited again
+    }
+    for task in &background {
+        task.abort();
+    }
+    for task in background {
+        let _ = task.await;
+    }
+    // Dropping the node tells its spinner to stop.
+    drop(goal_heard);
+    drop(node);
+    let _ = tokio::time::timeout(Duration::from_secs(1), spinner).await;
     Ok(stats)
 }
 
@@ -917,6 +932,8 @@ struct Publisher {
     cmd: CmdVelPub,
     goal: ros2_client::Publisher<Wire<msgs::PoseStamped>>,
     base_frame: String,
+    /// Whether a `local_goal` subscriber has matched at least once.
+    goal_matched: std::cell::Cell<bool>,
     /// `local_goal`s skipped since the last one written while no subscriber was matched.
     goal_unheard: std::cell::Cell<u32>,
 }
@@ -950,7 +967,7 @@ impl Publisher {
     /// Publish the lookahead point for RViz: every tick while someone subscribes, else one tick in
     /// [`UNHEARD_GOAL_EVERY`].
     fn local_goal(&self, g: [f64; 2], now: f64, node: &Node) {
-        if self.goal.get_subscription_count(node) == 0 {
+        if !self.goal_matched.get() || self.goal.get_subscription_count(node) == 0 {
             let n = self.goal_unheard.get();
             self.goal_unheard.set((n + 1) % UNHEARD_GOAL_EVERY);
             if n != 0 {
