@@ -30,7 +30,7 @@ fn cyclone_available() -> bool {
 
 /// Start the Cyclone peer with `scenario`, then the real `local_planner` (with `RMW_IMPLEMENTATION` set as a
 /// Cyclone system sets it), and demand that the peer passes and the node leaves cleanly on SIGINT.
-fn run_against_cyclone_peer(test: &str, domain: u16, scenario: &str) {
+fn run_against_cyclone_peer(test: &str, domain: u16, scenario: &str, nav2_distro: &str) {
     if !cyclone_available() {
         eprintln!("SKIPPED {test}: python3 with the cyclonedds package is not installed");
         return;
@@ -38,7 +38,7 @@ fn run_against_cyclone_peer(test: &str, domain: u16, scenario: &str) {
     if !enter_netns(test, domain) {
         return;
     }
-    let dir = std::env::temp_dir().join(format!("dfps_nav_cyclone_{scenario}_{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("dfps_nav_cyclone_{scenario}_{nav2_distro}_{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let model = dir.join("goal_seeking.safetensors");
     common::goal_seeking_model(2.0, 1.0).save(&model).unwrap();
@@ -48,6 +48,7 @@ fn run_against_cyclone_peer(test: &str, domain: u16, scenario: &str) {
     let peer = Command::new("python3")
         .args([script, scenario])
         .env("CYCLONE_PEER_SECS", "8")
+        .env("CYCLONE_PEER_NAV2_DISTRO", nav2_distro)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -55,6 +56,7 @@ fn run_against_cyclone_peer(test: &str, domain: u16, scenario: &str) {
     std::thread::sleep(Duration::from_secs(1));
     let mut node = Command::new(env!("CARGO_BIN_EXE_local_planner"))
         .args(["--ros-args", "-p", &format!("model_path:={}", model.display())])
+        .args(["-p", &format!("nav2_distro:={nav2_distro}")])
         .env("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")
         .env("RUST_LOG", "warn")
         .spawn()
@@ -73,7 +75,7 @@ fn run_against_cyclone_peer(test: &str, domain: u16, scenario: &str) {
 /// Topics: scan, odometry, TF and a plan in; `cmd_vel` at 10 ± 1 Hz, ≤ 0.5 m/s, toward the goal.
 #[test]
 fn node_drives_from_a_cyclone_dds_peer() {
-    run_against_cyclone_peer("node_drives_from_a_cyclone_dds_peer", 68, "drive");
+    run_against_cyclone_peer("node_drives_from_a_cyclone_dds_peer", 68, "drive", "jazzy");
 }
 
 /// Services and actions, with rmw_cyclonedds's request header: `get_parameters` / `list_parameters` as
@@ -81,5 +83,12 @@ fn node_drives_from_a_cyclone_dds_peer() {
 /// to a stop, as Nav2's bt_navigator sends them.
 #[test]
 fn follow_path_and_parameters_from_a_cyclone_dds_peer() {
-    run_against_cyclone_peer("follow_path_and_parameters_from_a_cyclone_dds_peer", 69, "follow_path");
+    run_against_cyclone_peer("follow_path_and_parameters_from_a_cyclone_dds_peer", 69, "follow_path", "jazzy");
+}
+
+/// The same with Humble's `FollowPath` layout (`nav2_distro: humble`): no `progress_checker_id` in the goal,
+/// no error code in the result.
+#[test]
+fn follow_path_humble_layout_from_a_cyclone_dds_peer() {
+    run_against_cyclone_peer("follow_path_humble_layout_from_a_cyclone_dds_peer", 70, "follow_path", "humble");
 }

@@ -13,7 +13,8 @@ sequence number, echoed in the reply). Two scenarios:
 * `follow_path`: what Nav2's bt_navigator and `ros2 param` do. Read parameters through the node's
   `get_parameters` / `list_parameters` services; send a `follow_path` goal and move a simulated robot by
   the commands until the action SUCCEEDS at the goal; send a second goal, cancel it, and pass when it ends
-  CANCELED and the commands drop to zero.
+  CANCELED and the commands drop to zero. Jazzy's FollowPath layout, or Humble's with
+  CYCLONE_PEER_NAV2_DISTRO=humble (start the node with `-p nav2_distro:=humble` then).
 
     pip install cyclonedds        # the C library comes inside the wheel
     export ROS_DOMAIN_ID=42 ROS_LOCALHOST_ONLY=1 RMW_IMPLEMENTATION=rmw_cyclonedds_cpp
@@ -282,6 +283,41 @@ class GetResultResponse(IdlStruct, typename=ros_if("nav2_msgs", "action", "Follo
     result: FollowPathResult = field(default_factory=FollowPathResult)
 
 
+# Humble's layout of the same types: no `progress_checker_id`, and a result with no error code.
+
+
+@dataclass
+@annotate.final
+class FollowPathGoalHumble(IdlStruct, typename=ros_if("nav2_msgs", "action", "FollowPath_Goal")):
+    path: Path = field(default_factory=Path)
+    controller_id: str = ""
+    goal_checker_id: str = ""
+
+
+@dataclass
+@annotate.final
+class FollowPathResultHumble(IdlStruct, typename=ros_if("nav2_msgs", "action", "FollowPath_Result")):
+    result: Empty = field(default_factory=Empty)
+
+
+@dataclass
+@annotate.final
+class SendGoalRequestHumble(IdlStruct, typename=ros_if("nav2_msgs", "action", "FollowPath_SendGoal_Request")):
+    guid: uint64 = 0
+    seq: int64 = 0
+    goal_id: UUID = field(default_factory=UUID)
+    goal: FollowPathGoalHumble = field(default_factory=FollowPathGoalHumble)
+
+
+@dataclass
+@annotate.final
+class GetResultResponseHumble(IdlStruct, typename=ros_if("nav2_msgs", "action", "FollowPath_GetResult_Response")):
+    guid: uint64 = 0
+    seq: int64 = 0
+    status: int8 = 0
+    result: FollowPathResultHumble = field(default_factory=FollowPathResultHumble)
+
+
 @dataclass
 @annotate.final
 class CancelGoalRequest(IdlStruct, typename=ros_if("action_msgs", "srv", "CancelGoal_Request")):
@@ -509,11 +545,13 @@ def check(ok, what):
         raise Failed(what)
 
 
-def follow_path(dp, domain, node):
+def follow_path(dp, domain, node, distro):
     world = World(dp, moving=True)
     action = "follow_path/_action/"
-    send_goal = ServiceClient(dp, action + "send_goal", SendGoalRequest, SendGoalResponse)
-    get_result = ServiceClient(dp, action + "get_result", GetResultRequest, GetResultResponse)
+    humble = distro == "humble"
+    send_goal = ServiceClient(dp, action + "send_goal", SendGoalRequestHumble if humble else SendGoalRequest, SendGoalResponse)
+    get_result = ServiceClient(dp, action + "get_result", GetResultRequest, GetResultResponseHumble if humble else GetResultResponse)
+    new_goal = FollowPathGoalHumble if humble else FollowPathGoal
     cancel = ServiceClient(dp, action + "cancel_goal", CancelGoalRequest, CancelGoalResponse)
     get_params = ServiceClient(dp, node + "/get_parameters", GetParametersRequest, GetParametersResponse)
     list_params = ServiceClient(dp, node + "/list_parameters", ListParametersRequest, ListParametersResponse)
@@ -544,7 +582,7 @@ def follow_path(dp, domain, node):
     def goal(x_end):
         goal_id = UUID(list(random.randbytes(16)))
         plan = straight_plan(world.x, x_end)
-        reply = call(send_goal, goal_id=goal_id, goal=FollowPathGoal(plan))
+        reply = call(send_goal, goal_id=goal_id, goal=new_goal(plan))
         check(reply.accepted, f"goal to x = {x_end} rejected")
         return goal_id, get_result.send(goal_id=goal_id)
 
@@ -557,8 +595,8 @@ def follow_path(dp, domain, node):
     t_done = time.time()
     fb = [m.feedback for m in feedback_r.take(N=1000) if list(m.goal_id.uuid) == list(goal_id.uuid)]
     err1 = math.hypot(world.x - 1.0, world.y)
-    check(res.status == SUCCEEDED and res.result.error_code == 0,
-          f"goal 1 ended with status {res.status}, error {res.result.error_code} {res.result.error_msg!r}")
+    error = "" if humble else f", error {res.result.error_code} {res.result.error_msg!r}"
+    check(res.status == SUCCEEDED and (humble or res.result.error_code == 0), f"goal 1 ended with status {res.status}{error}")
     check(len(fb) >= 5 and fb[0].distance_to_goal > fb[-1].distance_to_goal,
           f"goal 1 feedback: {[round(f.distance_to_goal, 2) for f in fb]}")
     world.run(1.0)
@@ -616,7 +654,8 @@ def main():
         return drive(dp, domain, float(os.environ.get("CYCLONE_PEER_SECS", "8")))
     if scenario == "follow_path":
         try:
-            follow_path(dp, domain, os.environ.get("CYCLONE_PEER_NODE", "dfps_nav_local_planner"))
+            distro = os.environ.get("CYCLONE_PEER_NAV2_DISTRO", "jazzy")
+            follow_path(dp, domain, os.environ.get("CYCLONE_PEER_NODE", "dfps_nav_local_planner"), distro)
         except Failed as e:
             print(f"FAIL: {e}")
             return 1

@@ -55,6 +55,8 @@ pub struct BenchResult {
     pub tick_latency_us_max: f64,
     /// Timer ticks in phase 1.
     pub inprocess_timer_ticks: usize,
+    /// Timer periods that passed without a tick in phase 1 (a late tick skips them, never bunches).
+    pub inprocess_ticks_missed: u64,
     /// p99 of |period − 100 ms| of the node's own 10 Hz timer in phase 1 (under `scan_hz` load), ms.
     pub inprocess_period_jitter_ms_p99: f64,
     /// `cmd_vel` messages timed in phase 2.
@@ -104,7 +106,7 @@ impl BenchResult {
     pub fn summary(&self) -> String {
         format!(
             "scan→cmd_vel latency over {} ticks: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; in-process 10 Hz timer \
-             jitter p99 {:.2} ms; node process at 10 Hz: cmd_vel {:.2} Hz, period jitter p50 {:.2} / p99 {:.2} / max {:.2} ms \
+             jitter p99 {:.2} ms, {} ticks missed; node process at 10 Hz: cmd_vel {:.2} Hz, period jitter p50 {:.2} / p99 {:.2} / max {:.2} ms \
              (source stamps p99 {:.2} ms; a bare sleep loop p99 {:.2} ms), RSS {:.1} MB \
              (peak {:.1}), CPU {:.2}% of one core ({:.2}% idle), {:.1} wake-ups/s ({:.1} idle), clean shutdown: {}",
             self.ticks,
@@ -112,6 +114,7 @@ impl BenchResult {
             self.tick_latency_us_p99,
             self.tick_latency_us_max,
             self.inprocess_period_jitter_ms_p99,
+            self.inprocess_ticks_missed,
             self.cmd_vel_hz,
             self.period_jitter_ms_p50,
             self.period_jitter_ms_p99,
@@ -206,6 +209,7 @@ where
         tick_latency_us_p99: quantile(lat, 0.99),
         tick_latency_us_max: quantile(lat, 1.0),
         inprocess_timer_ticks: stats.tick_times_s.len(),
+        inprocess_ticks_missed: stats.ticks_missed,
         inprocess_period_jitter_ms_p99: quantile(&timer_jitter, 0.99),
         cmd_vel_received: p2.arrivals,
         cmd_vel_hz: p2.hz,

@@ -494,10 +494,20 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     {
         let server = Rc::clone(&server);
         let tx = ev_tx.clone();
+        let distro = p.nav2_distro.clone();
         background.push(spawn_watched("follow_path goals", log, async move {
             loop {
                 let h = match server.receive_new_goal().await {
                     Ok(h) => h,
+                    Err(ros2_client::ReadError::Deserialization { reason }) => {
+                        // The usual cause: Humble's FollowPath goal lacks Jazzy's `progress_checker_id`.
+                        warn!(
+                            "follow_path: a goal could not be decoded ({reason}) and was dropped; the node expects \
+                             the {distro} FollowPath layout: set the parameter nav2_distro to the Nav2 release \
+                             that sends the goals (humble or jazzy) and check RMW_IMPLEMENTATION"
+                        );
+                        continue;
+                    }
                     Err(e) => {
                         warn!("follow_path: receiving a goal failed: {e:?}");
                         continue;
@@ -1038,7 +1048,10 @@ where
     let setup = NodeSetup::from_args(argv)?;
     let planner = make(&setup).map_err(NodeError::Planner)?;
     let stats = block_on_local(run(&setup, planner, RunOptions::default(), shutdown_signal()))??;
-    info!("stopped after {} ticks, {} cmd_vel messages", stats.ticks, stats.cmd_vel_published);
+    info!(
+        "stopped after {} ticks, {} cmd_vel messages; {} control periods skipped because a tick came late",
+        stats.ticks, stats.cmd_vel_published, stats.ticks_missed
+    );
     Ok(stats)
 }
 
