@@ -10,8 +10,8 @@ sequence number, echoed in the reply). Two scenarios:
 * `drive` (default): publish a 360-beam scan in free space, odometry, /tf, a latched /tf_static and a 2 m
   straight plan on `plan`; pass when `cmd_vel` (read with ROS's default reliable QoS) arrives at 10 +- 1 Hz,
   never exceeds 0.5 m/s and points toward the goal.
-* `follow_path`: what Nav2's bt_navigator and `ros2 param` do. Read parameters through the node's
-  `get_parameters` / `list_parameters` services; send a `follow_path` goal and move a simulated robot by
+* `follow_path`: what Nav2's bt_navigator and `ros2 param` do. Call the node's `get_parameters`,
+  `list_parameters`, `describe_parameters` and `set_parameters` services (a change must be refused); send a `follow_path` goal and move a simulated robot by
   the commands until the action SUCCEEDS at the goal; send a second goal, cancel it, and pass when it ends
   CANCELED and the commands drop to zero. Jazzy's FollowPath layout, or Humble's with
   CYCLONE_PEER_NAV2_DISTRO=humble (start the node with `-p nav2_distro:=humble` then).
@@ -390,6 +390,81 @@ class ListParametersResponse(IdlStruct, typename=ros_if("rcl_interfaces", "srv",
     result: ListParametersResult = field(default_factory=ListParametersResult)
 
 
+@dataclass
+@annotate.final
+class FloatingPointRange(IdlStruct, typename=ros("rcl_interfaces", "FloatingPointRange")):
+    from_value: float64 = 0.0
+    to_value: float64 = 0.0
+    step: float64 = 0.0
+
+
+@dataclass
+@annotate.final
+class IntegerRange(IdlStruct, typename=ros("rcl_interfaces", "IntegerRange")):
+    from_value: int64 = 0
+    to_value: int64 = 0
+    step: uint64 = 0
+
+
+@dataclass
+@annotate.final
+class ParameterDescriptor(IdlStruct, typename=ros("rcl_interfaces", "ParameterDescriptor")):
+    name: str = ""
+    type: uint8 = 0
+    description: str = ""
+    additional_constraints: str = ""
+    read_only: bool = False
+    dynamic_typing: bool = False
+    floating_point_range: sequence[FloatingPointRange, 1] = field(default_factory=list)
+    integer_range: sequence[IntegerRange, 1] = field(default_factory=list)
+
+
+@dataclass
+@annotate.final
+class DescribeParametersRequest(IdlStruct, typename=ros_if("rcl_interfaces", "srv", "DescribeParameters_Request")):
+    guid: uint64 = 0
+    seq: int64 = 0
+    names: sequence[str] = field(default_factory=list)
+
+
+@dataclass
+@annotate.final
+class DescribeParametersResponse(IdlStruct, typename=ros_if("rcl_interfaces", "srv", "DescribeParameters_Response")):
+    guid: uint64 = 0
+    seq: int64 = 0
+    descriptors: sequence[ParameterDescriptor] = field(default_factory=list)
+
+
+@dataclass
+@annotate.final
+class Parameter(IdlStruct, typename=ros("rcl_interfaces", "Parameter")):
+    name: str = ""
+    value: ParameterValue = field(default_factory=ParameterValue)
+
+
+@dataclass
+@annotate.final
+class SetParametersResult(IdlStruct, typename=ros("rcl_interfaces", "SetParametersResult")):
+    successful: bool = False
+    reason: str = ""
+
+
+@dataclass
+@annotate.final
+class SetParametersRequest(IdlStruct, typename=ros_if("rcl_interfaces", "srv", "SetParameters_Request")):
+    guid: uint64 = 0
+    seq: int64 = 0
+    parameters: sequence[Parameter] = field(default_factory=list)
+
+
+@dataclass
+@annotate.final
+class SetParametersResponse(IdlStruct, typename=ros_if("rcl_interfaces", "srv", "SetParameters_Response")):
+    guid: uint64 = 0
+    seq: int64 = 0
+    results: sequence[SetParametersResult] = field(default_factory=list)
+
+
 # action_msgs/GoalStatus codes and rcl_interfaces/ParameterType.PARAMETER_DOUBLE
 SUCCEEDED, CANCELED, PARAMETER_DOUBLE = 4, 5, 3
 
@@ -555,9 +630,11 @@ def follow_path(dp, domain, node, distro):
     cancel = ServiceClient(dp, action + "cancel_goal", CancelGoalRequest, CancelGoalResponse)
     get_params = ServiceClient(dp, node + "/get_parameters", GetParametersRequest, GetParametersResponse)
     list_params = ServiceClient(dp, node + "/list_parameters", ListParametersRequest, ListParametersResponse)
+    describe = ServiceClient(dp, node + "/describe_parameters", DescribeParametersRequest, DescribeParametersResponse)
+    set_params = ServiceClient(dp, node + "/set_parameters", SetParametersRequest, SetParametersResponse)
     fb_q = qos(True, depth=500)  # keep every feedback message of a goal
     feedback_r = DataReader(dp, Topic(dp, "rt/" + action + "feedback", FeedbackMessage, qos=fb_q), qos=fb_q)
-    clients = [send_goal, get_result, cancel, get_params, list_params]
+    clients = [send_goal, get_result, cancel, get_params, list_params, describe, set_params]
     if not world.run(20.0, until=lambda: all(c.matched() for c in clients)):
         missing = [c.name for c in clients if not c.matched()]
         raise Failed(f"services not matched within 20 s: {missing}; is the node on domain {domain}?")
@@ -639,8 +716,16 @@ def follow_path(dp, domain, node, distro):
     check(max_speed == 0.5 and freq == 10.0 and 0.0 < tol < 1.0, f"parameter values {max_speed} {freq} {tol}")
     listed = call(list_params, prefixes=[], depth=0).result.names
     check({"model_path", "max_speed", "use_sim_time"} <= set(listed), f"list_parameters gave {listed}")
+    desc = call(describe, names=["max_speed"]).descriptors
+    check(len(desc) == 1 and desc[0].type == PARAMETER_DOUBLE and desc[0].read_only and "m/s" in desc[0].description,
+          f"describe_parameters max_speed: {desc}")
+    change = Parameter("max_speed", ParameterValue(type=PARAMETER_DOUBLE, double_value=0.3))
+    refused = call(set_params, parameters=[change]).results
+    check(len(refused) == 1 and not refused[0].successful and "restart" in refused[0].reason,
+          f"set_parameters max_speed:=0.3 answered {refused}")
     print(f"cyclone peer: get_parameters max_speed={max_speed} control_frequency={freq} "
-          f"xy_goal_tolerance={tol}; list_parameters gave {len(listed)} names")
+          f"xy_goal_tolerance={tol}; list_parameters gave {len(listed)} names; "
+          f"describe: {desc[0].description!r}; set max_speed:=0.3 refused: {refused[0].reason!r}")
 
     check(err1 <= tol + 0.05, f"goal 1 succeeded {err1:.3f} m from the goal (xy_goal_tolerance {tol})")
     return 0
