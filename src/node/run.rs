@@ -1041,8 +1041,11 @@ where
 {
     // RustDDS and ros2-client log routine events (large datagrams, requests without a related sample
     // identity) at warn level; keep the node's own log readable unless the user asks for them via RUST_LOG.
+    // udp_listener's only error is at exit with a loopback-only config: RustDDS 0.15 leaves the multicast
+    // group on INADDR_ANY after joining it on 127.0.0.1, which fails harmlessly.
     let _ = env_logger::Builder::from_env(
-        env_logger::Env::default().default_filter_or("info,rustdds=error,ros2_client=error"),
+        env_logger::Env::default()
+            .default_filter_or("info,rustdds=error,rustdds::network::udp_listener=off,ros2_client=error"),
     )
     .try_init();
     let setup = NodeSetup::from_args(argv)?;
