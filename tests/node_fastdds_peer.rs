@@ -1,0 +1,82 @@
+//! Wire compatibility with eProsima Fast DDS, the DDS under ROS 2's default RMW (`rmw_fastrtps_cpp`, Humble and
+//! Jazzy): the real `local_planner` binary is driven by `launch_docs/interop/fastdds_peer.cpp`, a Fast DDS
+//! program that publishes a 360-beam scan, odometry, `/tf`, a latched `/tf_static` and a plan as rmw_fastrtps
+//! lays them out (`rt/` topics, `pkg::msg::dds_::Type_` names, little-endian CDR, ROS's QoS) and demands
+//! `cmd_vel` at 10 ± 1 Hz, ≤ 0.5 m/s, toward the goal.
+//!
+//! Needs a C++ compiler and the Fast DDS library (`apt-get install g++ libfastrtps-dev`; `.ci/run` installs
+//! them when apt can). Without them the test says so on stderr and passes: it cannot check anything then.
+
+#[path = "common/mod.rs"]
+mod common;
+// Only `enter_netns` is used here; the harness it re-exports serves the other DDS tests.
+#[allow(unused_imports)]
+mod node_support;
+
+use node_support::enter_netns;
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::Duration;
+
+/// Build the peer into the target's scratch dir; `Err` (the reason) when Fast DDS or g++ is missing.
+fn build_peer() -> Result<PathBuf, String> {
+    if !std::path::Path::new("/usr/include/fastdds/dds/domain/DomainParticipant.hpp").exists() {
+        return Err("the Fast DDS headers are not installed (apt-get install libfastrtps-dev)".into());
+    }
+    let src = concat!(env!("CARGO_MANIFEST_DIR"), "/launch_docs/interop/fastdds_peer.cpp");
+    let exe = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("fastdds_peer");
+    let out = Command::new("g++")
+        .args(["-std=c++17", "-O1", src, "-lfastrtps", "-lfastcdr", "-o"])
+        .arg(&exe)
+        .output()
+        .map_err(|e| format!("cannot run g++: {e}"))?;
+    if !out.status.success() {
+        // Headers present but the build fails: that is a bug in the peer, not a missing dependency.
+        panic!("building {src} failed:\n{}", String::from_utf8_lossy(&out.stderr));
+    }
+    Ok(exe)
+}
+
+#[test]
+fn node_drives_from_a_fastdds_peer() {
+    const TEST: &str = "node_drives_from_a_fastdds_peer";
+    const DOMAIN: u16 = 71;
+    let peer_exe = match build_peer() {
+        Ok(p) => p,
+        Err(why) => {
+            eprintln!("SKIPPED {TEST}: {why}");
+            return;
+        }
+    };
+    if !enter_netns(TEST, DOMAIN) {
+        return;
+    }
+    let dir = std::env::temp_dir().join(format!("dfps_nav_fastdds_{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let model = dir.join("goal_seeking.safetensors");
+    common::goal_seeking_model(2.0, 1.0).save(&model).unwrap();
+
+    // The peer starts first, so its latched /tf_static reaches the node only as a late joiner would get it.
+    // Fast DDS's discovery takes 2–3 s to match the node here, so the peer runs 10 s.
+    let peer = Command::new(&peer_exe)
+        .arg("10")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("start the Fast DDS peer");
+    std::thread::sleep(Duration::from_secs(1));
+    let mut node = Command::new(env!("CARGO_BIN_EXE_local_planner"))
+        .args(["--ros-args", "-p", &format!("model_path:={}", model.display())])
+        .env("RUST_LOG", "warn")
+        .spawn()
+        .expect("start local_planner");
+    let out = peer.wait_with_output().expect("wait for the peer");
+    let _ = Command::new("kill").args(["-INT", &node.id().to_string()]).status();
+    let node_status = node.wait().expect("wait for local_planner");
+    let _ = std::fs::remove_dir_all(&dir);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{stdout}");
+    assert!(out.status.success(), "the Fast DDS peer failed ({}):\n{stdout}\n{stderr}", out.status);
+    assert!(node_status.success(), "local_planner exited with {node_status} after SIGINT");
+}
