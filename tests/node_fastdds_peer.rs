@@ -2,7 +2,8 @@
 //! Jazzy): the real `local_planner` binary is driven by `launch_docs/interop/fastdds_peer.cpp`, a Fast DDS
 //! program that publishes a 360-beam scan, odometry, `/tf`, a latched `/tf_static` and a plan as rmw_fastrtps
 //! lays them out (`rt/` topics, `pkg::msg::dds_::Type_` names, little-endian CDR, ROS's QoS) and demands
-//! `cmd_vel` at 10 ± 1 Hz, ≤ 0.5 m/s, toward the goal.
+//! `cmd_vel` at 10 ± 1 Hz, ≤ 0.5 m/s, toward the goal. A second run drives the `follow_path` action and a
+//! parameter service with rmw_fastrtps's service layout.
 //!
 //! Needs a C++ compiler and the Fast DDS library (`apt-get install g++ libfastrtps-dev`; `.ci/run` installs
 //! them when apt can). Without them the test says so on stderr and passes: it cannot check anything then.
@@ -37,29 +38,27 @@ fn build_peer() -> Result<PathBuf, String> {
     Ok(exe)
 }
 
-#[test]
-fn node_drives_from_a_fastdds_peer() {
-    const TEST: &str = "node_drives_from_a_fastdds_peer";
-    const DOMAIN: u16 = 71;
+/// Start the Fast DDS peer with `args`, then the real `local_planner` (no `RMW_IMPLEMENTATION`: Fast DDS's
+/// layout is the default), and demand that the peer passes and the node leaves cleanly on SIGINT.
+fn run_against_fastdds_peer(test: &str, domain: u16, args: &[&str]) {
     let peer_exe = match build_peer() {
         Ok(p) => p,
         Err(why) => {
-            eprintln!("SKIPPED {TEST}: {why}");
+            eprintln!("SKIPPED {test}: {why}");
             return;
         }
     };
-    if !enter_netns(TEST, DOMAIN) {
+    if !enter_netns(test, domain) {
         return;
     }
-    let dir = std::env::temp_dir().join(format!("dfps_nav_fastdds_{}", std::process::id()));
+    let dir = std::env::temp_dir().join(format!("dfps_nav_fastdds_{}_{}", args[0], std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let model = dir.join("goal_seeking.safetensors");
     common::goal_seeking_model(2.0, 1.0).save(&model).unwrap();
 
     // The peer starts first, so its latched /tf_static reaches the node only as a late joiner would get it.
-    // Fast DDS's discovery takes 2–3 s to match the node here, so the peer runs 10 s.
     let peer = Command::new(&peer_exe)
-        .arg("10")
+        .args(args)
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
@@ -67,6 +66,7 @@ fn node_drives_from_a_fastdds_peer() {
     std::thread::sleep(Duration::from_secs(1));
     let mut node = Command::new(env!("CARGO_BIN_EXE_local_planner"))
         .args(["--ros-args", "-p", &format!("model_path:={}", model.display())])
+        .env_remove("RMW_IMPLEMENTATION")
         .env("RUST_LOG", "warn")
         .spawn()
         .expect("start local_planner");
@@ -79,4 +79,18 @@ fn node_drives_from_a_fastdds_peer() {
     eprintln!("{stdout}");
     assert!(out.status.success(), "the Fast DDS peer failed ({}):\n{stdout}\n{stderr}", out.status);
     assert!(node_status.success(), "local_planner exited with {node_status} after SIGINT");
+}
+
+/// Topics: scan, odometry, TF and a plan in; `cmd_vel` at 10 ± 1 Hz, ≤ 0.5 m/s, toward the goal. Fast DDS's
+/// discovery takes 2–3 s to match the node here, so the peer runs 10 s.
+#[test]
+fn node_drives_from_a_fastdds_peer() {
+    run_against_fastdds_peer("node_drives_from_a_fastdds_peer", 71, &["drive", "10"]);
+}
+
+/// Services and actions as rmw_fastrtps lays them out (related sample identities, no payload header):
+/// `get_parameters`, a `follow_path` goal that succeeds at the goal with feedback, and one cancelled to a stop.
+#[test]
+fn follow_path_and_parameters_from_a_fastdds_peer() {
+    run_against_fastdds_peer("follow_path_and_parameters_from_a_fastdds_peer", 72, &["follow_path"]);
 }
