@@ -11,13 +11,12 @@
 
 #[path = "common/mod.rs"]
 mod common;
-// Only `enter_netns` is used here; the harness it re-exports serves the other DDS tests.
+// Only the process helpers are used here; the harness it re-exports serves the other DDS tests.
 #[allow(unused_imports)]
 mod node_support;
 
-use node_support::enter_netns;
+use node_support::{enter_netns, run_peer_against_node};
 use std::process::{Command, Stdio};
-use std::time::Duration;
 
 fn cyclone_available() -> bool {
     Command::new("python3")
@@ -43,33 +42,13 @@ fn run_against_cyclone_peer(test: &str, domain: u16, scenario: &str, nav2_distro
     let model = dir.join("goal_seeking.safetensors");
     common::goal_seeking_model(2.0, 1.0).save(&model).unwrap();
 
-    // The peer starts first, so its latched /tf_static reaches the node only as a late joiner would get it.
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/launch_docs/interop/cyclone_peer.py");
-    let peer = Command::new("python3")
-        .args([script, scenario])
-        .env("CYCLONE_PEER_SECS", "8")
-        .env("CYCLONE_PEER_NAV2_DISTRO", nav2_distro)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start the Cyclone DDS peer");
-    std::thread::sleep(Duration::from_secs(1));
-    let mut node = Command::new(env!("CARGO_BIN_EXE_local_planner"))
-        .args(["--ros-args", "-p", &format!("model_path:={}", model.display())])
-        .args(["-p", &format!("nav2_distro:={nav2_distro}")])
-        .env("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp")
-        .env("RUST_LOG", "warn")
-        .spawn()
-        .expect("start local_planner");
-    let out = peer.wait_with_output().expect("wait for the peer");
-    let _ = Command::new("kill").args(["-INT", &node.id().to_string()]).status();
-    let node_status = node.wait().expect("wait for local_planner");
+    let mut peer = Command::new("python3");
+    peer.args([script, scenario]).env("CYCLONE_PEER_SECS", "8").env("CYCLONE_PEER_NAV2_DISTRO", nav2_distro);
+    run_peer_against_node(&mut peer, &model, |node| {
+        node.args(["-p", &format!("nav2_distro:={nav2_distro}")]).env("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp");
+    });
     let _ = std::fs::remove_dir_all(&dir);
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    eprintln!("{stdout}");
-    assert!(out.status.success(), "the Cyclone DDS peer failed ({}):\n{stdout}\n{stderr}", out.status);
-    assert!(node_status.success(), "local_planner exited with {node_status} after SIGINT");
 }
 
 /// Topics: scan, odometry, TF and a plan in; `cmd_vel` at 10 ± 1 Hz, ≤ 0.5 m/s, toward the goal.

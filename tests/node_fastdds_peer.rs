@@ -10,14 +10,13 @@
 
 #[path = "common/mod.rs"]
 mod common;
-// Only `enter_netns` is used here; the harness it re-exports serves the other DDS tests.
+// Only the process helpers are used here; the harness it re-exports serves the other DDS tests.
 #[allow(unused_imports)]
 mod node_support;
 
-use node_support::enter_netns;
+use node_support::{enter_netns, run_peer_against_node};
 use std::path::PathBuf;
-use std::process::{Command, Stdio};
-use std::time::Duration;
+use std::process::Command;
 
 /// Build the peer into the target's scratch dir; `Err` (the reason) when Fast DDS or g++ is missing.
 fn build_peer() -> Result<PathBuf, String> {
@@ -38,8 +37,8 @@ fn build_peer() -> Result<PathBuf, String> {
     Ok(exe)
 }
 
-/// Start the Fast DDS peer with `args`, then the real `local_planner` (no `RMW_IMPLEMENTATION`: Fast DDS's
-/// layout is the default), and demand that the peer passes and the node leaves cleanly on SIGINT.
+/// Run the Fast DDS peer with `args` against the real `local_planner` (no `RMW_IMPLEMENTATION`: Fast DDS's
+/// layout is the default).
 fn run_against_fastdds_peer(test: &str, domain: u16, args: &[&str]) {
     let peer_exe = match build_peer() {
         Ok(p) => p,
@@ -56,29 +55,10 @@ fn run_against_fastdds_peer(test: &str, domain: u16, args: &[&str]) {
     let model = dir.join("goal_seeking.safetensors");
     common::goal_seeking_model(2.0, 1.0).save(&model).unwrap();
 
-    // The peer starts first, so its latched /tf_static reaches the node only as a late joiner would get it.
-    let peer = Command::new(&peer_exe)
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .expect("start the Fast DDS peer");
-    std::thread::sleep(Duration::from_secs(1));
-    let mut node = Command::new(env!("CARGO_BIN_EXE_local_planner"))
-        .args(["--ros-args", "-p", &format!("model_path:={}", model.display())])
-        .env_remove("RMW_IMPLEMENTATION")
-        .env("RUST_LOG", "warn")
-        .spawn()
-        .expect("start local_planner");
-    let out = peer.wait_with_output().expect("wait for the peer");
-    let _ = Command::new("kill").args(["-INT", &node.id().to_string()]).status();
-    let node_status = node.wait().expect("wait for local_planner");
+    run_peer_against_node(Command::new(&peer_exe).args(args), &model, |node| {
+        node.env_remove("RMW_IMPLEMENTATION"); // Fast DDS's layout is the default
+    });
     let _ = std::fs::remove_dir_all(&dir);
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    eprintln!("{stdout}");
-    assert!(out.status.success(), "the Fast DDS peer failed ({}):\n{stdout}\n{stderr}", out.status);
-    assert!(node_status.success(), "local_planner exited with {node_status} after SIGINT");
 }
 
 /// Topics: scan, odometry, TF and a plan in; `cmd_vel` at 10 ± 1 Hz, ≤ 0.5 m/s, toward the goal. Fast DDS's

@@ -3,7 +3,9 @@
 #![allow(dead_code)]
 
 pub use dfps_nav::node::harness::*;
-use std::process::Command;
+use std::path::Path;
+use std::process::{Command, Stdio};
+use std::time::Duration;
 
 /// Set in the re-executed test process that runs inside the private network namespace.
 pub const NETNS_VAR: &str = "DFPS_NAV_TEST_IN_NETNS";
@@ -56,4 +58,25 @@ pub fn enter_netns(test_name: &str, domain: u16) -> bool {
         .expect("run the test inside unshare");
     assert!(status.success(), "{test_name} failed inside the network namespace ({status})");
     false
+}
+
+/// Run an interop `peer`, a separate process that plays robot, global planner and Nav2 and prints PASS or
+/// FAIL, against the real `local_planner` loading `model`. The node starts a second after the peer, so the
+/// peer's latched `/tf_static` reaches it only as a late joiner gets it; `node` adds arguments or
+/// environment to its command. Panics unless the peer exits 0 and the node exits 0 on SIGINT.
+pub fn run_peer_against_node(peer: &mut Command, model: &Path, node: impl FnOnce(&mut Command)) {
+    let peer = peer.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("start the peer");
+    std::thread::sleep(Duration::from_secs(1));
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_local_planner"));
+    cmd.args(["--ros-args", "-p", &format!("model_path:={}", model.display())]).env("RUST_LOG", "warn");
+    node(&mut cmd);
+    let mut node = cmd.spawn().expect("start local_planner");
+    let out = peer.wait_with_output().expect("wait for the peer");
+    let _ = Command::new("kill").args(["-INT", &node.id().to_string()]).status();
+    let node_status = node.wait().expect("wait for local_planner");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{stdout}");
+    assert!(out.status.success(), "the peer failed ({}):\n{stdout}\n{stderr}", out.status);
+    assert!(node_status.success(), "local_planner exited with {node_status} after SIGINT");
 }
