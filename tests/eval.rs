@@ -11,9 +11,7 @@ fn opts(seed: u64, episodes: usize) -> EvalOptions {
 
 #[test]
 fn same_seed_same_result_and_a_real_policy_scores() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("pd.safetensors");
-    common::goal_seeking_model(2.0, 1.5).save(&path).unwrap();
+    let (_dir, path) = common::goal_seeking_model_file(2.0, 1.5);
     let a = evaluate_file(&path, &opts(777, 40)).unwrap();
     let b = evaluate_file(&path, &opts(777, 40)).unwrap();
     assert_eq!(serde_json::to_string(&a).unwrap(), serde_json::to_string(&b).unwrap());
@@ -53,9 +51,7 @@ fn stochastic_eval_samples_the_gaussian_reproducibly() {
 
 #[test]
 fn render_writes_success_and_failure_drawings() {
-    let dir = tempfile::tempdir().unwrap();
-    let path = dir.path().join("pd.safetensors");
-    common::goal_seeking_model(2.0, 1.5).save(&path).unwrap();
+    let (dir, path) = common::goal_seeking_model_file(2.0, 1.5);
     let out = dir.path().join("fig5");
     let mut o = opts(5, 20);
     o.scenario = Scenario::Dynamic;

@@ -36,10 +36,7 @@ fn node_binary_remaps_drives_stops_serves_follow_path_and_exits_on_sigint() {
     if !enter_netns("node_binary_remaps_drives_stops_serves_follow_path_and_exits_on_sigint", DOMAIN) {
         return;
     }
-    let dir = std::env::temp_dir().join(format!("dfps_nav_node_binary_{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let model = dir.join("goal_seeking.safetensors");
-    common::goal_seeking_model(2.0, 1.0).save(&model).unwrap();
+    let (_dir, model) = common::goal_seeking_model_file(2.0, 1.0);
     let params = concat!(env!("CARGO_MANIFEST_DIR"), "/launch_docs/config/local_planner.yaml");
 
     block_on_local_ok(async {
@@ -247,7 +244,6 @@ fn node_binary_remaps_drives_stops_serves_follow_path_and_exits_on_sigint() {
         assert!(errors.is_empty(), "{} error lines, first: {:?}", errors.len(), &errors[..errors.len().min(3)]);
         result
     });
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 struct KillOnDrop(Option<std::process::Child>);

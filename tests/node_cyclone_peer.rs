@@ -37,10 +37,7 @@ fn run_against_cyclone_peer(test: &str, domain: u16, scenario: &str, nav2_distro
     if !enter_netns(test, domain) {
         return;
     }
-    let dir = std::env::temp_dir().join(format!("dfps_nav_cyclone_{scenario}_{nav2_distro}_{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let model = dir.join("goal_seeking.safetensors");
-    common::goal_seeking_model(2.0, 1.0).save(&model).unwrap();
+    let (_dir, model) = common::goal_seeking_model_file(2.0, 1.0);
 
     let script = concat!(env!("CARGO_MANIFEST_DIR"), "/launch_docs/interop/cyclone_peer.py");
     let mut peer = Command::new("python3");
@@ -48,7 +45,6 @@ fn run_against_cyclone_peer(test: &str, domain: u16, scenario: &str, nav2_distro
     run_peer_against_node(&mut peer, &model, |node| {
         node.args(["-p", &format!("nav2_distro:={nav2_distro}")]).env("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp");
     });
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// Topics: scan, odometry, TF and a plan in; `cmd_vel` at 10 ± 1 Hz, ≤ 0.5 m/s, toward the goal.

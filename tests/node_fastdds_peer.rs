@@ -50,15 +50,11 @@ fn run_against_fastdds_peer(test: &str, domain: u16, args: &[&str]) {
     if !enter_netns(test, domain) {
         return;
     }
-    let dir = std::env::temp_dir().join(format!("dfps_nav_fastdds_{}_{}", args[0], std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let model = dir.join("goal_seeking.safetensors");
-    common::goal_seeking_model(2.0, 1.0).save(&model).unwrap();
+    let (_dir, model) = common::goal_seeking_model_file(2.0, 1.0);
 
     run_peer_against_node(Command::new(&peer_exe).args(args), &model, |node| {
         node.env_remove("RMW_IMPLEMENTATION"); // Fast DDS's layout is the default
     });
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// Topics: scan, odometry, TF and a plan in; `cmd_vel` at 10 ± 1 Hz, ≤ 0.5 m/s, toward the goal. Fast DDS's

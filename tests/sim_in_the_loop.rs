@@ -28,9 +28,7 @@ fn closed_loop_over_dds_matches_in_process_runs() {
         return;
     }
     let t0 = Instant::now();
-    let dir = tempfile::tempdir().unwrap();
-    let model_path = dir.path().join("goal_seeker.safetensors");
-    common::goal_seeking_model(2.0, 1.5).save(&model_path).unwrap();
+    let (_dir, model_path) = common::goal_seeking_model_file(2.0, 1.5);
     let sim = SimConfig::default();
     let robot = SimRobotConfig::default();
     let seed = 2026;
@@ -153,9 +151,7 @@ fn sim_robot_drives_a_wall_clock_node_in_real_time() {
     if !enter_netns("sim_robot_drives_a_wall_clock_node_in_real_time", DOMAIN_RT) {
         return;
     }
-    let dir = tempfile::tempdir().unwrap();
-    let model_path = dir.path().join("goal_seeker.safetensors");
-    common::goal_seeking_model(2.0, 1.5).save(&model_path).unwrap();
+    let (_dir, model_path) = common::goal_seeking_model_file(2.0, 1.5);
     let sim = SimConfig { horizon: 120, ..Default::default() };
     let jobs = [
         Job { scenario: Scenario::Static, seed: 2026, episode: 0 },

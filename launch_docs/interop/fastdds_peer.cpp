@@ -193,7 +193,6 @@ struct CdrIn {
         pos += n;
         return s;
     }
-    void skip(size_t n) { pos += n; }
 };
 
 // The robot's side of the wire: scan, odometry and TF at 10 Hz, `cmd_vel` read back. With `moving`, a holonomic

@@ -42,15 +42,16 @@ impl ParamTable {
         ParamTable { entries }
     }
 
-    fn find(&self, name: &str) -> Option<&ParameterValue> {
-        self.entries.iter().find(|(k, _, _)| k == name).map(|(_, v, _)| v)
+    /// The value and description of `name`.
+    fn find(&self, name: &str) -> Option<(&ParameterValue, &'static str)> {
+        self.entries.iter().find(|(k, _, _)| k == name).map(|(_, v, doc)| (v, *doc))
     }
 
     /// `GetParameters`: the values of `names`, in order; an unknown name gets `PARAMETER_NOT_SET`, as in rclcpp.
     pub fn get(&self, names: &[String]) -> Vec<raw::ParameterValue> {
         names
             .iter()
-            .map(|n| raw::ParameterValue::from(self.find(n).cloned().unwrap_or(ParameterValue::NotSet)))
+            .map(|n| raw::ParameterValue::from(self.find(n).map_or(ParameterValue::NotSet, |(v, _)| v.clone())))
             .collect()
     }
 
@@ -87,8 +88,8 @@ impl ParamTable {
         names
             .iter()
             .map(|n| {
-                let (ptype, description, read_only) = match self.entries.iter().find(|(k, _, _)| k == n) {
-                    Some((_, v, doc)) => (raw::ParameterValue::from(v.clone()).ptype, doc.to_string(), true),
+                let (ptype, description, read_only) = match self.find(n) {
+                    Some((v, doc)) => (raw::ParameterValue::from(v.clone()).ptype, doc.to_string(), true),
                     None => (raw::ParameterType::NOT_SET, "not a parameter of this node".to_string(), false),
                 };
                 raw::ParameterDescriptor {
@@ -110,7 +111,7 @@ impl ParamTable {
     pub fn set(&self, p: &raw::Parameter) -> raw::SetParametersResult {
         let wanted = ParameterValue::from(p.value.clone());
         let (successful, reason) = match self.find(&p.name) {
-            Some(v) if *v == wanted => (true, String::new()),
+            Some((v, _)) if *v == wanted => (true, String::new()),
             Some(_) => (
                 false,
                 format!(

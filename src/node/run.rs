@@ -718,9 +718,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
             Some(r) = scan_stream.next(), if opts.tick_on_scan => match r {
                 Ok((Wire(scan), info)) => {
                     let taken = Instant::now();
-                    stats.scans += 1;
-                    let now = now_s(&node);
-                    planner.on_scan(&scan, inputs.arrival(now, &info));
+                    inputs.on_scan(&mut planner, &mut stats, &scan, &info, now_s(&node));
                     scan_tick = Some(taken);
                 }
                 Err(e) => throttle.report("scan", format!("{e:?}")),
@@ -867,6 +865,19 @@ impl Inputs {
         }
     }
 
+    /// Hand one scan to the planner, stamped with its arrival, and count it.
+    fn on_scan<P: PlannerCore>(
+        &self,
+        planner: &mut P,
+        stats: &mut RunStats,
+        scan: &msgs::LaserScan,
+        info: &ros2_client::MessageInfo,
+        now: f64,
+    ) {
+        stats.scans += 1;
+        planner.on_scan(scan, self.arrival(now, info));
+    }
+
     /// Apply every sample received since the last drain, oldest first: static transforms and transforms
     /// (a scan's or a plan's frame may need them), odometry, scans, speed limits, then the plan.
     fn drain<P: PlannerCore>(
@@ -896,10 +907,7 @@ impl Inputs {
         );
         drain_reader(
             &self.scan,
-            |scan, info| {
-                stats.scans += 1;
-                planner.on_scan(&scan, self.arrival(now, &info));
-            },
+            |scan, info| self.on_scan(planner, stats, &scan, &info, now),
             |e| throttle.report("scan", format!("{e:?}")),
         );
         let mut rejected = Vec::new();

@@ -9,6 +9,15 @@ use msg_bridge::msgs::{
     TransformStamped, Vector3,
 };
 
+/// [`goal_seeking_model`] saved as a model file in a fresh temporary directory, which is removed when the
+/// returned [`tempfile::TempDir`] drops (also when the test panics).
+pub fn goal_seeking_model_file(k_goal: f32, k_vel: f32) -> (tempfile::TempDir, std::path::PathBuf) {
+    let dir = tempfile::tempdir().expect("create a temporary directory");
+    let path = dir.path().join("goal_seeking.safetensors");
+    goal_seeking_model(k_goal, k_vel).save(&path).expect("write the goal-seeking model");
+    (dir, path)
+}
+
 /// A hand-built linear "policy": `a = k_goal · goal_rel − k_vel · v`, i.e. a PD controller toward the local
 /// goal. Not a trained model — a deterministic stand-in that lets plumbing tests check direction of travel.
 pub fn goal_seeking_model(k_goal: f32, k_vel: f32) -> PolicyModel {
