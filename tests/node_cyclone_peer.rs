@@ -4,7 +4,8 @@
 //! `/tf_static` and a plan through Cyclone DDS's C library exactly as rmw_cyclonedds lays them out
 //! (`rt/` topics, `pkg::msg::dds_::Type_` names, XCDR1) and demands `cmd_vel` at 10 ± 1 Hz, ≤ 0.5 m/s,
 //! toward the goal. A second run drives the `follow_path` action and the parameter services the same way,
-//! with rmw_cyclonedds's service layout.
+//! with rmw_cyclonedds's service layout, and reads the action's status topic with rcl_action's QoS
+//! (reliable, transient local, keep last 1), which rclcpp's action client must match before Nav2 sends a goal.
 //!
 //! Needs Python's `cyclonedds` package (`pip install cyclonedds`; `.ci/run` installs it when pip can).
 //! Without it the test says so on stderr and passes: it cannot check anything then.
@@ -55,7 +56,8 @@ fn node_drives_from_a_cyclone_dds_peer() {
 
 /// Services and actions, with rmw_cyclonedds's request header: `get_parameters` / `list_parameters` as
 /// `ros2 param` calls them, and a `follow_path` goal that succeeds at the goal and one that is cancelled
-/// to a stop, as Nav2's bt_navigator sends them.
+/// to a stop, as Nav2's bt_navigator sends them; the status topic must match, show each goal EXECUTING and then
+/// SUCCEEDED or CANCELED, and reach a late-joining reader.
 #[test]
 fn follow_path_and_parameters_from_a_cyclone_dds_peer() {
     run_against_cyclone_peer("follow_path_and_parameters_from_a_cyclone_dds_peer", 69, "follow_path", "jazzy");

@@ -3,7 +3,8 @@
 //! program that publishes a 360-beam scan, odometry, `/tf`, a latched `/tf_static` and a plan as rmw_fastrtps
 //! lays them out (`rt/` topics, `pkg::msg::dds_::Type_` names, little-endian CDR, ROS's QoS) and demands
 //! `cmd_vel` at 10 ± 1 Hz, ≤ 0.5 m/s, toward the goal. A second run drives the `follow_path` action and a
-//! parameter service with rmw_fastrtps's service layout.
+//! parameter service with rmw_fastrtps's service layout; the action's status topic, read with rcl_action's QoS
+//! (reliable, transient local, keep last 1), must match and show each goal's final status.
 //!
 //! Needs a C++ compiler and the Fast DDS library (`apt-get install g++ libfastrtps-dev`; `.ci/run` installs
 //! them when apt can). Without them the test says so on stderr and passes: it cannot check anything then.

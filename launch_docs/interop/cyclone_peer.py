@@ -11,9 +11,11 @@ sequence number, echoed in the reply). Two scenarios:
   straight plan on `plan`; pass when `cmd_vel` (read with ROS's default reliable QoS) arrives at 10 +- 1 Hz,
   never exceeds 0.5 m/s and points toward the goal.
 * `follow_path`: what Nav2's bt_navigator and `ros2 param` do. Call the node's `get_parameters`,
-  `list_parameters`, `describe_parameters` and `set_parameters` services (a change must be refused); send a `follow_path` goal and move a simulated robot by
-  the commands until the action SUCCEEDS at the goal; send a second goal, cancel it, and pass when it ends
-  CANCELED and the commands drop to zero. Jazzy's FollowPath layout, or Humble's with
+  `list_parameters`, `describe_parameters` and `set_parameters` services (a change must be refused); send
+  a `follow_path` goal and move a simulated robot by the commands until the action SUCCEEDS at the goal;
+  send a second goal, cancel it, and pass when it ends CANCELED and the commands drop to zero. The
+  action's status topic, read with rcl_action's QoS, must match, show each goal EXECUTING then SUCCEEDED
+  or CANCELED, and reach a late joiner. Jazzy's FollowPath layout, or Humble's with
   CYCLONE_PEER_NAV2_DISTRO=humble (start the node with `-p nav2_distro:=humble` then).
 
     pip install cyclonedds        # the C library comes inside the wheel
@@ -243,6 +245,19 @@ class GoalInfo(IdlStruct, typename=ros("action_msgs", "GoalInfo")):
     stamp: Time = field(default_factory=Time)
 
 
+@dataclass
+@annotate.final
+class GoalStatus(IdlStruct, typename=ros("action_msgs", "GoalStatus")):
+    goal_info: GoalInfo = field(default_factory=GoalInfo)
+    status: int8 = 0
+
+
+@dataclass
+@annotate.final
+class GoalStatusArray(IdlStruct, typename=ros("action_msgs", "GoalStatusArray")):
+    status_list: sequence[GoalStatus] = field(default_factory=list)
+
+
 # Requests and replies. `guid` and `seq` are rmw_cyclonedds's `cdds_request_header_t` (uint64 client id,
 # int64 sequence number), serialised in front of the ROS request in the same CDR stream; the server copies
 # both into its reply and the client keeps only replies carrying its own id.
@@ -466,7 +481,7 @@ class SetParametersResponse(IdlStruct, typename=ros_if("rcl_interfaces", "srv", 
 
 
 # action_msgs/GoalStatus codes and rcl_interfaces/ParameterType.PARAMETER_DOUBLE
-SUCCEEDED, CANCELED, PARAMETER_DOUBLE = 4, 5, 3
+EXECUTING, CANCELING, SUCCEEDED, CANCELED, PARAMETER_DOUBLE = 2, 3, 4, 5, 3
 
 
 XCDR1 = Policy.DataRepresentation(use_cdrv0_representation=True)  # what rmw_cyclonedds writes
@@ -514,6 +529,7 @@ class World:
         tf_static_w.write(TFMessage([tf("base_link", "laser", 0.0, 0.0, time.time())]))
         self._keep = tf_static_w  # a latched writer must outlive the samples it keeps for late joiners
         self.moving = moving
+        self.watched = []  # (reader, sink): readers taken every 5 ms, into sink as (arrival time, sample)
         self.x = self.y = self.vx = self.vy = 0.0
         self.cmds = []  # (arrival time, vx, vy)
 
@@ -547,6 +563,8 @@ class World:
                     self.cmds.append((time.time(), s.linear.x, s.linear.y))
                     if self.moving:
                         self.vx, self.vy = s.linear.x, s.linear.y
+                for reader, sink in self.watched:
+                    sink.extend((time.time(), s) for s in reader.take(N=100))
                 t = time.time()
                 if self.moving:
                     self.x += self.vx * (t - last)
@@ -634,10 +652,31 @@ def follow_path(dp, domain, node, distro):
     set_params = ServiceClient(dp, node + "/set_parameters", SetParametersRequest, SetParametersResponse)
     fb_q = qos(True, depth=500)  # keep every feedback message of a goal
     feedback_r = DataReader(dp, Topic(dp, "rt/" + action + "feedback", FeedbackMessage, qos=fb_q), qos=fb_q)
+    # The status topic with rcl_action's own QoS (reliable, transient local, keep last 1). rclcpp's action
+    # client counts this topic's and the feedback topic's publishers before it calls the server ready, so
+    # bt_navigator never sends a goal to a server whose status writer does not match this reader.
+    status_q = qos(True, latched=True, depth=1)
+    status_r = DataReader(dp, Topic(dp, "rt/" + action + "status", GoalStatusArray, qos=status_q), qos=status_q)
+    statuses = []  # (arrival time, GoalStatusArray)
+    world.watched.append((status_r, statuses))
     clients = [send_goal, get_result, cancel, get_params, list_params, describe, set_params]
-    if not world.run(20.0, until=lambda: all(c.matched() for c in clients)):
+
+    def all_matched():
+        return all(c.matched() for c in clients) and feedback_r.get_matched_publications() and status_r.get_matched_publications()
+
+    if not world.run(20.0, until=all_matched):
         missing = [c.name for c in clients if not c.matched()]
-        raise Failed(f"services not matched within 20 s: {missing}; is the node on domain {domain}?")
+        missing += [t for t, r in (("feedback", feedback_r), ("status", status_r)) if not r.get_matched_publications()]
+        raise Failed(f"services or action topics not matched within 20 s: {missing}; is the node on domain {domain}?")
+
+    def status_codes(goal_id):
+        """The goal's status in each status message that lists it, repeats collapsed."""
+        codes = []
+        for _, arr in statuses:
+            for st in arr.status_list:
+                if list(st.goal_info.goal_id.uuid) == list(goal_id.uuid) and (not codes or codes[-1] != st.status):
+                    codes.append(st.status)
+        return codes
 
     def await_reply(client, seq, timeout):
         box = []
@@ -681,8 +720,12 @@ def follow_path(dp, domain, node, distro):
     last = world.cmds[-1]
     check(not moving_after and not (last[1] or last[2]),
           f"{len(moving_after)} non-zero cmd_vel later than 0.3 s after success, last {last}")
+    codes1 = status_codes(goal_id)
+    check(EXECUTING in codes1 and codes1[-1] == SUCCEEDED, f"goal 1 on the status topic: {codes1}, not EXECUTING .. SUCCEEDED")
     print(f"cyclone peer: goal 1 SUCCEEDED after {t_done - t0:.1f} s, {err1:.3f} m from the goal, "
-          f"{len(fb)} feedback messages (distance {fb[0].distance_to_goal:.2f} -> {fb[-1].distance_to_goal:.2f} m)")
+          f"{len(fb)} feedback messages (distance {fb[0].distance_to_goal:.2f} -> {fb[-1].distance_to_goal:.2f} m); "
+          f"status topic {codes1}")
+    goal1_id = goal_id
 
     # Goal 2: 1.5 m further; cancel it while the robot drives.
     goal_id, result_seq = goal(world.x + 1.5)
@@ -706,8 +749,20 @@ def follow_path(dp, domain, node, distro):
     check(stops and stops[0][0] <= t_cancel + 0.3 and not moving_late and not (after[-1][1] or after[-1][2]),
           f"after the cancel: first zero cmd_vel at +{stops[0][0] - t_cancel if stops else float('nan'):.2f} s, "
           f"{len(moving_late)} non-zero later than 0.3 s")
+    codes2 = status_codes(goal_id)
+    check(EXECUTING in codes2 and codes2[-1] == CANCELED, f"goal 2 on the status topic: {codes2}, not EXECUTING .. CANCELED")
     print(f"cyclone peer: goal 2 CANCELED after {t_cancel - t_goal:.1f} s of driving; "
-          f"zero cmd_vel {stops[0][0] - t_cancel:.2f} s after the cancel request, none moving after")
+          f"zero cmd_vel {stops[0][0] - t_cancel:.2f} s after the cancel request, none moving after; "
+          f"status topic {codes2}")
+    # A late joiner (a new bt_navigator) gets the latest status array at once: the writer is transient local.
+    late_r = DataReader(dp, Topic(dp, "rt/" + action + "status", GoalStatusArray, qos=status_q), qos=status_q)
+    late = []
+    world.watched.append((late_r, late))
+    world.run(3.0, until=lambda: bool(late))
+    check(late, "a late-joining status reader got no GoalStatusArray within 3 s (is the status writer transient local?)")
+    listed_ids = [list(st.goal_info.goal_id.uuid) for st in late[-1][1].status_list]
+    print(f"cyclone peer: a late status reader got {len(listed_ids)} goals "
+          f"(goal 1 listed: {list(goal1_id.uuid) in listed_ids}, goal 2 listed: {list(goal_id.uuid) in listed_ids})")
     # ros2 param get / list (after the action: a failure here must not hide one there)
     names = ["max_speed", "control_frequency", "xy_goal_tolerance"]
     values = call(get_params, names=names).values

@@ -149,9 +149,11 @@ struct Peer {
         return writer_topic("rt/" + name, type, reliable, latched, depth);
     }
     // ROS's default reader QoS: reliable, volatile, keep last (deep enough to keep every reply or feedback).
-    DataReader* reader(const std::string& dds_name, const std::string& type, int depth = 100) {
+    // `latched`: transient local, as rcl_action's status subscription.
+    DataReader* reader(const std::string& dds_name, const std::string& type, int depth = 100, bool latched = false) {
         DataReaderQos q = DATAREADER_QOS_DEFAULT;
         q.reliability().kind = RELIABLE_RELIABILITY_QOS;
+        if (latched) q.durability().kind = TRANSIENT_LOCAL_DURABILITY_QOS;
         q.history().kind = KEEP_LAST_HISTORY_QOS;
         q.history().depth = depth;
         return sub->create_datareader(topic(dds_name, type), q);
@@ -414,13 +416,48 @@ int follow_path(Peer& p, const std::string& node) {
     ServiceClient get_params(p, node + "/get_parameters", ros_if("rcl_interfaces", "srv", "GetParameters_Request"),
                              ros_if("rcl_interfaces", "srv", "GetParameters_Response"));
     DataReader* feedback = p.reader("rt/" + act + "feedback", ros_if("nav2_msgs", "action", "FollowPath_FeedbackMessage"), 500);
+    // The status topic with rcl_action's QoS (reliable, transient local, keep last 1): rclcpp's action client
+    // calls a server ready only when this topic's and the feedback topic's publishers have matched.
+    DataReader* status_r = p.reader("rt/" + act + "status", ros("action_msgs", "GoalStatusArray"), 1, true);
     ServiceClient* clients[] = {&send_goal, &get_result, &cancel, &get_params};
+    auto topic_matched = [](DataReader* r) {
+        SubscriptionMatchedStatus sm;
+        r->get_subscription_matched_status(sm);
+        return sm.current_count > 0;
+    };
     auto all_matched = [&] {
         for (auto* c : clients)
             if (!c->matched()) return false;
-        return true;
+        return topic_matched(feedback) && topic_matched(status_r);
     };
-    if (!world.run(20.0, all_matched, [](int) {})) World::fail("the node's services not matched within 20 s");
+    if (!world.run(20.0, all_matched, [](int) {}))
+        World::fail(std::string("the node's services or action topics not matched within 20 s (feedback ") +
+                    (topic_matched(feedback) ? "matched" : "not matched") + ", status " +
+                    (topic_matched(status_r) ? "matched" : "not matched") + ")");
+    // Wait until the status topic lists goal `id` with `want` (action_msgs/GoalStatus code).
+    auto await_status = [&](const std::array<uint8_t, 16>& id, int8_t want, double timeout) {
+        int8_t seen = -1;
+        world.run(timeout, [&] {
+            Bytes s;
+            SampleInfo info;
+            while (status_r->take_next_sample(&s, &info) == ReturnCode_t::RETCODE_OK) {
+                if (!info.valid_data) continue;
+                CdrIn in{s.b};  // action_msgs/GoalStatusArray: sequence<GoalStatus{GoalInfo{UUID, Time}, int8}>
+                const auto n = in.get<uint32_t>();
+                for (uint32_t i = 0; i < n && in.ok; ++i) {
+                    std::array<uint8_t, 16> gid{};
+                    for (auto& v : gid) v = in.get<uint8_t>();
+                    in.get<int32_t>();
+                    in.get<uint32_t>();
+                    const auto st = in.get<int8_t>();
+                    if (in.ok && gid == id) seen = st;
+                }
+            }
+            return seen == want;
+        }, [](int) {});
+        if (seen != want)
+            World::fail("the status topic shows goal status " + std::to_string(seen) + ", not " + std::to_string(want));
+    };
 
     // ros2 param get max_speed xy_goal_tolerance
     double max_speed = 0, tol = 0;
@@ -498,10 +535,11 @@ int follow_path(Peer& p, const std::string& node) {
         }
     }
     if (fb < 5 || !(first > last)) World::fail("goal 1: " + std::to_string(fb) + " feedback messages");
+    await_status(id1, 4, 2.0);  // SUCCEEDED
     world.run(1.0);
     for (auto& c : world.cmds)
         if (c.t > t_done + 0.3 && (c.vx != 0 || c.vy != 0)) World::fail("motion later than 0.3 s after success");
-    std::printf("fastdds peer: goal 1 SUCCEEDED after %.1f s, %.3f m from the goal, %zu feedback messages (distance %.2f -> %.2f m)\n",
+    std::printf("fastdds peer: goal 1 SUCCEEDED after %.1f s, %.3f m from the goal, %zu feedback messages (distance %.2f -> %.2f m); the status topic agrees\n",
                 t_done - t0, err, fb, first, last);
 
     // Goal 2: 1.5 m further; cancel it while the robot drives.
@@ -527,6 +565,7 @@ int follow_path(Peer& p, const std::string& node) {
     }
     if (!await_result(res2, 5.0, status, code)) World::fail("goal 2: no result within 5 s of the cancel");
     if (status != 5) World::fail("goal 2 ended with status " + std::to_string(status) + ", not CANCELED");
+    await_status(id2, 5, 2.0);  // CANCELED
     world.run(1.0);
     double first_zero = -1;
     for (auto& c : world.cmds) {
@@ -536,7 +575,7 @@ int follow_path(Peer& p, const std::string& node) {
         if (!zero && c.t > t_cancel + 0.3) World::fail("motion later than 0.3 s after the cancel");
     }
     if (first_zero < 0 || first_zero > 0.3) World::fail("no zero cmd_vel within 0.3 s of the cancel");
-    std::printf("fastdds peer: goal 2 CANCELED after %.1f s of driving; zero cmd_vel %.2f s after the cancel request\n",
+    std::printf("fastdds peer: goal 2 CANCELED after %.1f s of driving; zero cmd_vel %.2f s after the cancel request; the status topic agrees\n",
                 t_cancel - t_goal, first_zero);
     std::printf("PASS\n");
     return 0;
