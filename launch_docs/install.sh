@@ -1,9 +1,11 @@
 #!/usr/bin/env sh
 # Install dfps_nav as a ROS 2 package (ament layout) without colcon:
 #
-#   launch_docs/install.sh [--prefix DIR] [--target TRIPLE] [--binary PATH]
+#   launch_docs/install.sh [--prefix DIR] [--distro jazzy|humble] [--target TRIPLE] [--binary PATH]
 #
 #   --prefix DIR     install prefix (default: ./install/dfps_nav, the colcon "isolated" layout)
+#   --distro D       the robot's ROS 2: jazzy (also iron, kilted, rolling) or humble (default: $ROS_DISTRO
+#                    when it is humble, else jazzy); it selects the cargo feature of the same name
 #   --target TRIPLE  cross-compile, e.g. aarch64-unknown-linux-gnu for the Jetson Orin Nano
 #   --binary PATH    install this local_planner binary instead of building one
 #
@@ -19,24 +21,36 @@ here=$(cd "$(dirname "$0")/.." && pwd)
 prefix="$here/install/dfps_nav"
 target=""
 binary=""
+distro=""
 while [ $# -gt 0 ]; do
     case "$1" in
         --prefix) prefix="$2"; shift 2 ;;
+        --distro) distro="$2"; shift 2 ;;
         --target) target="$2"; shift 2 ;;
         --binary) binary="$2"; shift 2 ;;
-        -h|--help) sed -n '2,17p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
         *) echo "install.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
     esac
 done
 
+if [ -z "$distro" ]; then
+    if [ "${ROS_DISTRO:-}" = humble ]; then distro=humble; else distro=jazzy; fi
+fi
+case "$distro" in
+    humble) feature=humble ;;
+    jazzy|iron|kilted|rolling) feature=jazzy ;;
+    *) echo "install.sh: --distro '$distro' is not one of jazzy, iron, kilted, rolling, humble" >&2; exit 2 ;;
+esac
+
 if [ -z "$binary" ]; then
     # The robot build: only the node's dependencies, none of the trainer's.
+    echo "install.sh: building local_planner for ROS 2 $distro (--features $feature)"
     if [ -n "$target" ]; then
-        cargo build --manifest-path "$here/Cargo.toml" --release --no-default-features --features node \
+        cargo build --manifest-path "$here/Cargo.toml" --release --no-default-features --features "$feature" \
             --bin local_planner --target "$target"
         binary="$here/target/$target/release/local_planner"
     else
-        cargo build --manifest-path "$here/Cargo.toml" --release --no-default-features --features node \
+        cargo build --manifest-path "$here/Cargo.toml" --release --no-default-features --features "$feature" \
             --bin local_planner
         binary="$here/target/release/local_planner"
     fi

@@ -6,6 +6,7 @@
 //! toward the goal. A second run drives the `follow_path` action and the parameter services the same way,
 //! with rmw_cyclonedds's service layout, and reads the action's status topic with rcl_action's QoS
 //! (reliable, transient local, keep last 1), which rclcpp's action client must match before Nav2 sends a goal.
+//! A third reads `ros_discovery_info`, the ROS graph that `ros2 node list` shows.
 //!
 //! Needs Python's `cyclonedds` package (`pip install cyclonedds`; `.ci/run` installs it when pip can).
 //! Without it the test says so on stderr and passes: it cannot check anything then.
@@ -61,6 +62,16 @@ fn node_drives_from_a_cyclone_dds_peer() {
 #[test]
 fn follow_path_and_parameters_from_a_cyclone_dds_peer() {
     run_against_cyclone_peer("follow_path_and_parameters_from_a_cyclone_dds_peer", 69, "follow_path", "jazzy");
+}
+
+/// What `ros2 node list` and `ros2 node info` read: `ros_discovery_info` in the GID layout of the distribution
+/// the node was built for (16 bytes for Jazzy, 24 for Humble) must list the node on its own participant,
+/// owning its `cmd_vel` writer and `scan` reader. A Humble reader against a Jazzy build fails here (its
+/// samples do not deserialise), which is why the distribution is a build feature.
+#[test]
+fn ros_discovery_info_lists_the_node_for_a_cyclone_dds_peer() {
+    let distro = dfps_nav::node::BUILD_DISTRO;
+    run_against_cyclone_peer("ros_discovery_info_lists_the_node_for_a_cyclone_dds_peer", 73, "graph", distro);
 }
 
 /// The same with Humble's `FollowPath` layout (`nav2_distro: humble`): no `progress_checker_id` in the goal,

@@ -45,5 +45,6 @@ dfps_nav_local_planner:
     progress_timeout: 0.0
     # How much closer to the goal counts as progress, m.
     progress_distance: 0.25
-    # FollowPath action message layout: jazzy (also iron, kilted, rolling) or humble.
-    nav2_distro: jazzy
+    # FollowPath action message layout: jazzy (also iron, kilted, rolling) or humble. Left unset, it is the
+    # distribution the binary was built for (`--features jazzy`, the default, or `--features humble`).
+    # nav2_distro: jazzy

@@ -43,6 +43,7 @@ if os.environ.get("ROS_LOCALHOST_ONLY") == "1" and "CYCLONEDDS_URI" not in os.en
     )
 
 try:
+    from cyclonedds.builtin import BuiltinDataReader, BuiltinTopicDcpsPublication, BuiltinTopicDcpsSubscription
     from cyclonedds.core import Policy, Qos
     from cyclonedds.domain import DomainParticipant
     from cyclonedds.idl import IdlStruct
@@ -786,22 +787,89 @@ def follow_path(dp, domain, node, distro):
     return 0
 
 
+def discovery_types(gid_len):
+    """rmw_dds_common's graph messages with `gid_len`-byte GIDs: 24 up to Humble, 16 from Iron on."""
+
+    @dataclass
+    @annotate.final
+    class Gid(IdlStruct, typename=ros("rmw_dds_common", "Gid")):
+        data: array[uint8, gid_len] = field(default_factory=lambda: [0] * gid_len)
+
+    @dataclass
+    @annotate.final
+    class NodeEntitiesInfo(IdlStruct, typename=ros("rmw_dds_common", "NodeEntitiesInfo")):
+        node_namespace: str = ""
+        node_name: str = ""
+        reader_gid_seq: sequence[Gid] = field(default_factory=list)
+        writer_gid_seq: sequence[Gid] = field(default_factory=list)
+
+    @dataclass
+    @annotate.final
+    class ParticipantEntitiesInfo(IdlStruct, typename=ros("rmw_dds_common", "ParticipantEntitiesInfo")):
+        gid: Gid = field(default_factory=Gid)
+        node_entities_info_seq: sequence[NodeEntitiesInfo] = field(default_factory=list)
+
+    return ParticipantEntitiesInfo
+
+
+def graph(dp, domain, node, distro):
+    """What `ros2 node list` / `ros2 node info` read: the node must be listed on `ros_discovery_info` in the
+    distro's GID layout, on its own participant, owning its `cmd_vel` writer and its `scan` reader."""
+    gid_len = 24 if distro == "humble" else 16
+    q = qos(True, latched=True, depth=10)
+    info_r = DataReader(dp, Topic(dp, "ros_discovery_info", discovery_types(gid_len), qos=q), qos=q)
+    pubs = BuiltinDataReader(dp, BuiltinTopicDcpsPublication)
+    subs = BuiltinDataReader(dp, BuiltinTopicDcpsSubscription)
+    infos, writers, readers = [], {}, {}
+    found = None
+    t_end = time.time() + 15.0
+    while time.time() < t_end and found is None:
+        try:
+            infos += info_r.take(N=100)
+        except Exception as e:  # a sample in another layout does not deserialise
+            raise Failed(f"ros_discovery_info sample not in the {distro} layout ({gid_len}-byte GIDs): {e}")
+        for s in pubs.take(N=100):
+            writers[s.topic_name] = s
+        for s in subs.take(N=100):
+            readers[s.topic_name] = s
+        for info in infos:
+            for n in info.node_entities_info_seq:
+                if n.node_name == node and n.node_namespace == "/" and "rt/cmd_vel" in writers and "rt/scan" in readers:
+                    found = (info, n)
+        time.sleep(0.05)
+    listed = sorted({f"{n.node_namespace} {n.node_name}" for i in infos for n in i.node_entities_info_seq})
+    check(found is not None, f"node /{node} not on ros_discovery_info within 15 s ({len(infos)} samples in the "
+          f"{distro} layout, nodes {listed}; cmd_vel writer seen: {'rt/cmd_vel' in writers})")
+    info, n = found
+    cmd_w, scan_r = writers["rt/cmd_vel"], readers["rt/scan"]
+    part = bytes(info.gid.data)
+    check(part[:16] == cmd_w.participant_key.bytes and not any(part[16:]),
+          f"participant gid {part.hex()} is not the cmd_vel writer's participant {cmd_w.participant_key}")
+    writer_gids = {bytes(g.data)[:16] for g in n.writer_gid_seq}
+    reader_gids = {bytes(g.data)[:16] for g in n.reader_gid_seq}
+    check(cmd_w.key.bytes in writer_gids, f"the cmd_vel writer {cmd_w.key} is not among the node's {len(writer_gids)} writers")
+    check(scan_r.key.bytes in reader_gids, f"the scan reader {scan_r.key} is not among the node's {len(reader_gids)} readers")
+    print(f"cyclone peer: ros_discovery_info ({gid_len}-byte GIDs) lists /{node} on participant {part[:12].hex()} "
+          f"with {len(reader_gids)} readers and {len(writer_gids)} writers, its cmd_vel writer and scan reader among them")
+
+
 def main():
     domain = int(os.environ.get("ROS_DOMAIN_ID", "0"))
     scenario = sys.argv[1] if len(sys.argv) > 1 else "drive"
     dp = DomainParticipant(domain)
     if scenario == "drive":
         return drive(dp, domain, float(os.environ.get("CYCLONE_PEER_SECS", "8")))
-    if scenario == "follow_path":
+    if scenario in ("follow_path", "graph"):
         try:
             distro = os.environ.get("CYCLONE_PEER_NAV2_DISTRO", "jazzy")
-            follow_path(dp, domain, os.environ.get("CYCLONE_PEER_NODE", "dfps_nav_local_planner"), distro)
+            run = follow_path if scenario == "follow_path" else graph
+            run(dp, domain, os.environ.get("CYCLONE_PEER_NODE", "dfps_nav_local_planner"), distro)
         except Failed as e:
             print(f"FAIL: {e}")
             return 1
         print("PASS")
         return 0
-    print(f"cyclone_peer.py: unknown scenario {scenario!r} (drive or follow_path)", file=sys.stderr)
+    print(f"cyclone_peer.py: unknown scenario {scenario!r} (drive, follow_path or graph)", file=sys.stderr)
     return 2
 
 

@@ -11,6 +11,22 @@
 //! - [`control`]: goal handling and the per-tick safety rules, free of I/O.
 //! - [`run`]: the async node itself (subscriptions, 10 Hz loop, `follow_path` action server, signals).
 
+#[cfg(not(any(feature = "jazzy", feature = "humble")))]
+compile_error!(
+    "the node needs a ROS 2 distribution: build with `--features jazzy` (Jazzy, Iron, Kilted, Rolling) or \
+     `--no-default-features --features humble` instead of `--features node`"
+);
+#[cfg(all(feature = "jazzy", feature = "humble"))]
+compile_error!(
+    "features `jazzy` and `humble` exclude each other (they fix the GID layout of ros_discovery_info): \
+     build Humble with `--no-default-features --features humble`"
+);
+
+/// The ROS 2 distribution this binary was built for (`--features jazzy` or `humble`). It fixes the GID
+/// layout of `ros_discovery_info`, so only nodes of that layout list this one (`ros2 node list`), and it
+/// is the default of the `nav2_distro` parameter.
+pub const BUILD_DISTRO: &str = if cfg!(feature = "humble") { "humble" } else { "jazzy" };
+
 pub mod args;
 pub mod bench;
 pub mod control;

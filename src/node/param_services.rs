@@ -170,6 +170,10 @@ impl ParamServices {
     }
 
     /// Answer requests until the node stops. A malformed request or a failed reply is logged and skipped.
+    ///
+    /// Besides waking on each request, the loop polls every request stream once a second. A request that
+    /// RustDDS makes readable without waking the stream's task (seen once in about 30 loaded test runs: a
+    /// `get_parameters` left unanswered) is then answered within a second instead of never.
     pub async fn serve(self, table: ParamTable) {
         let mut get = self.get.receive_request_stream();
         let mut types = self.types.receive_request_stream();
@@ -203,11 +207,15 @@ impl ParamServices {
                     |req| SetParametersResponse { results: req.parameter.iter().map(|p| table.set(p)).collect() }),
                 r = set_atomically.select_next_some() => reply!(self.set_atomically, "set_parameters_atomically", r,
                     |req| SetParametersAtomicallyResponse { result: table.set_atomically(&req.parameter) }),
+                _ = futures::FutureExt::fuse(tokio::time::sleep(REPOLL)) => {}
                 complete => break,
             }
         }
     }
 }
+
+/// How often [`ParamServices::serve`] polls its request streams without being woken.
+const REPOLL: std::time::Duration = std::time::Duration::from_secs(1);
 
 #[cfg(test)]
 mod tests {

@@ -65,7 +65,8 @@ pub struct NodeParams {
     pub progress_timeout: f64,
     /// Progress that resets the `progress_timeout` clock: this much less distance to the goal, m.
     pub progress_distance: f64,
-    /// FollowPath action layout: `jazzy` (default; also Iron, Kilted) or `humble`.
+    /// FollowPath action layout: `jazzy` (also Iron, Kilted) or `humble`; defaults to the build's distribution
+    /// ([`super::BUILD_DISTRO`]).
     pub nav2_distro: String,
 }
 
@@ -95,7 +96,7 @@ impl Default for NodeParams {
             goal_timeout: 0.0,
             progress_timeout: 0.0,
             progress_distance: 0.25,
-            nav2_distro: "jazzy".into(),
+            nav2_distro: super::BUILD_DISTRO.into(),
         }
     }
 }
@@ -242,7 +243,7 @@ impl NodeParams {
             },
             ParamSpec {
                 name: "nav2_distro",
-                doc: "FollowPath action layout: jazzy (also iron, kilted) or humble",
+                doc: "FollowPath action layout: jazzy (also iron, kilted) or humble; defaults to the distribution the binary was built for",
                 default: s(&d.nav2_distro),
             },
         ]

@@ -532,14 +532,19 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
             }
         }));
     }
+    // Goals whose cancel has been accepted (ros2-client moves them to CANCELING) but that the control loop has
+    // not ended yet: no feedback may go out for them, which ros2-client would refuse with an ERROR.
+    let canceling: Rc<RefCell<Vec<GoalId>>> = Rc::default();
     {
         let server = Rc::clone(&server);
         let tx = ev_tx.clone();
+        let canceling = Rc::clone(&canceling);
         background.push(spawn_watched("follow_path cancels", log, async move {
             loop {
                 match server.receive_cancel_request().await {
                     Ok(c) => {
                         let goals: Vec<GoalId> = c.goals().collect();
+                        canceling.borrow_mut().extend(goals.iter().copied());
                         if let Err(e) = server.respond_to_cancel_requests(&c, goals.iter().copied()).await {
                             warn!("follow_path: answering a cancel request failed: {e:?}");
                         }
@@ -591,6 +596,18 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         p.nav2_distro,
         p.control_frequency
     );
+    if p.humble_action() != (super::BUILD_DISTRO == "humble") {
+        warn!(
+            "nav2_distro is {} but this binary was built for {}: follow_path speaks {}'s layout, while \
+             ros_discovery_info (what `ros2 node list` reads) has {}'s GIDs; rebuild with `--features {}` \
+             (Humble: `--no-default-features --features humble`) so both match the robot's ROS 2",
+            p.nav2_distro,
+            super::BUILD_DISTRO,
+            p.nav2_distro,
+            super::BUILD_DISTRO,
+            if p.humble_action() { "humble" } else { "jazzy" }
+        );
+    }
 
     let mut ctl = Controller::<u64>::new(GoalLimits::from_params(p));
     let mut goals: Vec<(u64, ExecutingGoalHandle<L::Goal>)> = Vec::new();
@@ -739,6 +756,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
                         }
                     }
                     ActionEvent::Cancel(ids) => {
+                        canceling.borrow_mut().retain(|c| !ids.contains(c));
                         for id in ids {
                             if let Some(key) = goals.iter().find(|(_, h)| h.goal_id() == id).map(|(k, _)| *k) {
                                 if let Some(f) = ctl.on_cancel(&mut planner, key) {
@@ -766,7 +784,9 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
             }
             stats.ticks += 1;
             let out = ctl.tick(&mut planner, now);
-            if let Some((h, d, s)) = apply(out, &mut goals, &mut stats, now) {
+            if let Some((h, d, s)) =
+                apply(out, &mut goals, &mut stats, now).filter(|(h, ..)| !canceling.borrow().contains(&h.goal_id()))
+            {
                 let fb = Wire(msgs::FollowPathFeedback { distance_to_goal: d, speed: s });
                 if let Err(e) = server.publish_feedback(h, fb).await {
                     debug!("follow_path: feedback not sent: {e:?}");
