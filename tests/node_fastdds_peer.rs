@@ -15,33 +15,48 @@ mod common;
 #[allow(unused_imports)]
 mod node_support;
 
-use node_support::{enter_netns, run_peer_against_node};
+use node_support::{enter_netns, run_peer_against_node, NETNS_VAR};
 use std::path::PathBuf;
 use std::process::Command;
+use std::sync::OnceLock;
 
-/// Build the peer into the target's scratch dir; `Err` (the reason) when Fast DDS or g++ is missing.
+/// The peer executable, built once per test process before any scenario starts; `Err` (the reason) when
+/// Fast DDS or g++ is missing. The re-executed test inside the network namespace reuses the outer process's
+/// build, so no compiler runs next to a scenario and starves it.
+fn peer_exe() -> Result<PathBuf, String> {
+    static PEER: OnceLock<Result<PathBuf, String>> = OnceLock::new();
+    PEER.get_or_init(build_peer).clone()
+}
+
 fn build_peer() -> Result<PathBuf, String> {
     if !std::path::Path::new("/usr/include/fastdds/dds/domain/DomainParticipant.hpp").exists() {
         return Err("the Fast DDS headers are not installed (apt-get install libfastrtps-dev)".into());
     }
     let src = concat!(env!("CARGO_MANIFEST_DIR"), "/launch_docs/interop/fastdds_peer.cpp");
     let exe = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("fastdds_peer");
+    if std::env::var_os(NETNS_VAR).is_some() && exe.exists() {
+        return Ok(exe);
+    }
+    // Build beside the target and rename into place, so a peer another test process runs is never
+    // overwritten while it runs.
+    let tmp = exe.with_extension(format!("tmp{}", std::process::id()));
     let out = Command::new("g++")
         .args(["-std=c++17", "-O1", src, "-lfastrtps", "-lfastcdr", "-o"])
-        .arg(&exe)
+        .arg(&tmp)
         .output()
         .map_err(|e| format!("cannot run g++: {e}"))?;
     if !out.status.success() {
         // Headers present but the build fails: that is a bug in the peer, not a missing dependency.
         panic!("building {src} failed:\n{}", String::from_utf8_lossy(&out.stderr));
     }
+    std::fs::rename(&tmp, &exe).map_err(|e| format!("installing the peer at {}: {e}", exe.display()))?;
     Ok(exe)
 }
 
 /// Run the Fast DDS peer with `args` against the real `local_planner` (no `RMW_IMPLEMENTATION`: Fast DDS's
 /// layout is the default).
 fn run_against_fastdds_peer(test: &str, domain: u16, args: &[&str]) {
-    let peer_exe = match build_peer() {
+    let peer_exe = match peer_exe() {
         Ok(p) => p,
         Err(why) => {
             eprintln!("SKIPPED {test}: {why}");

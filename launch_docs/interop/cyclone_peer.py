@@ -662,13 +662,21 @@ def follow_path(dp, domain, node, distro):
     world.watched.append((status_r, statuses))
     clients = [send_goal, get_result, cancel, get_params, list_params, describe, set_params]
 
+    sensors = [world.scan_w, world.odom_w, world.tf_w]
+
     def all_matched():
-        return all(c.matched() for c in clients) and feedback_r.get_matched_publications() and status_r.get_matched_publications()
+        return (all(c.matched() for c in clients) and feedback_r.get_matched_publications()
+                and status_r.get_matched_publications() and all(w.get_matched_subscriptions() for w in sensors))
 
     if not world.run(20.0, until=all_matched):
         missing = [c.name for c in clients if not c.matched()]
         missing += [t for t, r in (("feedback", feedback_r), ("status", status_r)) if not r.get_matched_publications()]
+        missing += [w.topic.name for w in sensors if not w.get_matched_subscriptions()]
         raise Failed(f"services or action topics not matched within 20 s: {missing}; is the node on domain {domain}?")
+    # Matched here does not mean matched at the node: its reply writers are volatile, so a reply written
+    # before the node has discovered our reply reader is lost. rmw_cyclonedds and rmw_fastrtps servers wait
+    # for the client's reader before replying; ros2-client's do not, so give the node's discovery a second.
+    world.run(1.0)
 
     def status_codes(goal_id):
         """The goal's status in each status message that lists it, repeats collapsed."""

@@ -425,15 +425,24 @@ int follow_path(Peer& p, const std::string& node) {
         r->get_subscription_matched_status(sm);
         return sm.current_count > 0;
     };
+    auto writer_matched = [](DataWriter* w) {
+        PublicationMatchedStatus pm;
+        w->get_publication_matched_status(pm);
+        return pm.current_count > 0;
+    };
     auto all_matched = [&] {
         for (auto* c : clients)
             if (!c->matched()) return false;
-        return topic_matched(feedback) && topic_matched(status_r);
+        return topic_matched(feedback) && topic_matched(status_r) && writer_matched(world.scan_w) &&
+               writer_matched(world.odom_w) && writer_matched(world.tf_w);
     };
     if (!world.run(20.0, all_matched, [](int) {}))
         World::fail(std::string("the node's services or action topics not matched within 20 s (feedback ") +
                     (topic_matched(feedback) ? "matched" : "not matched") + ", status " +
                     (topic_matched(status_r) ? "matched" : "not matched") + ")");
+    // Matched here is not matched at the node: a reply its volatile writer sends before it has discovered
+    // our reply reader is lost (ros2-client's servers do not wait for the client's reader, as rmw's do).
+    world.run(1.0);
     // Wait until the status topic lists goal `id` with `want` (action_msgs/GoalStatus code).
     auto await_status = [&](const std::array<uint8_t, 16>& id, int8_t want, double timeout) {
         int8_t seen = -1;
@@ -510,12 +519,26 @@ int follow_path(Peer& p, const std::string& node) {
     };
 
     // Goal 1: 1 m ahead, until the action succeeds.
+    // Right after start-up RustDDS may still be discovering our /tf writer (Fast DDS's endpoints reach it
+    // seconds after its reach us), and a goal it cannot locate the robot for ends ABORTED with TF_ERROR (102),
+    // as Nav2's controller server ends it. Nav2's default behaviour tree then retries FollowPath; so do we,
+    // for the first 15 s.
     std::array<uint8_t, 16> id1{};
-    const double t0 = now_s();
+    double t0 = now_s();
+    const double t_first = t0;
     auto res1 = new_goal(1.0, id1);
     int8_t status = 0;
     uint16_t code = 0;
-    if (!await_result(res1, 20.0, status, code)) World::fail("goal 1: no result within 20 s");
+    int tf_retries = 0;
+    for (;;) {
+        if (!await_result(res1, 20.0, status, code)) World::fail("goal 1: no result within 20 s");
+        if (!(status == 6 && code == 102 && now_s() - t_first < 15.0)) break;
+        ++tf_retries;
+        world.run(0.5);
+        t0 = now_s();
+        res1 = new_goal(1.0, id1);
+    }
+    if (tf_retries) std::printf("fastdds peer: goal 1 sent %d more time(s) after TF_ERROR at start-up\n", tf_retries);
     const double t_done = now_s();
     const double err = std::hypot(world.x - 1.0, world.y);
     if (status != 4 || code != 0) World::fail("goal 1 ended with status " + std::to_string(status) + ", error " + std::to_string(code));

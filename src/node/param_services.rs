@@ -171,9 +171,10 @@ impl ParamServices {
 
     /// Answer requests until the node stops. A malformed request or a failed reply is logged and skipped.
     ///
-    /// Besides waking on each request, the loop polls every request stream once a second. A request that
-    /// RustDDS makes readable without waking the stream's task (seen once in about 30 loaded test runs: a
-    /// `get_parameters` left unanswered) is then answered within a second instead of never.
+    /// Besides waking on each request, the loop polls every request stream once a second, so a request
+    /// that became readable without waking this task is still answered, a second late. This is a defence,
+    /// not a proven fix: once in about 30 loaded test runs a `get_parameters` long after discovery got no
+    /// reply, and the cause was not found.
     pub async fn serve(self, table: ParamTable) {
         let mut get = self.get.receive_request_stream();
         let mut types = self.types.receive_request_stream();

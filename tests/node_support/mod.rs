@@ -63,20 +63,37 @@ pub fn enter_netns(test_name: &str, domain: u16) -> bool {
 /// Run an interop `peer`, a separate process that plays robot, global planner and Nav2 and prints PASS or
 /// FAIL, against the real `local_planner` loading `model`. The node starts a second after the peer, so the
 /// peer's latched `/tf_static` reaches it only as a late joiner gets it; `node` adds arguments or
-/// environment to its command. Panics unless the peer exits 0 and the node exits 0 on SIGINT.
+/// environment to its command. Panics unless the peer exits 0, the node exits 0 on SIGINT, and the node
+/// logged no ERROR line (RustDDS's harmless `leave_multicast_group` at exit aside: `RUST_LOG=warn` here
+/// replaces the node's default filter that hides it).
 pub fn run_peer_against_node(peer: &mut Command, model: &Path, node: impl FnOnce(&mut Command)) {
     let peer = peer.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("start the peer");
     std::thread::sleep(Duration::from_secs(1));
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_local_planner"));
-    cmd.args(["--ros-args", "-p", &format!("model_path:={}", model.display())]).env("RUST_LOG", "warn");
+    // DFPS_TEST_NODE_LOG=info shows the node's goal and stop decisions when a peer test fails.
+    let log_filter = std::env::var("DFPS_TEST_NODE_LOG").unwrap_or_else(|_| "warn".into());
+    cmd.args(["--ros-args", "-p", &format!("model_path:={}", model.display())]).env("RUST_LOG", log_filter);
     node(&mut cmd);
-    let mut node = cmd.spawn().expect("start local_planner");
+    let mut node = cmd.stderr(Stdio::piped()).spawn().expect("start local_planner");
+    // Drain the node's log while it runs, so a full pipe never blocks it.
+    let node_log = {
+        let mut err = node.stderr.take().expect("piped stderr");
+        std::thread::spawn(move || {
+            let mut log = String::new();
+            let _ = std::io::Read::read_to_string(&mut err, &mut log);
+            log
+        })
+    };
     let out = peer.wait_with_output().expect("wait for the peer");
     let _ = Command::new("kill").args(["-INT", &node.id().to_string()]).status();
     let node_status = node.wait().expect("wait for local_planner");
+    let node_log = node_log.join().expect("node log reader");
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
-    eprintln!("{stdout}");
+    eprintln!("{node_log}{stdout}");
     assert!(out.status.success(), "the peer failed ({}):\n{stdout}\n{stderr}", out.status);
     assert!(node_status.success(), "local_planner exited with {node_status} after SIGINT");
+    let errors: Vec<&str> =
+        node_log.lines().filter(|l| l.contains(" ERROR ") && !l.contains("leave_multicast_group")).collect();
+    assert!(errors.is_empty(), "local_planner logged {} ERROR lines:\n{}", errors.len(), errors.join("\n"));
 }
