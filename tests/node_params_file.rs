@@ -1,9 +1,13 @@
 //! The shipped params files are valid for the node: `launch_docs/config/local_planner.yaml` documents the
-//! node's defaults exactly (so editing one value changes only that value), and the Nav2 overlay's section
+//! node's defaults exactly (so editing one value changes only that value; `nav2_distro`, whose default is
+//! the build's distribution, is documented in a comment and left unset), and the Nav2 overlay's section
 //! for the node loads without unknown keys.
 
 use dfps_nav::node::args::RosArgs;
 use dfps_nav::node::params::NodeParams;
+
+/// Parameters whose default depends on the cargo features the node was built with.
+const BUILD_DEPENDENT: [&str; 1] = ["nav2_distro"];
 
 #[test]
 fn node_params_yaml_matches_defaults_and_overlay_loads() {
@@ -12,7 +16,15 @@ fn node_params_yaml_matches_defaults_and_overlay_loads() {
     let args = RosArgs::parse(["--ros-args", "--params-file", file.as_str()]).unwrap();
     let values = args.resolve_params("dfps_nav_local_planner", "/").unwrap();
     let declared: Vec<&str> = NodeParams::specs().iter().map(|s| s.name).collect();
+    let text = std::fs::read_to_string(&file).unwrap();
     for name in &declared {
+        if BUILD_DEPENDENT.contains(name) {
+            // Its default follows the build (`--features jazzy` / `humble`), so the file names it in a comment
+            // and leaves it unset; a value there would be wrong for the other build.
+            assert!(!values.contains_key(*name), "local_planner.yaml must leave `{name}` unset");
+            assert!(text.contains(&format!("# {name}:")), "local_planner.yaml does not document `{name}`");
+            continue;
+        }
         assert!(values.contains_key(*name), "local_planner.yaml does not document `{name}`");
     }
     let (p, warnings) = NodeParams::from_values(&values).unwrap();

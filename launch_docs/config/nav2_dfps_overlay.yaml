@@ -36,7 +36,8 @@ dfps_nav_local_planner:
     base_frame: base_link
     odom_frame: odom
     global_frame: map
-    nav2_distro: jazzy
+    # nav2_distro (the FollowPath layout) defaults to the distribution the binary was built for
+    # (`--features jazzy` or `--features humble`); set it only to override that.
     # The node replaces controller_server and with it Nav2's progress checker: abort a stuck goal with
     # FAILED_TO_MAKE_PROGRESS after 10 s (Nav2's movement_time_allowance), so the BT backs up, spins, replans.
     progress_timeout: 10.0
