@@ -597,15 +597,12 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         p.control_frequency
     );
     if p.humble_action() != (super::BUILD_DISTRO == "humble") {
+        let (distro, build) = (&p.nav2_distro, super::BUILD_DISTRO);
+        let rebuild = if p.humble_action() { "--no-default-features --features humble" } else { "--features jazzy" };
         warn!(
-            "nav2_distro is {} but this binary was built for {}: follow_path speaks {}'s layout, while \
-             ros_discovery_info (what `ros2 node list` reads) has {}'s GIDs; rebuild with `--features {}` \
-             (Humble: `--no-default-features --features humble`) so both match the robot's ROS 2",
-            p.nav2_distro,
-            super::BUILD_DISTRO,
-            p.nav2_distro,
-            super::BUILD_DISTRO,
-            if p.humble_action() { "humble" } else { "jazzy" }
+            "nav2_distro is {distro} but this binary was built for {build}: follow_path speaks {distro}'s layout, \
+             while ros_discovery_info (what `ros2 node list` reads) has {build}'s GIDs; rebuild with `{rebuild}` \
+             so both match the robot's ROS 2"
         );
     }
 
