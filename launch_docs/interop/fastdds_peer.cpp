@@ -436,10 +436,17 @@ int follow_path(Peer& p, const std::string& node) {
         return topic_matched(feedback) && topic_matched(status_r) && writer_matched(world.scan_w) &&
                writer_matched(world.odom_w) && writer_matched(world.tf_w);
     };
-    if (!world.run(20.0, all_matched, [](int) {}))
-        World::fail(std::string("the node's services or action topics not matched within 20 s (feedback ") +
-                    (topic_matched(feedback) ? "matched" : "not matched") + ", status " +
-                    (topic_matched(status_r) ? "matched" : "not matched") + ")");
+    if (!world.run(20.0, all_matched, [](int) {})) {
+        std::string missing;
+        for (auto* c : clients)
+            if (!c->matched()) missing += " " + c->name;
+        if (!topic_matched(feedback)) missing += " feedback";
+        if (!topic_matched(status_r)) missing += " status";
+        if (!writer_matched(world.scan_w)) missing += " scan";
+        if (!writer_matched(world.odom_w)) missing += " odom";
+        if (!writer_matched(world.tf_w)) missing += " tf";
+        World::fail("not matched within 20 s:" + missing);
+    }
     // Matched here is not matched at the node: a reply its volatile writer sends before it has discovered
     // our reply reader is lost (ros2-client's servers do not wait for the client's reader, as rmw's do).
     world.run(1.0);
