@@ -205,6 +205,7 @@ pub fn run_study(spec: &Spec, opts: &StudyOptions) -> Result<(Vec<RunResult>, bo
             out: dir.clone(),
             seed: (!resume).then_some(r.seed),
             steps: Some(spec.steps),
+            init_from: None,
             resume,
             overrides: if resume { Vec::new() } else { overrides },
             progress: opts.progress,

@@ -178,6 +178,11 @@ struct TrainArgs {
     /// Continue from OUT/checkpoint.safetensors exactly where it stopped.
     #[arg(long)]
     resume: bool,
+    /// Fine-tune: start this new run from the actor, critic and observation normaliser of a checkpoint, e.g.
+    /// models/runs/ship/checkpoint.safetensors (overrides `init_from`; log σ, optimiser, counters and buffers
+    /// start fresh). Not with --resume.
+    #[arg(long, value_name = "CHECKPOINT")]
+    init_from: Option<PathBuf>,
     /// Override a config key, e.g. --set lr=1e-4 --set sim.horizon=500 (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
     set: Vec<String>,
@@ -502,6 +507,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 out: a.out.clone(),
                 seed: a.seed,
                 steps: a.steps,
+                init_from: a.init_from,
                 resume: a.resume,
                 overrides: a.set,
                 progress: !a.quiet,

@@ -29,6 +29,7 @@ fn train_writes_run_directory_and_resume_continues() {
         out: out.clone(),
         seed: None,
         steps: None,
+        init_from: None,
         resume: false,
         overrides: vec!["epochs=2".into()],
         progress: false,
@@ -52,11 +53,120 @@ fn train_writes_run_directory_and_resume_continues() {
     opts.steps = Some(320);
     // A resumed run keeps its own config: a --set (or --seed) that it would silently drop is an error.
     let e = run(&opts, &|_| Ok(Vec::new())).err().expect("--resume with --set must fail").to_string();
-    assert!(e.contains("--set and --seed cannot change"), "{e}");
+    assert!(e.contains("--set, --seed and --init-from cannot change"), "{e}");
     opts.overrides.clear();
     let t = run(&opts, &|_| Ok(Vec::new())).unwrap();
     assert_eq!((t.iteration, t.env_steps, t.cfg.epochs), (5, 320, 2), "resume keeps the run's config");
     let metrics = std::fs::read_to_string(out.join(files::METRICS)).unwrap();
     let its: Vec<&str> = metrics.lines().skip(1).map(|l| l.split(',').next().unwrap()).collect();
     assert_eq!(its, ["1", "2", "3", "4", "5"]);
+}
+
+/// `--init-from` (fine-tuning): a new run starts from another run's actor, critic and normaliser, with fresh
+/// log σ, optimiser and counters; a checkpoint whose network does not fit is refused with the key to change.
+#[test]
+fn init_from_warm_starts_a_new_run_from_a_checkpoint() {
+    use dfps_nav::rl::checkpoint::Checkpoint;
+
+    let dir = tempfile::tempdir().unwrap();
+    let cfg_path = dir.path().join("c.toml");
+    std::fs::write(&cfg_path, CFG).unwrap();
+    let base = dir.path().join("base");
+    let mut opts = TrainOptions {
+        config: cfg_path.clone(),
+        out: base.clone(),
+        seed: None,
+        steps: None,
+        init_from: None,
+        resume: false,
+        overrides: vec!["init_log_std=0.5".into()],
+        progress: false,
+    };
+    run(&opts, &|_| Ok(Vec::new())).unwrap();
+    let ck_path = base.join(files::CHECKPOINT);
+    let ck = Checkpoint::load(&ck_path).unwrap();
+
+    // Zero steps: the new run's state is exactly what the warm start built.
+    opts.out = dir.path().join("tuned");
+    opts.overrides = vec!["init_log_std=-1.5".into(), "total_steps=0".into(), "seed=9".into()];
+    opts.init_from = Some(ck_path.clone());
+    let t = run(&opts, &|_| Ok(Vec::new())).unwrap();
+    assert_eq!((t.iteration, t.env_steps, t.agent.adam.t), (0, 0, 0), "counters and optimiser start fresh");
+    assert_eq!(t.agent.actor, ck.agent.actor, "actor copied");
+    assert_eq!(t.agent.critic, ck.agent.critic, "critic copied");
+    assert_eq!((t.norm.mean.clone(), t.norm.var.clone()), (ck.meta.norm.mean.clone(), ck.meta.norm.var.clone()));
+    assert_eq!(t.agent.log_std, [-1.5, -1.5], "log σ comes from this run's init_log_std");
+    assert_ne!(ck.agent.log_std, t.agent.log_std);
+    // The run records where it started, and its exported policy acts like the checkpoint's actor.
+    let tuned = PolicyModel::load(&opts.out.join(files::POLICY)).unwrap();
+    assert!(tuned.info.config.contains("init_from = "), "{}", tuned.info.config);
+    let base_policy = PolicyModel::load(&base.join(files::POLICY)).unwrap();
+    let obs = vec![0.3; 184];
+    assert_eq!(
+        tuned.act(&obs, &mut tuned.scratch()).unwrap(),
+        base_policy.act(&obs, &mut base_policy.scratch()).unwrap()
+    );
+
+    // It then trains on from there.
+    opts.out = dir.path().join("tuned2");
+    opts.overrides = vec!["total_steps=128".into()];
+    let t = run(&opts, &|_| Ok(Vec::new())).unwrap();
+    assert_eq!(t.env_steps, 128);
+    assert_ne!(t.agent.actor, ck.agent.actor, "fine-tuning changed the actor");
+
+    // A network that does not fit is refused, naming the key; nothing is trained.
+    opts.out = dir.path().join("wide");
+    opts.overrides = vec!["hidden=[16]".into()];
+    let e = run(&opts, &|_| Ok(Vec::new())).err().expect("mismatched hidden must fail").to_string();
+    assert!(e.contains("init_from") && e.contains("hidden"), "{e}");
+    assert!(!opts.out.join(files::CHECKPOINT).exists());
+    // A file that is not a checkpoint is refused too.
+    opts.overrides.clear();
+    opts.init_from = Some(base.join(files::POLICY));
+    let e = run(&opts, &|_| Ok(Vec::new())).err().expect("a policy file is not a checkpoint").to_string();
+    assert!(e.contains("checkpoint"), "{e}");
+    // Nor can a new run start from the checkpoint it would overwrite.
+    opts.out = base.clone();
+    opts.init_from = Some(ck_path.clone());
+    let e = run(&opts, &|_| Ok(Vec::new())).err().expect("init_from its own checkpoint must fail").to_string();
+    assert!(e.contains("own checkpoint"), "{e}");
+    assert_eq!(Checkpoint::load(&ck_path).unwrap().meta.iteration, ck.meta.iteration, "left as it was");
+    // And a resumed run cannot be re-initialised.
+    opts.out = base;
+    opts.resume = true;
+    let e = run(&opts, &|_| Ok(Vec::new())).err().expect("--resume with --init-from must fail").to_string();
+    assert!(e.contains("--init-from"), "{e}");
+}
+
+/// `final_log_std`: log σ is not trained but follows its linear schedule from `init_log_std`, so the
+/// updates move only the networks; without it log σ is learned (the paper's setting).
+#[test]
+fn scheduled_log_std_follows_its_schedule_and_is_not_trained() {
+    use dfps_nav::rl::config::TrainConfig;
+    use dfps_nav::rl::train::Trainer;
+
+    let sets = ["init_log_std=-0.5", "final_log_std=-1.5", "total_steps=256"].map(String::from);
+    let cfg = TrainConfig::from_toml_str(CFG, &sets, "test").unwrap();
+    assert_eq!(cfg.log_std_at(0), Some(-0.5));
+    assert_eq!(cfg.log_std_at(128), Some(-1.0));
+    assert_eq!(cfg.log_std_at(10_000), Some(-1.5), "clamped after total_steps");
+    let mut t = Trainer::new(cfg.clone(), Vec::new()).unwrap();
+    let actor0 = t.agent.actor.clone();
+    while t.env_steps < cfg.total_steps {
+        let start = t.env_steps;
+        t.iterate().unwrap();
+        let want = cfg.log_std_at(start).unwrap();
+        assert_eq!(t.agent.log_std, [want; 2], "after the iteration from step {start}");
+    }
+    assert_ne!(t.agent.actor, actor0, "the networks still train");
+
+    // Learned (unset): the same run moves log σ away from where it started.
+    let cfg = TrainConfig::from_toml_str(CFG, &sets[..1], "test").unwrap();
+    assert_eq!(cfg.log_std_at(0), None);
+    let mut t = Trainer::new(cfg, Vec::new()).unwrap();
+    t.iterate().unwrap();
+    assert_ne!(t.agent.log_std, [-0.5; 2]);
+    // A non-finite schedule is refused.
+    let bad = TrainConfig::from_toml_str(CFG, &["final_log_std=nan".into()], "test");
+    assert!(bad.is_err_and(|e| e.to_string().contains("final_log_std")), "nan must be refused");
 }

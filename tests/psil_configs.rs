@@ -113,3 +113,67 @@ fn modules_route_trajectories_by_outcome() {
     assert_eq!(lens, vec![("psil", 7), ("fal", marked), ("sil", 7 + 12 + 5)]);
     assert_eq!(marked, 2);
 }
+
+/// `psil_detach_std` / `fal_detach_std`: the module's gradient on the policy mean is unchanged and its
+/// gradient on log σ is zero; without the switch both are non-zero (PSIL's pull on σ is what kept the
+/// shipped run's entropy rising, docs/fal_psil.md).
+#[test]
+fn detach_std_keeps_a_module_off_log_sigma_only() {
+    use dfps_nav::contract::OBS_DIM;
+    use dfps_nav::rl::experience::TrainRng;
+    use dfps_nav::rl::trajectory::Trajectory;
+    use dfps_nav::sim::Outcome;
+    use ndarray::Array2;
+    use rand::SeedableRng;
+
+    let make = |outcome, rewards: &[f32]| {
+        let mut tr = Trajectory::new(OBS_DIM);
+        for (t, &r) in rewards.iter().enumerate() {
+            // Actions well over one σ from the mean below, so ∂/∂log σ is far from zero.
+            tr.push(&vec![0.5; OBS_DIM], &[0.9 - 0.03 * t as f32, -0.4 + 0.05 * t as f32], r, [0.1, 0.0]);
+        }
+        tr.outcome = Some(outcome);
+        tr
+    };
+    let success = make(Outcome::Success, &[1.0; 7]);
+    let collision = make(Outcome::Collision, &[0., 0., 0., -8., -13., 9., 2., 6., 1., 5., 3., -5.]);
+    let grads = |detach: bool| {
+        let d = detach.to_string();
+        let cfg =
+            load("dfps.toml", &["fal_segment_len=4", &format!("psil_detach_std={d}"), &format!("fal_detach_std={d}")]);
+        let mut mods = experience_modules(&cfg).unwrap();
+        let mut out = Vec::new();
+        for m in mods.iter_mut() {
+            m.on_trajectory(&success);
+            m.on_trajectory(&collision);
+            let mut rng = TrainRng::seed_from_u64(3);
+            let batch = m.sample(4, &mut rng).unwrap_or_else(|| panic!("{} buffer is empty", m.name()));
+            // Off-centre, so the imitate and avoid terms of mirrored actions do not cancel.
+            let mean = Array2::<f32>::from_shape_fn((batch.actions.nrows(), 2), |(_, j)| [0.2, 0.1][j]);
+            let l = m.loss(&batch, mean.view(), [-1.0, -1.0], None);
+            out.push((m.name(), l.value, l.head.d_mean.clone(), l.head.d_log_std));
+        }
+        out
+    };
+    let (full, detached) = (grads(false), grads(true));
+    for ((name, v, dm, dls), (_, v2, dm2, dls2)) in full.iter().zip(&detached) {
+        assert_eq!(v, v2, "{name}: the loss value does not depend on the switch");
+        assert_eq!(dm, dm2, "{name}: the mean's gradient does not depend on the switch");
+        assert!(dls.iter().all(|g| g.abs() > 1e-6), "{name}: full gradient reaches log σ: {dls:?}");
+        assert_eq!(*dls2, [0.0, 0.0], "{name}: detached");
+    }
+    assert_eq!(full.iter().map(|m| m.0).collect::<Vec<_>>(), vec!["psil", "fal"]);
+}
+
+/// `configs/dfps_finetune.toml` starts from the committed shipped checkpoint (path relative to the checkout,
+/// where `cargo test` runs), which fits its network and contract, and schedules σ rather than learning it.
+#[test]
+fn finetune_config_warm_starts_from_the_shipped_checkpoint() {
+    let cfg = load("dfps_finetune.toml", &["num_envs=4"]);
+    assert_eq!(cfg.init_from.as_deref(), Some(Path::new("models/runs/ship/checkpoint.safetensors")));
+    assert_eq!((cfg.log_std_at(0), cfg.log_std_at(cfg.total_steps)), (Some(-1.0), Some(-2.0)));
+    let ck = dfps_nav::rl::checkpoint::Checkpoint::load(cfg.init_from.as_ref().unwrap()).unwrap();
+    let t = Trainer::new(cfg.clone(), experience_modules(&cfg).unwrap()).unwrap();
+    assert_eq!(t.agent.actor, ck.agent.actor);
+    assert_eq!(t.agent.log_std, [-1.0, -1.0]);
+}

@@ -86,6 +86,12 @@ pub struct TrainConfig {
     pub activation: Activation,
     /// Initial log standard deviation of the Gaussian policy.
     pub init_log_std: f32,
+    /// Scheduled exploration noise (not in the paper, which learns log σ; unset: learned). When set, log σ is
+    /// not trained: it moves linearly from `init_log_std` at step 0 to this at `total_steps`
+    /// ([`TrainConfig::log_std_at`]), so the sampled policy that PPO improves approaches the Gaussian mean that
+    /// the robot runs.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub final_log_std: Option<f32>,
     /// Normalised observations are clipped to ±this.
     pub obs_clip: f32,
     /// Episodes in the rolling window of success/collision rates and mean return.
@@ -129,6 +135,9 @@ pub struct TrainConfig {
     /// FAL's gradient reaches the policy mean only, not log σ (`rl::fal` module docs). Off by default, as in the
     /// paper, whose Eq. 6 differentiates `log π` in full.
     pub fal_detach_std: bool,
+    /// PSIL's gradient reaches the policy mean only, not log σ (`rl::psil` module docs). Off by default, as in
+    /// the paper, whose Eq. 8 differentiates `log π` in full.
+    pub psil_detach_std: bool,
     /// Samples drawn from the SIL buffer per minibatch update.
     pub sil_batch_size: usize,
     /// Obstacle-density curriculum (not in the paper; 0 = off, the paper's setting): new episodes are generated
@@ -137,6 +146,13 @@ pub struct TrainConfig {
     pub curriculum_steps: u64,
     /// Density level at step 0 when `curriculum_steps > 0` (0: empty map).
     pub curriculum_start: f32,
+    /// Warm start (fine-tuning, not in the paper): a new run takes the actor, the critic and the observation
+    /// normaliser from this `dfps-nav train` checkpoint (a path relative to the working directory), whose
+    /// network sizes and observation contract must match this config. Everything else starts fresh: log σ
+    /// from `init_log_std`, the optimiser, the counters, the lr schedule and the PSIL/FAL buffers. A resumed
+    /// run does not apply it again. Unset: networks start from random weights.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub init_from: Option<std::path::PathBuf>,
     /// Simulator settings (defaults: paper Table I).
     pub sim: SimConfig,
 }
@@ -165,6 +181,7 @@ impl Default for TrainConfig {
             hidden: vec![256, 256, 128],
             activation: Activation::Tanh,
             init_log_std: 0.0,
+            final_log_std: None,
             obs_clip: 10.0,
             stats_window: 500,
             checkpoint_every: 10,
@@ -186,9 +203,11 @@ impl Default for TrainConfig {
             fal_guard: true,
             fal_logp_floor: -5.0,
             fal_detach_std: false,
+            psil_detach_std: false,
             sil_batch_size: 512,
             curriculum_steps: 0,
             curriculum_start: 0.0,
+            init_from: None,
             sim: SimConfig::default(),
         }
     }
@@ -268,10 +287,20 @@ impl TrainConfig {
         if self.clip_eps <= 0.0 || self.lr <= 0.0 {
             return bad("clip_eps and lr must be > 0".into());
         }
+        if !self.init_log_std.is_finite() || self.final_log_std.is_some_and(|v| !v.is_finite()) {
+            return bad("init_log_std and final_log_std must be finite".into());
+        }
         if self.hidden.is_empty() || self.hidden.contains(&0) {
             return bad("hidden must list at least one non-zero layer width".into());
         }
         Ok(())
+    }
+
+    /// The scheduled log σ for an iteration starting after `env_steps` steps (`None`: log σ is learned).
+    pub fn log_std_at(&self, env_steps: u64) -> Option<f32> {
+        let end = self.final_log_std?;
+        let t = (env_steps as f64 / self.total_steps.max(1) as f64).clamp(0.0, 1.0) as f32;
+        Some(self.init_log_std + (end - self.init_log_std) * t)
     }
 
     /// Samples per rollout (`num_envs × rollout_len`).

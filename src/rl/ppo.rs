@@ -372,7 +372,9 @@ fn minibatch_step(
     // --- Gradient-norm clip per network, then one Adam step over actor, log-std and critic. The networks are
     // separate, so each gets its own norm budget: a shared clip lets the critic's gradient (values are large
     // early in training) shrink the actor's step to nothing, and Adam's ε then stalls the policy.
-    let mut ls_grad = [d_ls[0] as f32, d_ls[1] as f32];
+    // A scheduled σ (`final_log_std`) is not a trained parameter: its gradient neither moves it nor counts
+    // towards the clipped norm.
+    let mut ls_grad = if cfg.final_log_std.is_some() { [0.0; 2] } else { [d_ls[0] as f32, d_ls[1] as f32] };
     {
         let mut grads: Vec<&mut [f32]> = nn::layer_tensors_mut(&mut w.actor_grads);
         grads.push(&mut ls_grad[..]);

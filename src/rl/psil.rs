@@ -6,6 +6,11 @@
 //! with PER importance weights `(N·P(i))^−β / max` (Schaul et al. 2016), β annealed to 1; the loss is the
 //! weighted behaviour-cloning term `L_PSIL = −E[w·log π(a|s)]` (Eq. 8). In the unified objective (Eq. 9) it is
 //! added to the PPO actor loss with `λ_PSIL` ([`PsilConfig::lambda`]).
+//!
+//! **Mean only (optional).** Maximum-likelihood cloning of earlier policies' actions pulls σ towards their
+//! spread around the current mean: `∂(−log π)/∂log σ = 1 − z²`, so σ can only grow while the mean moves. In our
+//! runs this, not FAL, kept the entropy rising with `ent_coef = 0` (docs/fal_psil.md). With
+//! [`PsilConfig::detach_std`] PSIL moves the mean towards the imitated actions and leaves σ to PPO.
 
 use msg_bridge::contract::ObservationContract;
 use ndarray::{ArrayView1, ArrayView2};
@@ -43,6 +48,8 @@ pub struct PsilConfig {
     pub alpha: f64,
     /// PER IS-correction exponent at the start of training, annealed linearly to 1 (PER: 0.4).
     pub beta0: f64,
+    /// PSIL's gradient reaches the mean only, not log σ (off: the paper's Eq. 8 in full). See the module docs.
+    pub detach_std: bool,
 }
 
 impl Default for PsilConfig {
@@ -56,6 +63,7 @@ impl Default for PsilConfig {
             eta: 1e-3,
             alpha: 0.6,
             beta0: 0.4,
+            detach_std: false,
         }
     }
 }
@@ -94,6 +102,7 @@ impl PsilConfig {
             alpha: cfg.psil_alpha,
             eta: cfg.psil_eta,
             beta0: cfg.psil_beta0,
+            detach_std: cfg.psil_detach_std,
         }
     }
 
@@ -422,8 +431,11 @@ impl ExperienceModule for PsilModule {
         log_std: [f32; 2],
         _values: Option<ArrayView1<'_, f32>>,
     ) -> ModuleLoss {
-        let (value, head) = psil_loss(mean, &log_std, batch.actions.view(), batch.coef.view())
+        let (value, mut head) = psil_loss(mean, &log_std, batch.actions.view(), batch.coef.view())
             .expect("trainer passed a PSIL batch and means of different shapes");
+        if self.buf.config().detach_std {
+            head.d_log_std = [0.0; 2];
+        }
         ModuleLoss { value, head, value_loss: 0.0, d_value: None }
     }
 

@@ -94,9 +94,13 @@ impl Trainer {
         let d = collector.obs_dim();
         // The learner RNG is seeded apart from the simulator's episode seeds.
         let mut rng = TrainRng::seed_from_u64(cfg.seed ^ 0x0005_EED0_F1EA_27E2);
-        let agent = Agent::new(&cfg, d, &mut rng);
+        let mut agent = Agent::new(&cfg, d, &mut rng);
+        let mut norm = RunningNorm::new(d, cfg.obs_clip);
+        if let Some(path) = &cfg.init_from {
+            warm_start(path, &cfg, &mut agent, &mut norm)?;
+        }
         Ok(Self {
-            norm: RunningNorm::new(d, cfg.obs_clip),
+            norm,
             buf: RolloutBuffer::new(cfg.num_envs, cfg.rollout_len, d),
             agent,
             rng,
@@ -117,6 +121,9 @@ impl Trainer {
             self.agent.adam.lr = (self.cfg.lr as f64 * frac.max(0.0)) as f32;
         } else {
             self.agent.adam.lr = self.cfg.lr;
+        }
+        if let Some(ls) = self.cfg.log_std_at(self.env_steps) {
+            self.agent.log_std = [ls; 2];
         }
         self.collector.set_level(self.cfg.curriculum_level(self.env_steps));
         let t0 = Instant::now();
@@ -236,6 +243,52 @@ impl Trainer {
     }
 }
 
+/// `init_from`: copy actor, critic and observation normaliser of the checkpoint at `path` into a fresh
+/// `agent`/`norm` built for `cfg`, after checking that they fit (so a fine-tune never silently trains a
+/// different network or observation than it claims).
+fn warm_start(path: &Path, cfg: &TrainConfig, agent: &mut Agent, norm: &mut RunningNorm) -> Result<(), TrainError> {
+    let ck = Checkpoint::load(path)?;
+    let from = TrainConfig::from_toml_str(&ck.meta.config, &[], "checkpoint")?;
+    let fail = |what: String| {
+        Err(TrainError::Other(format!(
+            "init_from {}: {what}; give a checkpoint trained with the same network and observation contract, \
+             or unset init_from",
+            path.display()
+        )))
+    };
+    if from.sim.contract != cfg.sim.contract {
+        return fail(format!(
+            "its observation contract {:?} differs from this config's {:?}",
+            from.sim.contract, cfg.sim.contract
+        ));
+    }
+    if ck.agent.actor.sizes() != agent.actor.sizes() || ck.agent.critic.sizes() != agent.critic.sizes() {
+        return fail(format!(
+            "its actor {:?} / critic {:?} do not match this config's {:?} / {:?} (`hidden`)",
+            ck.agent.actor.sizes(),
+            ck.agent.critic.sizes(),
+            agent.actor.sizes(),
+            agent.critic.sizes()
+        ));
+    }
+    if ck.agent.actor.activation != agent.actor.activation {
+        return fail(format!(
+            "its activation {} differs from this config's {} (`activation`)",
+            ck.agent.actor.activation.as_str(),
+            agent.actor.activation.as_str()
+        ));
+    }
+    if ck.meta.norm.mean.len() != norm.mean.len() {
+        return fail(format!("its normaliser has {} inputs, this config {}", ck.meta.norm.mean.len(), norm.mean.len()));
+    }
+    agent.actor = ck.agent.actor;
+    agent.critic = ck.agent.critic;
+    let clip = norm.clip;
+    *norm = ck.meta.norm;
+    norm.clip = clip;
+    Ok(())
+}
+
 /// `git rev-parse HEAD`, or `unknown` outside a repository.
 pub fn git_commit() -> String {
     std::process::Command::new("git")
@@ -258,6 +311,8 @@ pub struct TrainOptions {
     pub seed: Option<u64>,
     /// `total_steps` override.
     pub steps: Option<u64>,
+    /// `init_from` override: warm-start a new run from this checkpoint.
+    pub init_from: Option<PathBuf>,
     /// Continue from `out/checkpoint.safetensors`.
     pub resume: bool,
     /// `--set key=value` overrides.
@@ -387,10 +442,11 @@ pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer,
     let mut trainer = if opts.resume {
         // A resumed run continues its own config (stored in the checkpoint); silently dropping a change the
         // user asked for would make the run look like something it is not.
-        if !opts.overrides.is_empty() || opts.seed.is_some() {
+        if !opts.overrides.is_empty() || opts.seed.is_some() || opts.init_from.is_some() {
             return Err(TrainError::Other(format!(
-                "--resume continues {} with the config stored in its checkpoint; --set and --seed cannot change \
-                 a run half-way (only --steps can extend it). Start a new run in another --out directory instead",
+                "--resume continues {} with the config stored in its checkpoint; --set, --seed and --init-from \
+                 cannot change a run half-way (only --steps can extend it). Start a new run in another --out \
+                 directory instead",
                 ck_path.display()
             )));
         }
@@ -406,6 +462,20 @@ pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer,
         }
         if let Some(s) = opts.steps {
             cfg.total_steps = s;
+        }
+        if let Some(p) = &opts.init_from {
+            cfg.init_from = Some(p.clone());
+        }
+        // The new run's first checkpoint would overwrite the one it starts from.
+        if let Some(p) = &cfg.init_from {
+            let same = |a: &Path, b: &Path| matches!((a.canonicalize(), b.canonicalize()), (Ok(a), Ok(b)) if a == b);
+            if same(p, &ck_path) {
+                return Err(TrainError::Other(format!(
+                    "init_from {} is this run's own checkpoint, which training would overwrite; give the new \
+                     run another --out directory",
+                    p.display()
+                )));
+            }
         }
         let modules = make_modules(&cfg).map_err(TrainError::Other)?;
         Trainer::new(cfg, modules)?
