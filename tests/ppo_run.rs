@@ -18,22 +18,27 @@ checkpoint_every = 1
 horizon = 20
 "#;
 
-#[test]
-fn train_writes_run_directory_and_resume_continues() {
-    let dir = tempfile::tempdir().unwrap();
-    let cfg_path = dir.path().join("c.toml");
-    std::fs::write(&cfg_path, CFG).unwrap();
-    let out = dir.path().join("run");
-    let mut opts = TrainOptions {
-        config: cfg_path,
-        out: out.clone(),
+/// Options for a new, quiet run of `CFG` (written into `dir`) into `dir/out` with `overrides`.
+fn new_run(dir: &std::path::Path, out: &str, overrides: &[&str]) -> TrainOptions {
+    let config = dir.join("c.toml");
+    std::fs::write(&config, CFG).unwrap();
+    TrainOptions {
+        config,
+        out: dir.join(out),
         seed: None,
         steps: None,
         init_from: None,
         resume: false,
-        overrides: vec!["epochs=2".into()],
+        overrides: overrides.iter().map(|s| s.to_string()).collect(),
         progress: false,
-    };
+    }
+}
+
+#[test]
+fn train_writes_run_directory_and_resume_continues() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut opts = new_run(dir.path(), "run", &["epochs=2"]);
+    let out = opts.out.clone();
     let t = run(&opts, &|_| Ok(Vec::new())).unwrap();
     assert_eq!((t.iteration, t.env_steps, t.cfg.epochs), (3, 192, 2));
     let metrics = std::fs::read_to_string(out.join(files::METRICS)).unwrap();
@@ -69,19 +74,8 @@ fn init_from_warm_starts_a_new_run_from_a_checkpoint() {
     use dfps_nav::rl::checkpoint::Checkpoint;
 
     let dir = tempfile::tempdir().unwrap();
-    let cfg_path = dir.path().join("c.toml");
-    std::fs::write(&cfg_path, CFG).unwrap();
-    let base = dir.path().join("base");
-    let mut opts = TrainOptions {
-        config: cfg_path.clone(),
-        out: base.clone(),
-        seed: None,
-        steps: None,
-        init_from: None,
-        resume: false,
-        overrides: vec!["init_log_std=0.5".into()],
-        progress: false,
-    };
+    let mut opts = new_run(dir.path(), "base", &["init_log_std=0.5"]);
+    let base = opts.out.clone();
     run(&opts, &|_| Ok(Vec::new())).unwrap();
     let ck_path = base.join(files::CHECKPOINT);
     let ck = Checkpoint::load(&ck_path).unwrap();

@@ -664,15 +664,15 @@ def follow_path(dp, domain, node, distro):
 
     sensors = [world.scan_w, world.odom_w, world.tf_w]
 
-    def all_matched():
-        return (all(c.matched() for c in clients) and feedback_r.get_matched_publications()
-                and status_r.get_matched_publications() and all(w.get_matched_subscriptions() for w in sensors))
-
-    if not world.run(20.0, until=all_matched):
+    def unmatched():
+        """Names of our endpoints that have not yet matched the node's."""
         missing = [c.name for c in clients if not c.matched()]
         missing += [t for t, r in (("feedback", feedback_r), ("status", status_r)) if not r.get_matched_publications()]
         missing += [w.topic.name for w in sensors if not w.get_matched_subscriptions()]
-        raise Failed(f"services or action topics not matched within 20 s: {missing}; is the node on domain {domain}?")
+        return missing
+
+    if not world.run(20.0, until=lambda: not unmatched()):
+        raise Failed(f"services or action topics not matched within 20 s: {unmatched()}; is the node on domain {domain}?")
     # Matched here does not mean matched at the node: its reply writers are volatile, so a reply written
     # before the node has discovered our reply reader is lost. rmw_cyclonedds and rmw_fastrtps servers wait
     # for the client's reader before replying; ros2-client's do not, so give the node's discovery a second.

@@ -430,13 +430,8 @@ int follow_path(Peer& p, const std::string& node) {
         w->get_publication_matched_status(pm);
         return pm.current_count > 0;
     };
-    auto all_matched = [&] {
-        for (auto* c : clients)
-            if (!c->matched()) return false;
-        return topic_matched(feedback) && topic_matched(status_r) && writer_matched(world.scan_w) &&
-               writer_matched(world.odom_w) && writer_matched(world.tf_w);
-    };
-    if (!world.run(20.0, all_matched, [](int) {})) {
+    // Names of our endpoints that have not yet matched the node's (empty: all matched).
+    auto unmatched = [&] {
         std::string missing;
         for (auto* c : clients)
             if (!c->matched()) missing += " " + c->name;
@@ -445,8 +440,10 @@ int follow_path(Peer& p, const std::string& node) {
         if (!writer_matched(world.scan_w)) missing += " scan";
         if (!writer_matched(world.odom_w)) missing += " odom";
         if (!writer_matched(world.tf_w)) missing += " tf";
-        World::fail("not matched within 20 s:" + missing);
-    }
+        return missing;
+    };
+    if (!world.run(20.0, [&] { return unmatched().empty(); }, [](int) {}))
+        World::fail("not matched within 20 s:" + unmatched());
     // Matched here is not matched at the node: a reply its volatile writer sends before it has discovered
     // our reply reader is lost (ros2-client's servers do not wait for the client's reader, as rmw's do).
     world.run(1.0);

@@ -168,6 +168,11 @@ impl Checkpoint {
         Ok(Self { agent: Agent { actor, critic, log_std: [ls[0], ls[1]], adam }, meta, traj_actions })
     }
 
+    /// The training config stored in the checkpoint (the run's own, which a resume continues).
+    pub fn config(&self) -> Result<super::config::TrainConfig, super::config::ConfigError> {
+        super::config::TrainConfig::from_toml_str(&self.meta.config, &[], "checkpoint")
+    }
+
     /// The rolling window as summaries.
     pub fn recent(&self) -> impl Iterator<Item = EpisodeSummary> + '_ {
         self.meta.recent.iter().map(|&(outcome, episode_return, steps)| EpisodeSummary {

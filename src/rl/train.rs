@@ -202,7 +202,7 @@ impl Trainer {
         total_steps: Option<u64>,
         modules: Vec<Box<dyn ExperienceModule>>,
     ) -> Result<Self, TrainError> {
-        let mut cfg = TrainConfig::from_toml_str(&ck.meta.config, &[], "checkpoint")?;
+        let mut cfg = ck.config()?;
         if let Some(s) = total_steps {
             cfg.total_steps = s;
         }
@@ -248,7 +248,7 @@ impl Trainer {
 /// different network or observation than it claims).
 fn warm_start(path: &Path, cfg: &TrainConfig, agent: &mut Agent, norm: &mut RunningNorm) -> Result<(), TrainError> {
     let ck = Checkpoint::load(path)?;
-    let from = TrainConfig::from_toml_str(&ck.meta.config, &[], "checkpoint")?;
+    let from = ck.config()?;
     let fail = |what: String| {
         Err(TrainError::Other(format!(
             "init_from {}: {what}; give a checkpoint trained with the same network and observation contract, \
@@ -451,7 +451,7 @@ pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer,
             )));
         }
         let ck = Checkpoint::load(&ck_path)?;
-        let cfg = TrainConfig::from_toml_str(&ck.meta.config, &[], "checkpoint")?;
+        let cfg = ck.config()?;
         let t = Trainer::from_checkpoint(ck, opts.steps, make_modules(&cfg).map_err(TrainError::Other)?)?;
         truncate_metrics(&metrics_path, t.iteration).map_err(io(&metrics_path))?;
         t
