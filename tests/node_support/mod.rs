@@ -60,12 +60,22 @@ pub fn enter_netns(test_name: &str, domain: u16) -> bool {
     false
 }
 
+/// RustDDS's own ERROR lines while the node's participant is torn down after SIGINT, harmless at exit:
+/// `leave_multicast_group` on an interface the namespace lacks, and an endpoint removal whose 20 ms send to
+/// the participant's event loop timed out on a full channel (seen once on a loaded machine). The node drops
+/// its readers and writers only when it exits.
+fn rustdds_teardown(line: &str) -> bool {
+    line.contains("leave_multicast_group")
+        || ((line.contains("Cannot remove Reader") || line.contains("Cannot remove Writer"))
+            && line.contains("TrySendError::Full"))
+}
+
 /// Run an interop `peer`, a separate process that plays robot, global planner and Nav2 and prints PASS or
 /// FAIL, against the real `local_planner` loading `model`. The node starts a second after the peer, so the
 /// peer's latched `/tf_static` reaches it only as a late joiner gets it; `node` adds arguments or
 /// environment to its command. Panics unless the peer exits 0, the node exits 0 on SIGINT, and the node
-/// logged no ERROR line (RustDDS's harmless `leave_multicast_group` at exit aside: `RUST_LOG=warn` here
-/// replaces the node's default filter that hides it).
+/// logged no ERROR line (RustDDS's harmless teardown messages at exit aside, [`rustdds_teardown`]:
+/// `RUST_LOG=warn` here replaces the node's default filter that hides them).
 pub fn run_peer_against_node(peer: &mut Command, model: &Path, node: impl FnOnce(&mut Command)) {
     let peer = peer.stdout(Stdio::piped()).stderr(Stdio::piped()).spawn().expect("start the peer");
     std::thread::sleep(Duration::from_secs(1));
@@ -93,7 +103,6 @@ pub fn run_peer_against_node(peer: &mut Command, model: &Path, node: impl FnOnce
     eprintln!("{node_log}{stdout}");
     assert!(out.status.success(), "the peer failed ({}):\n{stdout}\n{stderr}", out.status);
     assert!(node_status.success(), "local_planner exited with {node_status} after SIGINT");
-    let errors: Vec<&str> =
-        node_log.lines().filter(|l| l.contains(" ERROR ") && !l.contains("leave_multicast_group")).collect();
+    let errors: Vec<&str> = node_log.lines().filter(|l| l.contains(" ERROR ") && !rustdds_teardown(l)).collect();
     assert!(errors.is_empty(), "local_planner logged {} ERROR lines:\n{}", errors.len(), errors.join("\n"));
 }
