@@ -4,7 +4,7 @@
 use clap::{Parser, Subcommand};
 use dfps_nav::rl;
 use dfps_nav::sim::{self, render, Env, Scenario, SimConfig};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Parser)]
@@ -107,9 +107,13 @@ struct DemoArgs {
     /// DDS domain of the node and the sim-robot (always loopback only).
     #[arg(long, default_value_t = 97)]
     domain: u16,
-    /// Simulator config TOML (defaults: the paper's Table I).
+    /// Simulator config TOML (default: the paper's Table I in the model's own contract, drag included).
     #[arg(long)]
     sim_config: Option<PathBuf>,
+    /// An extra node parameter `name:=value` for both loops, e.g. `--node-param stall_escape:=true`
+    /// (repeatable).
+    #[arg(long = "node-param", value_name = "NAME:=VALUE")]
+    node_params: Vec<String>,
     /// Print the report as one JSON object.
     #[arg(long)]
     json: bool,
@@ -271,7 +275,7 @@ struct EvalArgs {
     /// Seed of the episode set (evaluation worlds never coincide with training worlds).
     #[arg(long, default_value_t = 777)]
     seed: u64,
-    /// Simulator config TOML (defaults: the paper's Table I).
+    /// Simulator config TOML (default: the paper's Table I in the model's own contract, drag included).
     #[arg(long)]
     sim_config: Option<PathBuf>,
     /// Draw successful and failed episodes' trajectories (SVG) into this directory.
@@ -282,8 +286,12 @@ struct EvalArgs {
     json: bool,
     /// Diagnostic: sample actions from the Gaussian policy instead of taking its mean (the node and the
     /// reported numbers use the mean). Reproducible: the noise is seeded per episode.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "stall_escape")]
     stochastic: bool,
+    /// Run the mean policy with the planner's stall escape, as the node does with `stall_escape: true`: after
+    /// 5 s within 0.15 m of one spot, 3 s of the policy's own samples (seeded per episode)
+    #[arg(long)]
+    stall_escape: bool,
 }
 
 #[derive(Subcommand)]
@@ -375,6 +383,18 @@ fn load_sim_config(path: Option<&PathBuf>) -> Result<SimConfig, String> {
     }
 }
 
+/// The simulator config to evaluate `model` in: the file's, or by default Table I in the model's own
+/// observation contract (beam count, limits, drag), so a model trained with other dynamics is scored in them.
+fn sim_config_for_model(path: Option<&PathBuf>, model: &Path) -> Result<SimConfig, String> {
+    match path {
+        Some(_) => load_sim_config(path),
+        None => {
+            let m = dfps_nav::model::PolicyModel::load(model).map_err(|e| format!("{}: {e}", model.display()))?;
+            Ok(SimConfig { contract: m.contract, ..SimConfig::default() })
+        }
+    }
+}
+
 fn run(cli: Cli) -> Result<(), String> {
     match cli.command {
         #[cfg(feature = "node")]
@@ -411,6 +431,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     .default_filter_or("warn,dfps_nav::node::run=error,rustdds=off,ros2_client=off"),
             )
             .try_init();
+            let sim = sim_config_for_model(a.sim_config.as_ref(), &a.model)?;
             let o = dfps_nav::simrobot::demo::DemoOptions {
                 model: a.model,
                 scenarios: a.scenarios,
@@ -418,7 +439,8 @@ fn run(cli: Cli) -> Result<(), String> {
                 seed: a.seed,
                 out: a.out,
                 domain: a.domain,
-                sim: load_sim_config(a.sim_config.as_ref())?,
+                sim,
+                node_params: a.node_params,
                 progress: !a.json,
                 ..Default::default()
             };
@@ -568,10 +590,11 @@ fn run(cli: Cli) -> Result<(), String> {
                 scenario: a.scenario,
                 episodes: a.episodes,
                 seed: a.seed,
-                sim: load_sim_config(a.sim_config.as_ref())?,
+                sim: sim_config_for_model(a.sim_config.as_ref(), &a.model)?,
                 render_dir: a.render.clone(),
                 progress: !a.json,
                 stochastic: a.stochastic,
+                stall_escape: a.stall_escape.then(dfps_nav::planner::escape::EscapeConfig::default),
                 ..Default::default()
             };
             let r =
@@ -591,7 +614,17 @@ fn run(cli: Cli) -> Result<(), String> {
                 );
                 println!("  SR  {:5.1}%  (95% CI {:.1}–{:.1})", pct(m.sr), pct(m.sr_ci[0]), pct(m.sr_ci[1]));
                 println!("  CR  {:5.1}%  (95% CI {:.1}–{:.1})", pct(m.cr), pct(m.cr_ci[0]), pct(m.cr_ci[1]));
-                println!("  timeout {:5.1}%", pct(m.timeout));
+                let t = &r.timeouts;
+                println!(
+                    "  timeout {:5.1}%  (parked {:.1}%, confined {:.1}%, wandering {:.1}%{})",
+                    pct(m.timeout),
+                    pct(t.parked),
+                    pct(t.confined),
+                    pct(t.wandering),
+                    t.parked_goal_distance_median
+                        .map(|d| format!("; parked a median {d:.2} m from the goal"))
+                        .unwrap_or_default()
+                );
                 println!("  SPL {:.3}   SCT {:.3}", m.spl, m.sct);
                 println!("  mean path {:.2} m, mean time {:.1} s", m.mean_path_length, m.mean_time_s);
                 if let Some(d) = &a.render {

@@ -43,6 +43,8 @@ pub mod keys {
     pub const A_MAX: &str = "a_max";
     /// Control period (s).
     pub const DT: &str = "dt";
+    /// Velocity damping per step; files written before it existed lack the key and were trained with 0.
+    pub const DRAG: &str = "drag";
     /// Observation length.
     pub const OBS_DIM: &str = "obs_dim";
     /// Comma-separated actor widths, e.g. `184,256,256,128,2`.
@@ -189,8 +191,9 @@ impl PolicyModel {
     }
 
     /// A sample of the Gaussian policy, `mean + σ·z` for standard-normal `z`, clipped like [`PolicyModel::act`]:
-    /// the actions the trainer explores with. For diagnostics only (`dfps-nav eval --stochastic`); the node and
-    /// the reported evaluations use [`PolicyModel::act`].
+    /// the actions the trainer explores with. Used by the planner's stall escape (`planner::escape`) and by
+    /// `dfps-nav eval --stochastic`; everywhere else the node and the reported evaluations use
+    /// [`PolicyModel::act`].
     pub fn act_sampled(&self, obs: &[f32], scratch: &mut ActScratch, z: [f32; 2]) -> Result<[f32; 2], ModelError> {
         let m = self.mean(obs, scratch)?;
         let a = self.contract.a_max;
@@ -245,6 +248,7 @@ impl PolicyModel {
             (keys::V_MAX, c.v_max.to_string()),
             (keys::A_MAX, c.a_max.to_string()),
             (keys::DT, c.dt.to_string()),
+            (keys::DRAG, c.drag.to_string()),
             (keys::OBS_DIM, c.obs_dim().to_string()),
             (keys::LAYER_SIZES, sizes),
             (keys::ACTIVATION, self.actor.activation.as_str().to_string()),
@@ -307,7 +311,12 @@ impl PolicyModel {
             v_max: num(keys::V_MAX, get(keys::V_MAX)?, path)?,
             a_max: num(keys::A_MAX, get(keys::A_MAX)?, path)?,
             dt: num(keys::DT, get(keys::DT)?, path)?,
+            // Optional: every model exported before the key existed was trained without drag.
+            drag: meta.get(keys::DRAG).map(|v| num(keys::DRAG, v, path)).transpose()?.unwrap_or(0.0),
         };
+        if !(0.0..1.0).contains(&contract.drag) {
+            return Err(invalid(format!("metadata `drag` = {} must be in [0, 1)", contract.drag)));
+        }
         let obs_dim: usize = num(keys::OBS_DIM, get(keys::OBS_DIM)?, path)?;
         if obs_dim != contract.obs_dim() {
             return Err(invalid(format!("obs_dim {obs_dim} does not match n_beams {} (+4)", contract.n_beams)));
@@ -459,6 +468,31 @@ mod tests {
         l.check_contract(&ObservationContract::default()).unwrap();
         let other = ObservationContract { n_beams: 360, ..Default::default() };
         assert!(matches!(l.check_contract(&other), Err(ModelError::ContractMismatch { .. })));
+    }
+
+    #[test]
+    fn drag_travels_in_the_file_and_files_without_it_read_as_no_drag() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m.safetensors");
+        let mut m = model();
+        m.contract.drag = 0.25;
+        m.save(&p).unwrap();
+        assert_eq!(PolicyModel::load(&p).unwrap().contract.drag, 0.25);
+        // A file exported before the key existed (e.g. the session-1..7 models): same file minus the key.
+        let bytes = std::fs::read(&p).unwrap();
+        let (_, header) = SafeTensors::read_metadata(&bytes).unwrap();
+        let mut meta = header.metadata().clone().unwrap();
+        assert_eq!(meta.remove(keys::DRAG).as_deref(), Some("0.25"));
+        let st = SafeTensors::deserialize(&bytes).unwrap();
+        std::fs::write(&p, safetensors::serialize(st.tensors(), Some(meta)).unwrap()).unwrap();
+        let old = PolicyModel::load(&p).unwrap();
+        assert_eq!(old.contract, ObservationContract::default());
+        assert_eq!(old.contract.drag, 0.0);
+        // Out of range: the robot would never slow down (< 0) or never move (>= 1).
+        m.contract.drag = 1.0;
+        m.save(&p).unwrap();
+        let e = PolicyModel::load(&p).unwrap_err().to_string();
+        assert!(e.contains("drag"), "{e}");
     }
 
     #[test]

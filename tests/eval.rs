@@ -76,3 +76,34 @@ fn a_wrong_model_file_is_a_clear_error() {
     let missing = evaluate_file(&dir.path().join("nope.safetensors"), &opts(1, 2)).unwrap_err().to_string();
     assert!(missing.contains("nope.safetensors"), "{missing}");
 }
+
+/// The shipped model parks short of the goal on an empty map (a fixed point of its deterministic mean);
+/// `eval` says so in its timeout breakdown, and the planner's stall escape gets it going again.
+#[test]
+fn timeouts_are_broken_down_and_the_stall_escape_gets_a_parked_policy_moving() {
+    use dfps_nav::planner::escape::EscapeConfig;
+    use dfps_nav::sim::config::Range;
+
+    let shipped = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("models/dfps_nav.safetensors");
+    let mut empty = opts(777, 60);
+    empty.sim.static_count = Range::new(0, 0);
+    empty.sim.trap_count = 0;
+    let mean = evaluate_file(&shipped, &empty).unwrap();
+    let t = &mean.timeouts;
+    assert!((t.parked + t.confined + t.wandering - mean.metrics.timeout).abs() < 1e-12, "{t:?}");
+    assert!(t.parked > 0.0, "the mean policy parks on an empty map: {t:?}");
+    assert!(t.parked_goal_distance_median.is_some_and(|d| d > 0.05), "{t:?}");
+
+    let escape = EvalOptions { stall_escape: Some(EscapeConfig::default()), ..empty };
+    let a = evaluate_file(&shipped, &escape).unwrap();
+    assert_eq!(a.records, evaluate_file(&shipped, &escape).unwrap().records, "seeded per episode");
+    assert_eq!(serde_json::to_value(&a).unwrap()["policy"], "mean + stall escape");
+    assert!(
+        a.metrics.sr > mean.metrics.sr + 0.1 && a.timeouts.parked < t.parked,
+        "escape SR {} vs mean {}; parked {} vs {}",
+        a.metrics.sr,
+        mean.metrics.sr,
+        a.timeouts.parked,
+        t.parked
+    );
+}

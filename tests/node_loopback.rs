@@ -81,6 +81,7 @@ impl PlannerCore for StandIn {
             speed: 0.3,
             action: [0.0, 0.0],
             min_clearance: 1.0,
+            escaping: false,
         })
     }
 }

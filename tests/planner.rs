@@ -153,3 +153,89 @@ fn a_stop_restarts_integration_from_the_measured_velocity() {
     let v = p.step(now).velocity()[0];
     assert!(v <= 0.05 + 0.1 + 1e-6, "restarted from the measured 0.05 m/s: {v}");
 }
+
+#[test]
+fn the_command_integrates_with_the_models_drag() {
+    // A model trained in VMAS's damped dynamics (contract drag 0.25) that outputs no acceleration: the
+    // commanded velocity coasts down by a quarter per tick, from the measured 0.4 m/s, as in training.
+    let mut m = goal_seeking_model(0.0, 0.0);
+    m.contract.drag = 0.25;
+    let mut p = ready_planner(m);
+    let mut expected = 0.4;
+    for k in 1..=3 {
+        let now = t(10.0 + 0.1 * k as f64);
+        p.on_scan(&open_scan(now), now);
+        p.on_odom(&odom(now, 0.0, 0.0, 0.4, 0.0), now);
+        p.on_tf(&tf_dynamic(now, 0.0, 0.0, 0.0), false);
+        expected *= 0.75;
+        let v = p.step(now).velocity();
+        assert!((v[0] - expected).abs() < 1e-6 && v[1].abs() < 1e-9, "tick {k}: {v:?}, expected {expected}");
+    }
+}
+
+/// Drive a planner whose policy mean is zero (a robot parked in front of nothing) for `secs` at 10 Hz with
+/// odometry that never moves; returns each tick's command.
+fn parked_ticks(cfg: PlannerConfig, secs: f64) -> Vec<dfps_nav::planner::Command> {
+    let mut p = Planner::new(goal_seeking_model(0.0, 0.0), cfg).unwrap();
+    p.on_tf(&tf_static(std::f64::consts::PI), true);
+    p.set_plan(straight_path(t(10.0), [0.0, 0.0], [2.0, 0.0])).unwrap();
+    (1..=(secs * 10.0).round() as usize)
+        .map(|k| {
+            let now = t(10.0 + 0.1 * k as f64);
+            p.on_tf(&tf_dynamic(now, 0.0, 0.0, 0.0), false);
+            p.on_scan(&open_scan(now), now);
+            p.on_odom(&odom(now, 0.0, 0.0, 0.0, 0.0), now);
+            match p.step(now) {
+                Decision::Drive(c) => c,
+                d => panic!("tick {k}: {d:?}"),
+            }
+        })
+        .collect()
+}
+
+#[test]
+fn stall_escape_samples_the_policy_only_while_the_robot_is_stuck() {
+    // Off (the default): the mean, zero, for ever.
+    let off = parked_ticks(PlannerConfig::default(), 10.0);
+    assert!(off.iter().all(|c| c.action == [0.0, 0.0] && !c.escaping));
+
+    // On: 5 s of standing still, then 3 s of the policy's samples (σ = 1 here), then, still stuck, again.
+    let cfg = PlannerConfig { stall_escape: true, escape_seed: 5, ..Default::default() };
+    let on = parked_ticks(cfg.clone(), 10.0);
+    let first = on.iter().position(|c| c.escaping).expect("an escape started");
+    assert!((49..=51).contains(&first), "after 5 s of ticks, not at tick {first}");
+    assert!(on[..first].iter().all(|c| c.action == [0.0, 0.0]));
+    let escaping: Vec<_> = on[first..].iter().take_while(|c| c.escaping).collect();
+    assert!(escaping.len() >= 30, "3 s of samples, got {} ticks", escaping.len());
+    assert!(escaping.iter().all(|c| c.action != [0.0, 0.0] && c.action.iter().all(|a| a.abs() <= 1.0)));
+    assert!(escaping.iter().any(|c| c.velocity[0].hypot(c.velocity[1]) > 0.0), "the samples move the robot");
+    // Seeded: the same seed gives the same commands.
+    assert_eq!(parked_ticks(cfg.clone(), 10.0), on);
+
+    // A stop is not a stall: a scan gap at 4 s restarts the 5 s window.
+    let mut p = Planner::new(goal_seeking_model(0.0, 0.0), cfg).unwrap();
+    p.on_tf(&tf_static(std::f64::consts::PI), true);
+    p.set_plan(straight_path(t(10.0), [0.0, 0.0], [2.0, 0.0])).unwrap();
+    let mut escaped_at = None;
+    for k in 1..=100 {
+        let now = t(10.0 + 0.1 * k as f64);
+        p.on_tf(&tf_dynamic(now, 0.0, 0.0, 0.0), false);
+        p.on_odom(&odom(now, 0.0, 0.0, 0.0, 0.0), now);
+        if k != 40 {
+            p.on_scan(&open_scan(now), now);
+        }
+        if k == 40 {
+            // No scan for this tick and the last one is 0.1 s old: make it stale by asking later.
+            assert!(matches!(p.step(t(10.0 + 0.1 * k as f64 + 0.25)), Decision::Stop(StopReason::StaleScan(_))));
+            continue;
+        }
+        if let Decision::Drive(c) = p.step(now) {
+            if c.escaping && escaped_at.is_none() {
+                escaped_at = Some(k);
+            }
+        }
+    }
+    let k = escaped_at.expect("an escape after the stop");
+    assert!(k >= 90, "the window restarted at the stop (tick 40): escape at tick {k}");
+    assert_eq!(p.escapes(), 1);
+}

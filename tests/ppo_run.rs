@@ -114,6 +114,17 @@ fn init_from_warm_starts_a_new_run_from_a_checkpoint() {
     let e = run(&opts, &|_| Ok(Vec::new())).err().expect("mismatched hidden must fail").to_string();
     assert!(e.contains("init_from") && e.contains("hidden"), "{e}");
     assert!(!opts.out.join(files::CHECKPOINT).exists());
+    // So is another observation contract: the inputs would mean something else.
+    opts.out = dir.path().join("range");
+    opts.overrides = vec!["sim.contract.lidar_range=2.0".into()];
+    let e = run(&opts, &|_| Ok(Vec::new())).err().expect("another contract must fail").to_string();
+    assert!(e.contains("init_from") && e.contains("contract"), "{e}");
+    // But `drag` alone may change (same inputs, other dynamics): the fine-tuned policy carries the new drag.
+    opts.out = dir.path().join("damped");
+    opts.overrides = vec!["sim.contract.drag=0.25".into(), "total_steps=0".into()];
+    let t = run(&opts, &|_| Ok(Vec::new())).unwrap();
+    assert_eq!(t.agent.actor, ck.agent.actor, "actor copied across a change of drag");
+    assert_eq!(PolicyModel::load(&opts.out.join(files::POLICY)).unwrap().contract.drag, 0.25);
     // A file that is not a checkpoint is refused too.
     opts.overrides.clear();
     opts.init_from = Some(base.join(files::POLICY));

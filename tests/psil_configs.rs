@@ -177,3 +177,19 @@ fn finetune_config_warm_starts_from_the_shipped_checkpoint() {
     assert_eq!(t.agent.actor, ck.agent.actor);
     assert_eq!(t.agent.log_std, [-1.0, -1.0]);
 }
+
+/// The VMAS-drag configs (results/drag/README.md) run in damped dynamics, and the fine-tune starts from the
+/// shipped checkpoint although that was trained without drag: only `drag` may differ in a warm start.
+#[test]
+fn drag_configs_train_in_vmas_dynamics_and_warm_start_across_the_change() {
+    let scratch = load("dfps_drag.toml", &["num_envs=4"]);
+    assert_eq!(scratch.sim.contract.drag, 0.25);
+    assert!(scratch.init_from.is_none());
+    let cfg = load("dfps_drag_finetune.toml", &["num_envs=4"]);
+    assert_eq!(cfg.sim.contract.drag, 0.25);
+    let ck = dfps_nav::rl::checkpoint::Checkpoint::load(cfg.init_from.as_ref().unwrap()).unwrap();
+    assert_eq!(ck.config().unwrap().sim.contract.drag, 0.0, "the shipped run had no drag");
+    let t = Trainer::new(cfg.clone(), experience_modules(&cfg).unwrap()).unwrap();
+    assert_eq!(t.agent.actor, ck.agent.actor);
+    assert_eq!(t.policy_model().contract.drag, 0.25, "the fine-tuned policy carries the new dynamics");
+}

@@ -61,7 +61,7 @@ impl SpeedLimit {
     }
 }
 
-/// Next planar velocity command: `clamp_norm(v + clip(a)·dt, min(v_max, limit))`. Errors on a non-finite
+/// Next planar velocity command: `clamp_norm((1 − drag)·v + clip(a)·dt, min(v_max, limit))`. Errors on a non-finite
 /// action or previous velocity (the caller should then command zero).
 pub fn next_velocity(
     contract: &ObservationContract,

@@ -50,11 +50,15 @@ pub struct ObservationContract {
     pub a_max: f32,
     /// Control period in seconds (paper: 0.1 s, 10 Hz).
     pub dt: f32,
+    /// Velocity damping per control period, VMAS's `drag`: the velocity is scaled by `1 − drag` before the
+    /// step's acceleration is added, so with no action the robot coasts to a stop. VMAS, the paper's
+    /// simulator, uses 0.25; 0 is a pure double integrator (every model exported before this field existed).
+    pub drag: f32,
 }
 
 impl Default for ObservationContract {
     fn default() -> Self {
-        Self { n_beams: N_BEAMS, lidar_range: 1.0, v_max: 0.5, a_max: 1.0, dt: 0.1 }
+        Self { n_beams: N_BEAMS, lidar_range: 1.0, v_max: 0.5, a_max: 1.0, dt: 0.1, drag: 0.0 }
     }
 }
 
@@ -87,13 +91,15 @@ impl ObservationContract {
         }
     }
 
-    /// Integrate a body-frame acceleration into a velocity command: `v ← clamp_norm(v + a·dt, v_max)`,
-    /// with each acceleration axis first clipped to `±a_max` (the simulator's actuator model). Shared by the
-    /// simulator and the robot so both see exactly the same dynamics.
+    /// Integrate a body-frame acceleration into a velocity command:
+    /// `v ← clamp_norm((1 − drag)·v + a·dt, v_max)`, with each acceleration axis first clipped to `±a_max`
+    /// (VMAS's semi-implicit Euler step for a holonomic agent of unit mass). Shared by the simulator and the
+    /// robot so both see exactly the same dynamics.
     pub fn integrate_velocity(&self, v: [f32; 2], a: [f32; 2], v_limit: f32) -> [f32; 2] {
         let ax = a[0].clamp(-self.a_max, self.a_max);
         let ay = a[1].clamp(-self.a_max, self.a_max);
-        let mut nv = [v[0] + ax * self.dt, v[1] + ay * self.dt];
+        let keep = 1.0 - self.drag;
+        let mut nv = [keep * v[0] + ax * self.dt, keep * v[1] + ay * self.dt];
         let lim = v_limit.min(self.v_max);
         let n = (nv[0] * nv[0] + nv[1] * nv[1]).sqrt();
         if n > lim && n > 0.0 {
@@ -101,6 +107,14 @@ impl ObservationContract {
             nv = [nv[0] * s, nv[1] * s];
         }
         nv
+    }
+
+    /// The acceleration that [`integrate_velocity`](Self::integrate_velocity) turns `v` into `target` with
+    /// (before its clipping): `(target − (1 − drag)·v) / dt`. A base controller that tracks velocity commands
+    /// inside the simulator uses it, so a command the policy's dynamics allow is met exactly.
+    pub fn acceleration_to_reach(&self, v: [f32; 2], target: [f32; 2]) -> [f32; 2] {
+        let keep = 1.0 - self.drag;
+        [(target[0] - keep * v[0]) / self.dt, (target[1] - keep * v[1]) / self.dt]
     }
 }
 
@@ -129,6 +143,30 @@ mod tests {
             let a = [((k * 37) % 11) as f32 - 5.0, ((k * 13) % 7) as f32 - 3.0];
             v = c.integrate_velocity(v, a, 0.5);
             assert!((v[0] * v[0] + v[1] * v[1]).sqrt() <= 0.5 + 1e-6);
+        }
+    }
+
+    #[test]
+    fn drag_damps_the_velocity_like_vmas() {
+        let c = ObservationContract { drag: 0.25, ..Default::default() };
+        // No action: the velocity decays geometrically.
+        let v = c.integrate_velocity([0.4, -0.2], [0.0, 0.0], 0.5);
+        assert!((v[0] - 0.3).abs() < 1e-6 && (v[1] + 0.15).abs() < 1e-6, "{v:?}");
+        // Full action on one axis: the speed settles at a_max·dt/drag = 0.4 m/s, below v_max.
+        let mut v = [0.0f32, 0.0];
+        for _ in 0..200 {
+            v = c.integrate_velocity(v, [1.0, 0.0], 0.5);
+        }
+        assert!((v[0] - 0.4).abs() < 1e-4 && v[1] == 0.0, "{v:?}");
+        // Drag 0 is the pure double integrator.
+        let c0 = ObservationContract::default();
+        assert_eq!(c0.integrate_velocity([0.2, 0.1], [1.0, -1.0], 0.5), [0.3, 0.0]);
+        // The inverse: the acceleration that reaches a command inside the limits reaches it exactly.
+        for c in [c, c0] {
+            let (v, target) = ([0.3f32, -0.1], [0.32f32, -0.05]);
+            let a = c.acceleration_to_reach(v, target);
+            let got = c.integrate_velocity(v, a, 0.5);
+            assert!((got[0] - target[0]).abs() < 1e-6 && (got[1] - target[1]).abs() < 1e-6, "{got:?}");
         }
     }
 

@@ -69,9 +69,109 @@ pub fn compute(records: &[EpisodeRecord], v_max: f32) -> Metrics {
     }
 }
 
+/// How a timed-out episode ended, from the agent's last positions. It tells a policy that parks short of the
+/// goal (a fixed point of the deterministic policy: the same observation gives the same near-zero action, and
+/// with no memory it never leaves) from one that circles or dithers in place, and from one that roams.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum TimeoutKind {
+    /// Within [`PARKED_RADIUS`] of its final position for the last [`PARKED_WINDOW`] steps.
+    Parked,
+    /// Not parked, but within [`CONFINED_RADIUS`] of its final position for the last [`CONFINED_WINDOW`] steps.
+    Confined,
+    /// Anything else.
+    Wandering,
+}
+
+/// Steps (10 s at 10 Hz) a parked agent has not moved for.
+pub const PARKED_WINDOW: usize = 100;
+/// Metres a parked agent stays within.
+pub const PARKED_RADIUS: f32 = 0.01;
+/// Steps (30 s) a confined agent has stayed near its final position for.
+pub const CONFINED_WINDOW: usize = 300;
+/// Metres a confined agent stays within.
+pub const CONFINED_RADIUS: f32 = 0.25;
+
+/// Classify a timed-out episode from its agent positions (start first, final position last).
+pub fn classify_timeout(path: &[[f32; 2]]) -> TimeoutKind {
+    let Some(&end) = path.last() else { return TimeoutKind::Wandering };
+    let within = |window: usize, radius: f32| {
+        path[path.len().saturating_sub(window + 1)..].iter().all(|p| (p[0] - end[0]).hypot(p[1] - end[1]) <= radius)
+    };
+    if within(PARKED_WINDOW, PARKED_RADIUS) {
+        TimeoutKind::Parked
+    } else if within(CONFINED_WINDOW, CONFINED_RADIUS) {
+        TimeoutKind::Confined
+    } else {
+        TimeoutKind::Wandering
+    }
+}
+
+/// The timeouts of an evaluation split by [`TimeoutKind`], as fractions of all episodes (they sum to
+/// [`Metrics::timeout`]).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct TimeoutBreakdown {
+    /// Timed out parked.
+    pub parked: f64,
+    /// Timed out circling or dithering in place.
+    pub confined: f64,
+    /// Timed out roaming.
+    pub wandering: f64,
+    /// Median distance from the goal (m) at which the parked episodes stopped; `None` when none parked.
+    pub parked_goal_distance_median: Option<f64>,
+}
+
+/// Split `timeouts` (each episode's kind and final distance to the goal) over `episodes` episodes.
+pub fn timeout_breakdown(timeouts: &[(TimeoutKind, f32)], episodes: usize) -> TimeoutBreakdown {
+    let nf = episodes.max(1) as f64;
+    let rate = |k: TimeoutKind| timeouts.iter().filter(|t| t.0 == k).count() as f64 / nf;
+    let mut parked: Vec<f32> = timeouts.iter().filter(|t| t.0 == TimeoutKind::Parked).map(|t| t.1).collect();
+    parked.sort_by(f32::total_cmp);
+    let median = (!parked.is_empty()).then(|| {
+        let m = parked.len() / 2;
+        if parked.len() % 2 == 1 {
+            parked[m] as f64
+        } else {
+            0.5 * (parked[m - 1] as f64 + parked[m] as f64)
+        }
+    });
+    TimeoutBreakdown {
+        parked: rate(TimeoutKind::Parked),
+        confined: rate(TimeoutKind::Confined),
+        wandering: rate(TimeoutKind::Wandering),
+        parked_goal_distance_median: median,
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn timeouts_are_told_apart_by_how_they_end() {
+        // Drives 1 m, then stands still for 10 s: parked.
+        let mut path: Vec<[f32; 2]> = (0..=100).map(|k| [0.01 * k as f32, 0.0]).collect();
+        path.extend(std::iter::repeat_n([1.0, 0.0], 100));
+        assert_eq!(classify_timeout(&path), TimeoutKind::Parked);
+        // One last 2 cm step breaks "parked".
+        path.push([1.02, 0.0]);
+        assert_ne!(classify_timeout(&path), TimeoutKind::Parked);
+        // Circling a 0.1 m radius for 30 s: confined.
+        let orbit: Vec<[f32; 2]> =
+            (0..=400).map(|k| [0.1 * (k as f32 * 0.3).cos(), 0.1 * (k as f32 * 0.3).sin()]).collect();
+        assert_eq!(classify_timeout(&orbit), TimeoutKind::Confined);
+        // A 1 m back-and-forth: wandering.
+        let roam: Vec<[f32; 2]> = (0..=400).map(|k| [(k as f32 * 0.05).sin(), 0.0]).collect();
+        assert_eq!(classify_timeout(&roam), TimeoutKind::Wandering);
+
+        let b = timeout_breakdown(
+            &[(TimeoutKind::Parked, 0.3), (TimeoutKind::Parked, 0.1), (TimeoutKind::Confined, 0.5)],
+            10,
+        );
+        assert_eq!((b.parked, b.confined, b.wandering), (0.2, 0.1, 0.0));
+        assert!((b.parked_goal_distance_median.unwrap() - 0.2).abs() < 1e-6);
+        assert_eq!(timeout_breakdown(&[], 10).parked_goal_distance_median, None);
+    }
 
     fn rec(outcome: Outcome, l: f32, p: f32, t: f32) -> EpisodeRecord {
         EpisodeRecord {

@@ -7,6 +7,7 @@
 pub mod metrics;
 
 use crate::model::{ModelError, PolicyModel};
+use crate::planner::escape::{EscapeConfig, StallEscape};
 use crate::sim::render::{render_svg, SceneDrawing, Trace};
 use crate::sim::{Env, EpisodeRecord, Outcome, Scenario, SimConfig, SimError, World};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -14,7 +15,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
-pub use metrics::{compute, wilson_interval, Metrics};
+pub use metrics::{compute, wilson_interval, Metrics, TimeoutBreakdown, TimeoutKind};
 
 /// Evaluation episodes use this environment index, far above any `VecEnv`'s, so `(seed, env, episode)`
 /// never coincides with a training episode and evaluation worlds are never training worlds.
@@ -40,6 +41,9 @@ pub struct EvalOptions {
     /// Sample actions from the Gaussian policy instead of taking its mean: a diagnostic of how much the
     /// exploration noise the trainer saw is worth (`--stochastic`). Seeded per episode, so still reproducible.
     pub stochastic: bool,
+    /// Run the mean policy with the planner's stall escape (`--stall-escape`, `planner::escape`): sampled
+    /// actions only while the agent is stalled, as the node does with `stall_escape: true`. Seeded per episode.
+    pub stall_escape: Option<EscapeConfig>,
 }
 
 impl Default for EvalOptions {
@@ -53,6 +57,7 @@ impl Default for EvalOptions {
             render_per_outcome: 4,
             progress: false,
             stochastic: false,
+            stall_escape: None,
         }
     }
 }
@@ -81,8 +86,11 @@ pub struct EvalReport {
     pub scenario: String,
     /// Episode-set seed.
     pub seed: u64,
-    /// `"mean"` (the deterministic policy, as deployed) or `"sampled"` (`--stochastic`).
+    /// `"mean"` (the deterministic policy, the paper's and the node's default), `"mean + stall escape"`
+    /// (`--stall-escape`) or `"sampled"` (`--stochastic`).
     pub policy: &'static str,
+    /// How the timeouts ended: parked, confined (circling or dithering) or wandering.
+    pub timeouts: TimeoutBreakdown,
     /// Per-episode records, in episode order.
     #[serde(skip)]
     pub records: Vec<EpisodeRecord>,
@@ -91,6 +99,8 @@ pub struct EvalReport {
 /// One evaluated episode with what is needed to draw it.
 struct Rollout {
     record: EpisodeRecord,
+    /// For a timeout: how it ended, and the final distance to the goal.
+    timeout: Option<(TimeoutKind, f32)>,
     world: World,
     agent: Vec<[f32; 2]>,
     dynamic: Vec<Vec<[f32; 2]>>,
@@ -103,6 +113,9 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
     let mut rng = opts.stochastic.then(|| {
         crate::rl::experience::TrainRng::seed_from_u64(opts.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15))
     });
+    let episode_seed = opts.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    let mut escape = opts.stall_escape.map(|c| StallEscape::new(c, episode_seed));
+    let dt = opts.sim.contract.dt as f64;
     let mut env = Env::new(&opts.sim, opts.scenario, opts.seed, EVAL_ENV_INDEX)?;
     env.reset_to(i as u64)?;
     let world = env.world().clone();
@@ -112,23 +125,32 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
     let mut dynamic: Vec<Vec<[f32; 2]>> = world.dynamic.iter().map(|d| vec![[d.disc.x, d.disc.y]]).collect();
     loop {
         env.observe(&mut obs);
-        let a = match rng.as_mut() {
-            Some(rng) => {
+        // What the planner does at each tick: the position before the action, at the tick's time.
+        let p = env.position();
+        let escape_noise = escape.as_mut().and_then(|e| e.noise(env.steps() as f64 * dt, [p[0] as f64, p[1] as f64]));
+        let a = match (rng.as_mut(), escape_noise) {
+            (Some(rng), _) => {
                 let (z0, z1) = crate::rl::rollout::standard_normal_pair(rng);
                 model.act_sampled(&obs, &mut scratch, [z0, z1])?
             }
-            None => model.act(&obs, &mut scratch)?,
+            (None, Some(z)) => model.act_sampled(&obs, &mut scratch, z)?,
+            (None, None) => model.act(&obs, &mut scratch)?,
         };
         let r = env.step(a);
+        // The agent's path is always kept (≤ horizon points): it classifies a timeout.
+        agent.push(env.position());
         if keep_path {
-            agent.push(env.position());
             for (trail, d) in dynamic.iter_mut().zip(&env.world().dynamic) {
                 trail.push([d.disc.x, d.disc.y]);
             }
         }
         if let Some(mut record) = r.record {
             record.episode = i as u64;
-            return Ok(Rollout { record, world, agent, dynamic });
+            let timeout = (record.outcome == Outcome::Timeout).then(|| {
+                let (p, g) = (env.position(), world.goal);
+                (metrics::classify_timeout(&agent), (p[0] - g[0]).hypot(p[1] - g[1]))
+            });
+            return Ok(Rollout { record, timeout, world, agent, dynamic });
         }
     }
 }
@@ -154,6 +176,7 @@ pub fn evaluate(model: &PolicyModel, opts: &EvalOptions) -> Result<EvalReport, E
         .collect::<Result<_, _>>()?;
     bar.finish_and_clear();
     let records: Vec<EpisodeRecord> = rollouts.iter().map(|r| r.record).collect();
+    let timeouts: Vec<(TimeoutKind, f32)> = rollouts.iter().filter_map(|r| r.timeout).collect();
     if let Some(dir) = &opts.render_dir {
         render_rollouts(dir, opts, &rollouts)?;
     }
@@ -161,7 +184,12 @@ pub fn evaluate(model: &PolicyModel, opts: &EvalOptions) -> Result<EvalReport, E
         metrics: compute(&records, opts.sim.contract.v_max),
         scenario: opts.scenario.to_string(),
         seed: opts.seed,
-        policy: if opts.stochastic { "sampled" } else { "mean" },
+        policy: match (opts.stochastic, opts.stall_escape.is_some()) {
+            (true, _) => "sampled",
+            (false, true) => "mean + stall escape",
+            (false, false) => "mean",
+        },
+        timeouts: metrics::timeout_breakdown(&timeouts, records.len()),
         records,
     })
 }

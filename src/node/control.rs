@@ -247,7 +247,15 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                 // Defence in depth: the planner clamps already; a non-finite command must never reach a motor.
                 out.cmd_vel = Some(if v[0].is_finite() && v[1].is_finite() { v } else { [0.0, 0.0] });
                 out.local_goal = Some(cmd.local_goal);
-                self.status(&mut out, "driving", || "driving".into());
+                if cmd.escaping {
+                    self.status(&mut out, "escaping", || {
+                        "stall escape: the robot has stayed within stall_radius for stall_time; driving the policy's \
+                         own samples for escape_time"
+                            .into()
+                    });
+                } else {
+                    self.status(&mut out, "driving", || "driving".into());
+                }
                 if let Mode::Action { goal, started, ref mut failing_since, ref mut progress } = self.mode {
                     *failing_since = None;
                     let d = cmd.distance_to_goal;
@@ -388,6 +396,7 @@ mod tests {
             distance_to_goal: 2.0,
             speed: v,
             min_clearance: 1.0,
+            escaping: false,
         })
     }
 

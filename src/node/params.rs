@@ -68,6 +68,17 @@ pub struct NodeParams {
     /// FollowPath action layout: `jazzy` (also Iron, Kilted) or `humble`; defaults to the build's distribution
     /// ([`super::BUILD_DISTRO`]).
     pub nav2_distro: String,
+    /// Stall escape (`planner::escape`): after `stall_time` within `stall_radius`, drive the policy's own
+    /// samples for `escape_time`. Off by default: the robot then always runs the policy's mean.
+    pub stall_escape: bool,
+    /// Seconds within `stall_radius` that count as a stall.
+    pub stall_time: f64,
+    /// Metres the robot must stay within for a stall.
+    pub stall_radius: f64,
+    /// Seconds of sampled actions per escape.
+    pub escape_time: f64,
+    /// Seed of the escape's noise (≥ 0).
+    pub escape_seed: u64,
 }
 
 impl Default for NodeParams {
@@ -97,6 +108,11 @@ impl Default for NodeParams {
             progress_timeout: 0.0,
             progress_distance: 0.25,
             nav2_distro: super::BUILD_DISTRO.into(),
+            stall_escape: pc.stall_escape,
+            stall_time: pc.stall_time,
+            stall_radius: pc.stall_radius,
+            escape_time: pc.escape_time,
+            escape_seed: pc.escape_seed,
         }
     }
 }
@@ -246,6 +262,32 @@ impl NodeParams {
                 doc: "FollowPath action layout: jazzy (also iron, kilted) or humble; defaults to the distribution the binary was built for",
                 default: s(&d.nav2_distro),
             },
+            ParamSpec {
+                name: "stall_escape",
+                doc: "after stall_time within stall_radius, drive the policy's own samples for escape_time \
+                      (false = always the policy's mean)",
+                default: ParamValue::Bool(d.stall_escape),
+            },
+            ParamSpec {
+                name: "stall_time",
+                doc: "seconds within stall_radius that count as a stall (stall_escape), s",
+                default: f(d.stall_time),
+            },
+            ParamSpec {
+                name: "stall_radius",
+                doc: "the robot must stay within this distance to be stalled (stall_escape), m",
+                default: f(d.stall_radius),
+            },
+            ParamSpec {
+                name: "escape_time",
+                doc: "seconds of sampled actions per stall escape, s",
+                default: f(d.escape_time),
+            },
+            ParamSpec {
+                name: "escape_seed",
+                doc: "seed of the stall escape's noise (same seed and inputs, same commands)",
+                default: ParamValue::Int(d.escape_seed as i64),
+            },
         ]
     }
 
@@ -301,6 +343,24 @@ impl NodeParams {
                 "progress_timeout" => p.progress_timeout = as_f64()?,
                 "progress_distance" => p.progress_distance = as_f64()?,
                 "nav2_distro" => p.nav2_distro = as_str()?.to_ascii_lowercase(),
+                "stall_escape" => p.stall_escape = as_bool()?,
+                "stall_time" => p.stall_time = as_f64()?,
+                "stall_radius" => p.stall_radius = as_f64()?,
+                "escape_time" => p.escape_time = as_f64()?,
+                "escape_seed" => {
+                    p.escape_seed = match v {
+                        ParamValue::Int(i) if *i >= 0 => *i as u64,
+                        ParamValue::Int(i) => {
+                            return Err(ParamError::Invalid {
+                                name: name.clone(),
+                                value: i.to_string(),
+                                reason: "must be >= 0".into(),
+                                source_: src.clone(),
+                            })
+                        }
+                        _ => return Err(wrong("integer")),
+                    }
+                }
                 other => {
                     warnings.push(format!("parameter `{other}` (from {src}) is not a parameter of this node; ignored"))
                 }
@@ -344,6 +404,9 @@ impl NodeParams {
         nonneg("goal_timeout", self.goal_timeout, 86_400.0, "s")?;
         nonneg("progress_timeout", self.progress_timeout, 3_600.0, "s")?;
         pos("progress_distance", self.progress_distance, 10.0, "m")?;
+        pos("stall_time", self.stall_time, 600.0, "s")?;
+        pos("stall_radius", self.stall_radius, 2.0, "m")?;
+        pos("escape_time", self.escape_time, 60.0, "s")?;
         for (name, v) in
             [("base_frame", &self.base_frame), ("odom_frame", &self.odom_frame), ("global_frame", &self.global_frame)]
         {
@@ -425,6 +488,27 @@ mod tests {
         assert!(e.to_string().contains("base_frame"), "{e}");
         let e = NodeParams::from_values(&vals(&[("scan_timeout", ParamValue::Double(-1.0))])).unwrap_err();
         assert!(e.to_string().contains("scan_timeout"), "{e}");
+        let e = NodeParams::from_values(&vals(&[("stall_radius", ParamValue::Double(0.0))])).unwrap_err();
+        assert!(e.to_string().contains("stall_radius"), "{e}");
+        let e = NodeParams::from_values(&vals(&[("escape_seed", ParamValue::Int(-3))])).unwrap_err();
+        assert!(e.to_string().contains("escape_seed") && e.to_string().contains(">= 0"), "{e}");
+    }
+
+    #[test]
+    fn stall_escape_parameters_reach_the_planner() {
+        let (p, w) = NodeParams::from_values(&vals(&[
+            ("stall_escape", ParamValue::Bool(true)),
+            ("stall_time", ParamValue::Double(4.0)),
+            ("stall_radius", ParamValue::Double(0.2)),
+            ("escape_time", ParamValue::Int(2)),
+            ("escape_seed", ParamValue::Int(42)),
+        ]))
+        .unwrap();
+        assert!(w.is_empty(), "{w:?}");
+        let c = crate::node::planner_api::planner_config(&p);
+        assert!(c.stall_escape && c.escape_seed == 42);
+        assert_eq!((c.stall_time, c.stall_radius, c.escape_time), (4.0, 0.2, 2.0));
+        assert!(!NodeParams::default().stall_escape, "off unless asked for");
     }
 
     #[test]

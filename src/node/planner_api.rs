@@ -79,6 +79,11 @@ pub fn planner_config(p: &NodeParams) -> PlannerConfig {
         base_frame: p.base_frame.clone(),
         odom_frame: p.odom_frame.clone(),
         global_frame: p.global_frame.clone(),
+        stall_escape: p.stall_escape,
+        stall_time: p.stall_time,
+        stall_radius: p.stall_radius,
+        escape_time: p.escape_time,
+        escape_seed: p.escape_seed,
     }
 }
 

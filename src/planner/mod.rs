@@ -10,8 +10,10 @@
 //! plan, a TF gap, NaN anywhere, a model that does not fit the contract.
 
 pub mod bench;
+pub mod escape;
 
 use crate::model::{ActScratch, ModelError, PolicyModel};
+use escape::{EscapeConfig, StallEscape};
 use msg_bridge::command::{next_velocity, SpeedLimit};
 use msg_bridge::contract::ObservationContract;
 use msg_bridge::msgs::{LaserScan, Odometry, Path, SpeedLimit as SpeedLimitMsg, TFMessage, Time};
@@ -49,6 +51,18 @@ pub struct PlannerConfig {
     pub odom_frame: String,
     /// Frame of the global plan, normally `map`.
     pub global_frame: String,
+    /// Stall escape ([`escape`]): when the robot has stayed within `stall_radius` of one spot for
+    /// `stall_time` while driving, drive the policy's own samples (mean + σ·z) for `escape_time`, then the
+    /// mean again. Off: always the mean (the paper's deterministic policy).
+    pub stall_escape: bool,
+    /// Seconds within `stall_radius` that count as a stall.
+    pub stall_time: f64,
+    /// Metres the robot must stay within for a stall.
+    pub stall_radius: f64,
+    /// Seconds of sampled actions per escape.
+    pub escape_time: f64,
+    /// Seed of the escape's noise (same seed and inputs, same commands).
+    pub escape_seed: u64,
 }
 
 impl Default for PlannerConfig {
@@ -65,14 +79,27 @@ impl Default for PlannerConfig {
             base_frame: "base_link".into(),
             odom_frame: "odom".into(),
             global_frame: "map".into(),
+            stall_escape: false,
+            stall_time: EscapeConfig::default().stall_time,
+            stall_radius: EscapeConfig::default().stall_radius,
+            escape_time: EscapeConfig::default().escape_time,
+            escape_seed: 0,
         }
     }
 }
 
 impl PlannerConfig {
+    /// The stall-escape timing.
+    pub fn escape_config(&self) -> EscapeConfig {
+        EscapeConfig { stall_time: self.stall_time, stall_radius: self.stall_radius, escape_time: self.escape_time }
+    }
+
     /// Check every parameter against `contract`; the message names the parameter and what to do.
     pub fn validate(&self, contract: &ObservationContract) -> Result<(), PlannerError> {
         let bad = |name: &'static str, why: String| Err(PlannerError::Param { name, why });
+        if let Err((name, why)) = self.escape_config().validate() {
+            return bad(name, why);
+        }
         if !(self.lookahead_distance.is_finite() && self.lookahead_distance > 0.0) {
             return bad("lookahead_distance", format!("must be > 0, got {}", self.lookahead_distance));
         }
@@ -199,6 +226,8 @@ pub struct Command {
     pub speed: f32,
     /// Smallest range in the downsampled scan, m.
     pub min_clearance: f32,
+    /// The action is a sample of the policy (a stall escape is in progress), not its mean.
+    pub escaping: bool,
 }
 
 /// The outcome of one control tick.
@@ -238,6 +267,7 @@ pub struct Planner {
     obs: Vec<f32>,
     path_scratch: Vec<[f64; 2]>,
     tf_errors: Vec<String>,
+    escape: Option<StallEscape>,
 }
 
 impl Planner {
@@ -259,7 +289,6 @@ impl Planner {
             ranges: vec![0.0; contract.n_beams],
             obs: vec![0.0; contract.obs_dim()],
             model,
-            cfg,
             scan_cfg,
             goal_cfg,
             tf: TfBuffer::new(),
@@ -270,6 +299,8 @@ impl Planner {
             v_cmd: None,
             path_scratch: Vec::new(),
             tf_errors: Vec::new(),
+            escape: cfg.stall_escape.then(|| StallEscape::new(cfg.escape_config(), cfg.escape_seed)),
+            cfg,
         })
     }
 
@@ -321,6 +352,14 @@ impl Planner {
     pub fn clear_plan(&mut self) {
         self.plan = None;
         self.v_cmd = None;
+        if let Some(e) = &mut self.escape {
+            e.reset();
+        }
+    }
+
+    /// Stall escapes started so far (0 with `stall_escape` off).
+    pub fn escapes(&self) -> u64 {
+        self.escape.as_ref().map_or(0, StallEscape::escapes)
     }
 
     /// Whether a plan is set.
@@ -373,8 +412,14 @@ impl Planner {
         let d = self.decide(now);
         match &d {
             Decision::Drive(c) => self.v_cmd = Some(c.velocity),
-            // After any stop the next command integrates from the measured velocity again.
-            Decision::Stop(_) => self.v_cmd = None,
+            // After any stop the next command integrates from the measured velocity again, and standing
+            // still on purpose is not a stall.
+            Decision::Stop(_) => {
+                self.v_cmd = None;
+                if let Some(e) = &mut self.escape {
+                    e.reset();
+                }
+            }
         }
         d
     }
@@ -435,7 +480,16 @@ impl Planner {
         }
         let contract = self.model.contract;
         contract.write_observation(goal_rel, vel, &self.ranges, &mut self.obs);
-        let action = match self.model.act(&self.obs, &mut self.act_scratch) {
+        let here = odom.pose.pose.position;
+        let noise = match &mut self.escape {
+            Some(e) if here.x.is_finite() && here.y.is_finite() => e.noise(now.as_secs_f64(), [here.x, here.y]),
+            _ => None,
+        };
+        let act = match noise {
+            Some(z) => self.model.act_sampled(&self.obs, &mut self.act_scratch, z),
+            None => self.model.act(&self.obs, &mut self.act_scratch),
+        };
+        let action = match act {
             Ok(a) => a,
             Err(e) => return Decision::Stop(StopReason::InvalidInput(format!("policy: {e}"))),
         };
@@ -454,6 +508,7 @@ impl Planner {
             distance_to_goal: goal.remaining_length,
             speed,
             min_clearance,
+            escaping: noise.is_some(),
         })
     }
 

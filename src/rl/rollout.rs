@@ -6,7 +6,6 @@ use std::collections::VecDeque;
 use std::sync::Arc;
 
 use ndarray::{s, Array2, ArrayView2};
-use rand::Rng;
 use rayon::prelude::*;
 
 use super::experience::{ExperienceModule, TrainRng};
@@ -432,15 +431,8 @@ impl Collector {
     }
 }
 
-/// Two independent N(0, 1) samples (Box–Muller), from one pair of uniforms so the RNG stream advances by a
-/// fixed amount per action — needed for bit-identical resumed runs.
-pub fn standard_normal_pair(rng: &mut TrainRng) -> (f32, f32) {
-    let u1: f64 = 1.0 - rng.random::<f64>(); // (0, 1]
-    let u2: f64 = rng.random::<f64>();
-    let r = (-2.0 * u1.ln()).sqrt();
-    let th = std::f64::consts::TAU * u2;
-    ((r * th.cos()) as f32, (r * th.sin()) as f32)
-}
+/// Two independent N(0, 1) samples per action; shared with the planner's stall escape.
+pub use crate::planner::escape::standard_normal_pair;
 
 #[cfg(test)]
 mod tests {

@@ -8,6 +8,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::Instant;
 
+use msg_bridge::contract::ObservationContract;
 use rand::SeedableRng;
 use thiserror::Error;
 
@@ -256,7 +257,10 @@ fn warm_start(path: &Path, cfg: &TrainConfig, agent: &mut Agent, norm: &mut Runn
             path.display()
         )))
     };
-    if from.sim.contract != cfg.sim.contract {
+    // `drag` alone may change: every input keeps its meaning, only the dynamics the policy acts on change,
+    // which is what a fine-tune can adapt to (e.g. moving a model to VMAS's damping).
+    let same_inputs = ObservationContract { drag: cfg.sim.contract.drag, ..from.sim.contract };
+    if same_inputs != cfg.sim.contract {
         return fail(format!(
             "its observation contract {:?} differs from this config's {:?}",
             from.sim.contract, cfg.sim.contract

@@ -279,6 +279,12 @@ impl SimConfig {
         if self.contract.n_beams == 0 {
             return Err("contract.n_beams must be > 0".into());
         }
+        if !(0.0..1.0).contains(&self.contract.drag) {
+            return Err(format!(
+                "contract.drag must be in [0, 1) (the fraction of velocity lost per step; VMAS: 0.25), got {}",
+                self.contract.drag
+            ));
+        }
         if self.horizon == 0 || self.max_world_attempts == 0 || self.max_spawn_samples == 0 {
             return Err("horizon, max_world_attempts and max_spawn_samples must be > 0".into());
         }

@@ -16,7 +16,7 @@ use crate::node::control::GoalLimits;
 use crate::node::dds_env::{DdsEnv, DiscoveryRange};
 use crate::node::planner_api::{load_planner, planner_config};
 use crate::node::run::{block_on_local, run, NodeError, NodeSetup, RunOptions, RunStats};
-use crate::planner::Planner;
+use crate::planner::{Planner, PlannerConfig};
 use crate::sim::{Scenario, SimConfig};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
@@ -163,6 +163,8 @@ pub struct LoopRuns {
     pub dds_wall_s: f64,
     /// The node's statistics.
     pub node: RunStats,
+    /// The planner parameters both loops ran with (the node's, after `node_params`).
+    pub planner: PlannerConfig,
 }
 
 /// A closed-loop run: which node, which robot, which episodes.
@@ -218,7 +220,7 @@ pub fn run_loops(spec: &LoopSpec<'_>, on_episode: impl FnMut(&EpisodeRun)) -> Re
     let dds = result??;
     let dds_wall_s = t0.elapsed().as_secs_f64();
     let in_process = inprocess::run_episodes(&mut reference, limits, sim, robot, jobs, |_| {})?;
-    Ok(LoopRuns { dds, in_process, dds_wall_s, node: stats })
+    Ok(LoopRuns { dds, in_process, dds_wall_s, node: stats, planner: planner_config(&setup.params) })
 }
 
 /// Run the demo.
@@ -263,6 +265,8 @@ pub fn run_demo(opts: &DemoOptions) -> Result<DemoReport, DemoError> {
             episodes: opts.episodes,
             seed: opts.seed,
             sim: opts.sim.clone(),
+            // Like for like: with the node's stall escape on, `eval` runs the same escape.
+            stall_escape: loops.planner.stall_escape.then(|| loops.planner.escape_config()),
             ..Default::default()
         };
         let ev = eval::evaluate(&model, &eval_opts)?;

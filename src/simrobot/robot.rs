@@ -307,8 +307,9 @@ impl SimRobot {
     }
 
     /// Apply one `cmd_vel` (base-frame velocity, m/s) for one control period: the base controller tracks it
-    /// under the simulator's per-axis acceleration limit and speed limit (`v ← clamp(v + clip(cmd − v,
-    /// ±a_max·dt), v_max)`, the same integrator the policy was trained on), then the world moves. A
+    /// under the simulator's per-axis acceleration limit and speed limit (the acceleration that reaches the
+    /// command, `contract::acceleration_to_reach`, fed to the integrator the policy was trained on, drag
+    /// included), then the world moves. A
     /// non-finite command is treated as a stop. Returns the record when the episode ended.
     pub fn apply(&mut self, cmd: [f64; 2]) -> Option<EpisodeRecord> {
         if let Some(r) = self.record {
@@ -318,9 +319,7 @@ impl SimRobot {
         self.max_cmd_speed = self.max_cmd_speed.max(cmd[0].hypot(cmd[1]));
         self.first_command.get_or_insert(cmd);
         self.commands += 1;
-        let dt = self.env.config().contract.dt;
-        let v = self.velocity();
-        let accel = [(cmd[0] as f32 - v[0]) / dt, (cmd[1] as f32 - v[1]) / dt];
+        let accel = self.env.config().contract.acceleration_to_reach(self.velocity(), [cmd[0] as f32, cmd[1] as f32]);
         let step = self.env.step(accel);
         self.trajectory.push(self.position());
         for (trail, d) in self.dynamic.iter_mut().zip(&self.env.world().dynamic) {
