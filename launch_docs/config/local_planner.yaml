@@ -48,3 +48,16 @@ dfps_nav_local_planner:
     # FollowPath action message layout: jazzy (also iron, kilted, rolling) or humble. Left unset, it is the
     # distribution the binary was built for (`--features jazzy`, the default, or `--features humble`).
     # nav2_distro: jazzy
+    # Stall escape. The robot runs the policy's mean, which is deterministic and memoryless: where it halts
+    # (or circles in place) it stays. With stall_escape on, once the robot has stayed within stall_radius
+    # of one spot for stall_time while driving, it drives the policy's own samples (mean + sigma * noise,
+    # the distribution it was trained with) for escape_time, then the mean again. In simulation this lifts
+    # the shipped model's success on `static` from 54.5 % to 65.5 % with collisions 5.0 % -> 9.0 %, and on
+    # an empty map from 74.5 % to 94.5 % (models/MODEL_CARD.md). Off by default: the commands then never
+    # depend on a random number.
+    stall_escape: false
+    stall_time: 5.0
+    stall_radius: 0.15
+    escape_time: 3.0
+    # Seed of the escape's noise: the same seed and inputs give the same commands.
+    escape_seed: 0

@@ -42,3 +42,7 @@ dfps_nav_local_planner:
     # FAILED_TO_MAKE_PROGRESS after 10 s (Nav2's movement_time_allowance), so the BT backs up, spins, replans.
     progress_timeout: 10.0
     progress_distance: 0.25
+    # Before the progress checker gives up, the node can try to get unstuck itself: with stall_escape the
+    # robot drives the policy's own samples for 3 s after 5 s within 0.15 m of one spot (SR on `static` in
+    # simulation 54.5 % -> 65.5 %, collisions 5.0 % -> 9.0 %; models/MODEL_CARD.md). Off unless you turn it on.
+    stall_escape: false
