@@ -154,6 +154,13 @@ struct ReplayArgs {
     /// Control rate on bag time, Hz.
     #[arg(long, default_value_t = 10.0)]
     rate: f64,
+    /// After `--`: the node's ROS arguments, e.g. `-- --ros-args --params-file
+    /// launch_docs/config/local_planner.yaml -p stall_escape:=true`, so the bag runs through the planner
+    /// configured as the robot's node is (frames, look-ahead, tolerances, timeouts, stall escape). Topic remaps,
+    /// `model_path` and `control_frequency` are not used here: see --scan-topic etc., --model and --rate.
+    #[cfg(feature = "node")]
+    #[arg(last = true, value_name = "ROS_ARGS")]
+    ros_args: Vec<String>,
 }
 
 #[cfg(feature = "node")]
@@ -393,6 +400,23 @@ fn sim_config_for_model(path: Option<&PathBuf>, model: &Path) -> Result<SimConfi
             Ok(SimConfig { contract: m.contract, ..SimConfig::default() })
         }
     }
+}
+
+/// The planner parameters a replay runs with: the node's defaults, or what `ros_args` (the node's command line)
+/// makes of them. Warnings (unknown parameters, …) go to stderr as the node would log them.
+#[cfg(all(feature = "node", feature = "replay"))]
+fn replay_planner_config(ros_args: &[String]) -> Result<dfps_nav::planner::PlannerConfig, String> {
+    use dfps_nav::node::{dds_env::DdsEnv, planner_api::planner_config, run::NodeSetup};
+    if ros_args.is_empty() {
+        return Ok(dfps_nav::planner::PlannerConfig::default());
+    }
+    // No DDS participant is created; the environment is only read so the setup is the node's.
+    let setup = NodeSetup::from_args_and_env(ros_args.iter().cloned(), DdsEnv::from_env().map_err(|e| e.to_string())?)
+        .map_err(|e| format!("the ROS arguments after `--`: {e}"))?;
+    for w in &setup.warnings {
+        eprintln!("warning: {w}");
+    }
+    Ok(planner_config(&setup.params))
 }
 
 fn run(cli: Cli) -> Result<(), String> {
@@ -637,7 +661,12 @@ fn run(cli: Cli) -> Result<(), String> {
             if (a.plot || a.mcap) && a.out.is_none() {
                 return Err("--plot and --mcap write into the output directory: pass --out DIR".into());
             }
+            #[cfg(feature = "node")]
+            let planner = replay_planner_config(&a.ros_args)?;
+            #[cfg(not(feature = "node"))]
+            let planner = dfps_nav::planner::PlannerConfig::default();
             let opts = dfps_nav::replay::ReplayOptions {
+                planner,
                 control_rate_hz: a.rate,
                 scan_topic: a.scan_topic,
                 odom_topic: a.odom_topic,
@@ -647,7 +676,6 @@ fn run(cli: Cli) -> Result<(), String> {
                 plot: a.plot,
                 write_mcap: a.mcap,
                 progress: !a.json,
-                ..Default::default()
             };
             let r = dfps_nav::replay::run_file(&a.bag, &a.model, &opts).map_err(|e| e.to_string())?;
             if a.json {

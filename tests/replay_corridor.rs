@@ -440,3 +440,40 @@ fn write_bench_model() {
     let path = std::env::var("DFPS_BENCH_MODEL").expect("set DFPS_BENCH_MODEL=/path/model.safetensors");
     common::random_model(0).save(Path::new(&path)).unwrap();
 }
+
+/// `dfps-nav replay BAG -- --ros-args …` replays through the planner as the node's command line configures it,
+/// and refuses what the node would refuse, naming the parameter.
+#[cfg(feature = "node")]
+#[test]
+fn replay_takes_the_nodes_ros_arguments() {
+    let bag = fixtures().join("corridor_mcap");
+    let replay_cli = |extra: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_dfps-nav"))
+            .arg("replay")
+            .arg(&bag)
+            .args(["--json", "--model"])
+            .arg(Path::new(env!("CARGO_MANIFEST_DIR")).join("models/dfps_nav.safetensors"))
+            .args(extra)
+            .output()
+            .unwrap();
+        (
+            out.status.success(),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let max_speed = |json: &str| {
+        let v: serde_json::Value = serde_json::from_str(json.lines().last().unwrap()).unwrap();
+        v["speed"]["max"].as_f64().unwrap()
+    };
+    let (ok, plain, err) = replay_cli(&[]);
+    assert!(ok, "{err}");
+    assert!(max_speed(&plain) > 0.3, "the shipped model drives this corridor fast: {}", max_speed(&plain));
+    let params = Path::new(env!("CARGO_MANIFEST_DIR")).join("launch_docs/config/local_planner.yaml");
+    let params = params.to_str().unwrap();
+    let (ok, slow, err) = replay_cli(&["--", "--ros-args", "--params-file", params, "-p", "max_speed:=0.2"]);
+    assert!(ok, "{err}");
+    assert!(max_speed(&slow) <= 0.2 + 1e-6, "max_speed from -p: {}", max_speed(&slow));
+    let (ok, _, err) = replay_cli(&["--", "--ros-args", "-p", "max_speed:=0.9"]);
+    assert!(!ok && err.contains("max_speed") && err.contains("0.5"), "{err}");
+}

@@ -82,6 +82,10 @@ impl StallEscape {
     /// The robot is at `position` (metres, in a frame that does not jump, e.g. odom) at `t` seconds. Returns
     /// the standard-normal pair to perturb the policy's mean with while an escape lasts, `None` otherwise.
     pub fn noise(&mut self, t: f64, position: [f64; 2]) -> Option<[f32; 2]> {
+        // Time went backwards (a restarted /clock or bag): what came before says nothing about now.
+        if self.history.back().is_some_and(|&(last, _)| t < last) {
+            self.reset();
+        }
         self.history.push_back((t, position));
         // Keep the newest sample at or before t − stall_time: it is what proves the window is covered.
         while self.history.len() > 1 && self.history[1].0 <= t - self.cfg.stall_time {
@@ -181,6 +185,16 @@ mod tests {
         assert_eq!(run(7), run(7));
         assert_ne!(run(7), run(8));
         assert_eq!(run(7).len(), 30);
+    }
+
+    #[test]
+    fn time_running_backwards_starts_over() {
+        let mut e = StallEscape::new(EscapeConfig::default(), 4);
+        assert_eq!(feed(&mut e, 100.0, 45, |_| [0.0, 0.0]), 0);
+        // The clock restarts at 0: the 4.5 s before do not count, and the window is rebuilt, not grown.
+        assert_eq!(feed(&mut e, 0.0, 50, |_| [0.0, 0.0]), 0);
+        assert!(e.history.len() <= 52, "{}", e.history.len());
+        assert_eq!(feed(&mut e, 5.0, 1, |_| [0.0, 0.0]), 1);
     }
 
     #[test]

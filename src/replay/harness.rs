@@ -195,6 +195,8 @@ pub struct TickRecord {
     pub robot_pose: Option<[f64; 3]>,
     /// The latest recorded command at or before the tick (linear x, y), when the bag has one.
     pub recorded_cmd: Option<[f64; 2]>,
+    /// The command came from the planner's stall escape (sampled policy), not the mean.
+    pub escaping: bool,
 }
 
 /// The topics the harness used for each input.
@@ -274,6 +276,8 @@ pub struct Report {
     pub roles: TopicRoles,
     /// Ticks on which the planner drove.
     pub driving_ticks: u64,
+    /// Driving ticks whose command came from the stall escape (`stall_escape`; 0 when off).
+    pub escape_ticks: u64,
     /// Ticks stopped, by [`StopReason::label`].
     pub stopped: BTreeMap<String, u64>,
     /// The first full message of each stop reason (what to fix).
@@ -504,6 +508,7 @@ pub fn run_with(
                 min_clearance: Some(c.min_clearance),
                 robot_pose,
                 recorded_cmd: recorded,
+                escaping: c.escaping,
             },
             Decision::Stop(r) => TickRecord {
                 t: (time_ns - start) as f64 * 1e-9,
@@ -514,6 +519,7 @@ pub fn run_with(
                 min_clearance: None,
                 robot_pose,
                 recorded_cmd: recorded,
+                escaping: false,
             },
         };
         if let Some(m) = mcap {
@@ -693,6 +699,7 @@ fn summarise(ticks: &[TickRecord], control_rate_hz: f64, roles: TopicRoles) -> R
         topics: BTreeMap::new(),
         roles: roles.clone(),
         driving_ticks: driving,
+        escape_ticks: ticks.iter().filter(|t| t.escaping).count() as u64,
         stopped,
         first_stop_message,
         final_decision: ticks
@@ -798,6 +805,9 @@ impl Report {
             "  ticks: {} at {} Hz; driving {}; final: {}",
             self.ticks, self.control_rate_hz, self.driving_ticks, self.final_decision
         );
+        if self.escape_ticks > 0 {
+            let _ = writeln!(s, "    of which {} drove the stall escape's samples", self.escape_ticks);
+        }
         for (label, n) in &self.stopped {
             let _ =
                 writeln!(s, "    stopped {n:>5} × {label}: {}", self.first_stop_message.get(label).map_or("", |m| m));
