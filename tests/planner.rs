@@ -4,7 +4,7 @@ mod common;
 
 use common::*;
 use dfps_nav::planner::{Decision, Planner, PlannerConfig, StopReason};
-use msg_bridge::msgs::{Path, SpeedLimit};
+use msg_bridge::msgs::{Path, SpeedLimit, Time};
 
 fn ready_planner(model: dfps_nav::model::PolicyModel) -> Planner {
     let mut p = Planner::new(model, PlannerConfig::default()).unwrap();
@@ -14,6 +14,13 @@ fn ready_planner(model: dfps_nav::model::PolicyModel) -> Planner {
     p.on_odom(&odom(t(10.0), 0.0, 0.0, 0.0, 0.0), t(10.0));
     p.set_plan(straight_path(t(10.0), [0.0, 0.0], [2.0, 0.0])).unwrap();
     p
+}
+
+/// Fresh scan, odometry (at the origin, moving at `vx` m/s along x) and TF for a tick at `now`.
+fn feed(p: &mut Planner, now: Time, vx: f64) {
+    p.on_scan(&open_scan(now), now);
+    p.on_odom(&odom(now, 0.0, 0.0, vx, 0.0), now);
+    p.on_tf(&tf_dynamic(now, 0.0, 0.0, 0.0), false);
 }
 
 fn stop_reason(d: Decision) -> StopReason {
@@ -137,9 +144,7 @@ fn a_stop_restarts_integration_from_the_measured_velocity() {
     let mut last = 0.0;
     for k in 1..=3 {
         let now = t(10.0 + 0.1 * k as f64);
-        p.on_scan(&open_scan(now), now);
-        p.on_odom(&odom(now, 0.0, 0.0, 0.0, 0.0), now);
-        p.on_tf(&tf_dynamic(now, 0.0, 0.0, 0.0), false);
+        feed(&mut p, now, 0.0);
         let v = p.step(now).velocity()[0];
         assert!(v > last && v - last <= 0.1 + 1e-6, "tick {k}: {last} -> {v}");
         last = v;
@@ -147,9 +152,7 @@ fn a_stop_restarts_integration_from_the_measured_velocity() {
     // After a stop, the next command starts from odometry (here 0.05 m/s), not from the old command.
     let now = t(11.0);
     assert!(matches!(p.step(now), Decision::Stop(_)));
-    p.on_scan(&open_scan(now), now);
-    p.on_odom(&odom(now, 0.0, 0.0, 0.05, 0.0), now);
-    p.on_tf(&tf_dynamic(now, 0.0, 0.0, 0.0), false);
+    feed(&mut p, now, 0.05);
     let v = p.step(now).velocity()[0];
     assert!(v <= 0.05 + 0.1 + 1e-6, "restarted from the measured 0.05 m/s: {v}");
 }
@@ -164,9 +167,7 @@ fn the_command_integrates_with_the_models_drag() {
     let mut expected = 0.4;
     for k in 1..=3 {
         let now = t(10.0 + 0.1 * k as f64);
-        p.on_scan(&open_scan(now), now);
-        p.on_odom(&odom(now, 0.0, 0.0, 0.4, 0.0), now);
-        p.on_tf(&tf_dynamic(now, 0.0, 0.0, 0.0), false);
+        feed(&mut p, now, 0.4);
         expected *= 0.75;
         let v = p.step(now).velocity();
         assert!((v[0] - expected).abs() < 1e-6 && v[1].abs() < 1e-9, "tick {k}: {v:?}, expected {expected}");
@@ -182,9 +183,7 @@ fn parked_ticks(cfg: PlannerConfig, secs: f64) -> Vec<dfps_nav::planner::Command
     (1..=(secs * 10.0).round() as usize)
         .map(|k| {
             let now = t(10.0 + 0.1 * k as f64);
-            p.on_tf(&tf_dynamic(now, 0.0, 0.0, 0.0), false);
-            p.on_scan(&open_scan(now), now);
-            p.on_odom(&odom(now, 0.0, 0.0, 0.0, 0.0), now);
+            feed(&mut p, now, 0.0);
             match p.step(now) {
                 Decision::Drive(c) => c,
                 d => panic!("tick {k}: {d:?}"),
