@@ -130,12 +130,20 @@ fn init_from_warm_starts_a_new_run_from_a_checkpoint() {
     opts.init_from = Some(base.join(files::POLICY));
     let e = run(&opts, &|_| Ok(Vec::new())).err().expect("a policy file is not a checkpoint").to_string();
     assert!(e.contains("checkpoint"), "{e}");
-    // Nor can a new run start from the checkpoint it would overwrite.
+    // Nor can a new run start from the checkpoint it would overwrite: no fresh run starts where a checkpoint is.
     opts.out = base.clone();
     opts.init_from = Some(ck_path.clone());
+    let metrics_before = std::fs::read(base.join(files::METRICS)).unwrap();
     let e = run(&opts, &|_| Ok(Vec::new())).err().expect("init_from its own checkpoint must fail").to_string();
-    assert!(e.contains("own checkpoint"), "{e}");
+    assert!(e.contains("already holds a checkpoint") && e.contains("--resume"), "{e}");
     assert_eq!(Checkpoint::load(&ck_path).unwrap().meta.iteration, ck.meta.iteration, "left as it was");
+    assert_eq!(std::fs::read(base.join(files::METRICS)).unwrap(), metrics_before, "its log too");
+    // The same for a plain fresh run.
+    opts.init_from = None;
+    let e = run(&opts, &|_| Ok(Vec::new())).err().expect("a fresh run over a checkpoint must fail").to_string();
+    assert!(e.contains("already holds a checkpoint at") && e.contains("another --out"), "{e}");
+    assert_eq!(Checkpoint::load(&ck_path).unwrap().meta.iteration, ck.meta.iteration);
+    opts.init_from = Some(ck_path.clone());
     // And a resumed run cannot be re-initialised.
     opts.out = base;
     opts.resume = true;

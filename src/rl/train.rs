@@ -460,6 +460,18 @@ pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer,
         truncate_metrics(&metrics_path, t.iteration).map_err(io(&metrics_path))?;
         t
     } else {
+        // A fresh run would overwrite the checkpoint and truncate the log of whatever trained here before.
+        if ck_path.exists() {
+            let what = Checkpoint::load(&ck_path).map_or_else(
+                |_| "a checkpoint".to_string(),
+                |ck| format!("a checkpoint at {} env steps", ck.meta.env_steps),
+            );
+            return Err(TrainError::Other(format!(
+                "{} already holds {what}; pass --resume to continue that run, or give a new run another --out \
+                 directory (or delete this one to start over)",
+                opts.out.display()
+            )));
+        }
         let mut cfg = TrainConfig::load(&opts.config, &opts.overrides)?;
         if let Some(s) = opts.seed {
             cfg.seed = s;
@@ -469,17 +481,6 @@ pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer,
         }
         if let Some(p) = &opts.init_from {
             cfg.init_from = Some(p.clone());
-        }
-        // The new run's first checkpoint would overwrite the one it starts from.
-        if let Some(p) = &cfg.init_from {
-            let same = |a: &Path, b: &Path| matches!((a.canonicalize(), b.canonicalize()), (Ok(a), Ok(b)) if a == b);
-            if same(p, &ck_path) {
-                return Err(TrainError::Other(format!(
-                    "init_from {} is this run's own checkpoint, which training would overwrite; give the new \
-                     run another --out directory",
-                    p.display()
-                )));
-            }
         }
         let modules = make_modules(&cfg).map_err(TrainError::Other)?;
         Trainer::new(cfg, modules)?
