@@ -699,8 +699,14 @@ def follow_path(dp, domain, node, distro):
         world.run(timeout, until=arrived)
         return box[0] if box else None
 
-    def call(client, timeout=5.0, **fields):
+    def call(client, timeout=5.0, retry=False, **fields):
         reply = await_reply(client, client.send(**fields), timeout)
+        if reply is None and retry:
+            # Idempotent parameter requests only: a reply the node wrote before its reply writer had matched
+            # our reader is lost (ros2-client servers do not wait for the match, see above); once in about ten
+            # loaded CI runs that happened seconds after matching. Ask again, and say so.
+            print(f"cyclone peer: no reply from {client.name} within {timeout} s; asking once more")
+            reply = await_reply(client, client.send(**fields), timeout)
         check(reply is not None, f"no reply from {client.name} within {timeout} s")
         return reply
 
@@ -774,17 +780,17 @@ def follow_path(dp, domain, node, distro):
           f"(goal 1 listed: {list(goal1_id.uuid) in listed_ids}, goal 2 listed: {list(goal_id.uuid) in listed_ids})")
     # ros2 param get / list (after the action: a failure here must not hide one there)
     names = ["max_speed", "control_frequency", "xy_goal_tolerance"]
-    values = call(get_params, names=names).values
+    values = call(get_params, retry=True, names=names).values
     check(len(values) == 3 and all(v.type == PARAMETER_DOUBLE for v in values), f"get_parameters {names}: {values}")
     max_speed, freq, tol = (v.double_value for v in values)
     check(max_speed == 0.5 and freq == 10.0 and 0.0 < tol < 1.0, f"parameter values {max_speed} {freq} {tol}")
-    listed = call(list_params, prefixes=[], depth=0).result.names
-    check({"model_path", "max_speed", "use_sim_time"} <= set(listed), f"list_parameters gave {listed}")
-    desc = call(describe, names=["max_speed"]).descriptors
+    listed = call(list_params, retry=True, prefixes=[], depth=0).result.names
+    check({"model_path", "max_speed", "use_sim_time", "stall_escape"} <= set(listed), f"list_parameters gave {listed}")
+    desc = call(describe, retry=True, names=["max_speed"]).descriptors
     check(len(desc) == 1 and desc[0].type == PARAMETER_DOUBLE and desc[0].read_only and "m/s" in desc[0].description,
           f"describe_parameters max_speed: {desc}")
     change = Parameter("max_speed", ParameterValue(type=PARAMETER_DOUBLE, double_value=0.3))
-    refused = call(set_params, parameters=[change]).results
+    refused = call(set_params, retry=True, parameters=[change]).results
     check(len(refused) == 1 and not refused[0].successful and "restart" in refused[0].reason,
           f"set_parameters max_speed:=0.3 answered {refused}")
     print(f"cyclone peer: get_parameters max_speed={max_speed} control_frequency={freq} "

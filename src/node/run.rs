@@ -371,6 +371,11 @@ fn current_values(p: &NodeParams) -> BTreeMap<String, ParameterValue> {
         ("progress_timeout", D(p.progress_timeout)),
         ("progress_distance", D(p.progress_distance)),
         ("nav2_distro", S(p.nav2_distro.clone())),
+        ("stall_escape", B(p.stall_escape)),
+        ("stall_time", D(p.stall_time)),
+        ("stall_radius", D(p.stall_radius)),
+        ("escape_time", D(p.escape_time)),
+        ("escape_seed", ParameterValue::Integer(p.escape_seed as i64)),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
@@ -1094,6 +1099,33 @@ where
         Err(e) => {
             eprintln!("error: {e}");
             std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::node::args::ParamValue as Declared;
+
+    /// `ros2 param get/list` see every declared parameter, with its declared type and, at the defaults, its
+    /// declared default (three lists name the parameters: specs, from_values and this one).
+    #[test]
+    fn the_parameter_services_serve_every_declared_parameter() {
+        let served = current_values(&NodeParams::default());
+        let specs = NodeParams::specs();
+        let declared: Vec<&str> = specs.iter().map(|s| s.name).collect();
+        assert_eq!(served.len(), declared.len(), "served {:?}, declared {declared:?}", served.keys());
+        for s in &specs {
+            let v = served.get(s.name).unwrap_or_else(|| panic!("`{}` is declared but not served", s.name));
+            let same = match (&s.default, v) {
+                (Declared::Double(a), ParameterValue::Double(b)) => a == b,
+                (Declared::Int(a), ParameterValue::Integer(b)) => a == b,
+                (Declared::Bool(a), ParameterValue::Boolean(b)) => a == b,
+                (Declared::Str(a), ParameterValue::String(b)) => a == b,
+                _ => false,
+            };
+            assert!(same, "`{}`: declared {:?}, served {v:?}", s.name, s.default);
         }
     }
 }
