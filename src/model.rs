@@ -314,7 +314,7 @@ impl PolicyModel {
             // Optional: every model exported before the key existed was trained without drag.
             drag: meta.get(keys::DRAG).map(|v| num(keys::DRAG, v, path)).transpose()?.unwrap_or(0.0),
         };
-        if !(0.0..1.0).contains(&contract.drag) {
+        if !msg_bridge::contract::DRAG_RANGE.contains(&contract.drag) {
             return Err(invalid(format!("metadata `drag` = {} must be in [0, 1)", contract.drag)));
         }
         let obs_dim: usize = num(keys::OBS_DIM, get(keys::OBS_DIM)?, path)?;

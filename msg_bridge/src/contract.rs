@@ -33,6 +33,8 @@ pub const LIDAR_OFFSET: usize = VEL_OFFSET + VEL_DIM;
 pub const OBS_DIM: usize = LIDAR_OFFSET + N_BEAMS;
 /// Action: a 2-D body-frame acceleration `[a_x, a_y]` in m/s².
 pub const ACT_DIM: usize = 2;
+/// Valid [`ObservationContract::drag`]: below 0 the robot would speed up on its own, at 1 it could not move.
+pub const DRAG_RANGE: std::ops::Range<f32> = 0.0..1.0;
 
 /// The physical parameters that give the observation and action their meaning.
 ///

@@ -110,10 +110,8 @@ struct Rollout {
 fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: bool) -> Result<Rollout, EvalError> {
     use rand::SeedableRng;
     // One noise stream per episode, so the result does not depend on how rayon splits the episodes.
-    let mut rng = opts.stochastic.then(|| {
-        crate::rl::experience::TrainRng::seed_from_u64(opts.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15))
-    });
     let episode_seed = opts.seed ^ (i as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    let mut rng = opts.stochastic.then(|| crate::rl::experience::TrainRng::seed_from_u64(episode_seed));
     let mut escape = opts.stall_escape.map(|c| StallEscape::new(c, episode_seed));
     let dt = opts.sim.contract.dt as f64;
     let mut env = Env::new(&opts.sim, opts.scenario, opts.seed, EVAL_ENV_INDEX)?;

@@ -404,9 +404,10 @@ impl NodeParams {
         nonneg("goal_timeout", self.goal_timeout, 86_400.0, "s")?;
         nonneg("progress_timeout", self.progress_timeout, 3_600.0, "s")?;
         pos("progress_distance", self.progress_distance, 10.0, "m")?;
-        pos("stall_time", self.stall_time, 600.0, "s")?;
-        pos("stall_radius", self.stall_radius, 2.0, "m")?;
-        pos("escape_time", self.escape_time, 60.0, "s")?;
+        // The escape's bounds are the planner's own (`EscapeConfig::validate`); here they gain the value's source.
+        if let Err((name, value, rule)) = crate::node::planner_api::planner_config(self).escape_config().validate() {
+            return Err(bad(name, value.to_string(), &rule));
+        }
         for (name, v) in
             [("base_frame", &self.base_frame), ("odom_frame", &self.odom_frame), ("global_frame", &self.global_frame)]
         {

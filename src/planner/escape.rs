@@ -34,13 +34,13 @@ impl Default for EscapeConfig {
 }
 
 impl EscapeConfig {
-    /// Why the values cannot work, naming the parameter.
-    pub fn validate(&self) -> Result<(), (&'static str, String)> {
+    /// Why the values cannot work: the parameter, its value and the rule it breaks.
+    pub fn validate(&self) -> Result<(), (&'static str, f64, String)> {
         let check = |name: &'static str, v: f64, max: f64, unit: &str| {
             if v.is_finite() && v > 0.0 && v <= max {
                 Ok(())
             } else {
-                Err((name, format!("must be in (0, {max}] {unit}, got {v}")))
+                Err((name, v, format!("must be in (0, {max}] {unit}")))
             }
         };
         check("stall_time", self.stall_time, 600.0, "s")?;

@@ -97,8 +97,8 @@ impl PlannerConfig {
     /// Check every parameter against `contract`; the message names the parameter and what to do.
     pub fn validate(&self, contract: &ObservationContract) -> Result<(), PlannerError> {
         let bad = |name: &'static str, why: String| Err(PlannerError::Param { name, why });
-        if let Err((name, why)) = self.escape_config().validate() {
-            return bad(name, why);
+        if let Err((name, value, rule)) = self.escape_config().validate() {
+            return bad(name, format!("{rule}, got {value}"));
         }
         if !(self.lookahead_distance.is_finite() && self.lookahead_distance > 0.0) {
             return bad("lookahead_distance", format!("must be > 0, got {}", self.lookahead_distance));

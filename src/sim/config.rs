@@ -279,7 +279,7 @@ impl SimConfig {
         if self.contract.n_beams == 0 {
             return Err("contract.n_beams must be > 0".into());
         }
-        if !(0.0..1.0).contains(&self.contract.drag) {
+        if !msg_bridge::contract::DRAG_RANGE.contains(&self.contract.drag) {
             return Err(format!(
                 "contract.drag must be in [0, 1) (the fraction of velocity lost per step; VMAS: 0.25), got {}",
                 self.contract.drag
