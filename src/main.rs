@@ -124,9 +124,10 @@ struct DemoArgs {
 struct ReplayArgs {
     /// The bag: a rosbag2 directory (metadata.yaml + splits) or a bare .db3 / .mcap file.
     bag: PathBuf,
-    /// Policy file (safetensors) exported by `dfps-nav train`.
-    #[arg(long, default_value = "models/dfps_nav.safetensors")]
-    model: PathBuf,
+    /// Policy file (safetensors) exported by `dfps-nav train` [default: the node's `model_path` when the ROS
+    /// arguments set it, else models/dfps_nav.safetensors].
+    #[arg(long)]
+    model: Option<PathBuf>,
     /// Write commands.csv and report.json (and path.svg / replayed.mcap) here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -151,13 +152,14 @@ struct ReplayArgs {
     /// Recorded Twist/TwistStamped command topic to compare with (default: found by type, preferring /cmd_vel).
     #[arg(long)]
     cmd_vel_topic: Option<String>,
-    /// Control rate on bag time, Hz.
-    #[arg(long, default_value_t = 10.0)]
-    rate: f64,
+    /// Control rate on bag time, Hz [default: the node's `control_frequency`, 10].
+    #[arg(long)]
+    rate: Option<f64>,
     /// After `--`: the node's ROS arguments, e.g. `-- --ros-args --params-file
-    /// launch_docs/config/local_planner.yaml -p stall_escape:=true`, so the bag runs through the planner
-    /// configured as the robot's node is (frames, look-ahead, tolerances, timeouts, stall escape). Topic remaps,
-    /// `model_path` and `control_frequency` are not used here: see --scan-topic etc., --model and --rate.
+    /// launch_docs/config/local_planner.yaml -r scan:=/robot/scan -p stall_escape:=true`, so the bag runs
+    /// through the planner configured as the robot's node is (frames, look-ahead, tolerances, timeouts, stall
+    /// escape), reading the topics the node would subscribe after remaps and namespace, at its
+    /// `control_frequency`, with its `model_path`. The flags above win over the ROS arguments.
     #[cfg(feature = "node")]
     #[arg(last = true, value_name = "ROS_ARGS")]
     ros_args: Vec<String>,
@@ -402,21 +404,50 @@ fn sim_config_for_model(path: Option<&PathBuf>, model: &Path) -> Result<SimConfi
     }
 }
 
-/// The planner parameters a replay runs with: the node's defaults, or what `ros_args` (the node's command line)
-/// makes of them. Warnings (unknown parameters, …) go to stderr as the node would log them.
+/// What a replay takes from the node's command line (`ros_args`, after `--`): the planner parameters, the
+/// topics the node would subscribe after remaps and namespace, its `control_frequency` and `model_path`. Values
+/// the node leaves at their defaults are `None` here, so the replay's own choices (topics found by type, the
+/// shipped model) stand. Warnings (unknown parameters, …) go to stderr as the node would log them.
+#[cfg(feature = "replay")]
+#[derive(Default)]
+struct ReplayFromNode {
+    planner: dfps_nav::planner::PlannerConfig,
+    rate_hz: Option<f64>,
+    model: Option<PathBuf>,
+    scan_topic: Option<String>,
+    odom_topic: Option<String>,
+    plan_topic: Option<String>,
+    cmd_vel_topic: Option<String>,
+}
+
 #[cfg(all(feature = "node", feature = "replay"))]
-fn replay_planner_config(ros_args: &[String]) -> Result<dfps_nav::planner::PlannerConfig, String> {
+fn replay_from_node(ros_args: &[String]) -> Result<ReplayFromNode, String> {
     use dfps_nav::node::{dds_env::DdsEnv, planner_api::planner_config, run::NodeSetup};
     if ros_args.is_empty() {
-        return Ok(dfps_nav::planner::PlannerConfig::default());
+        return Ok(ReplayFromNode::default());
     }
     // No DDS participant is created; the environment is only read so the setup is the node's.
-    let setup = NodeSetup::from_args_and_env(ros_args.iter().cloned(), DdsEnv::from_env().map_err(|e| e.to_string())?)
+    let dds = DdsEnv::from_env().map_err(|e| e.to_string())?;
+    let setup = NodeSetup::from_args_and_env(ros_args.iter().cloned(), dds.clone())
         .map_err(|e| format!("the ROS arguments after `--`: {e}"))?;
+    let defaults =
+        NodeSetup::from_args_and_env(Vec::<String>::new(), dds).map_err(|e| format!("the node's defaults: {e}"))?;
     for w in &setup.warnings {
         eprintln!("warning: {w}");
     }
-    Ok(planner_config(&setup.params))
+    // A topic counts as chosen by the ROS arguments when a remap or namespace moved it off the node's default.
+    let moved = |t: &String, d: &String| (t != d).then(|| t.clone());
+    let (t, d) = (&setup.topics, &defaults.topics);
+    let p = &setup.params;
+    Ok(ReplayFromNode {
+        planner: planner_config(p),
+        rate_hz: (p.control_frequency != defaults.params.control_frequency).then_some(p.control_frequency),
+        model: (!p.model_path.is_empty()).then(|| PathBuf::from(&p.model_path)),
+        scan_topic: moved(&t.scan, &d.scan),
+        odom_topic: moved(&t.odom, &d.odom),
+        plan_topic: moved(&t.plan, &d.plan),
+        cmd_vel_topic: moved(&t.cmd_vel, &d.cmd_vel),
+    })
 }
 
 fn run(cli: Cli) -> Result<(), String> {
@@ -662,22 +693,40 @@ fn run(cli: Cli) -> Result<(), String> {
                 return Err("--plot and --mcap write into the output directory: pass --out DIR".into());
             }
             #[cfg(feature = "node")]
-            let planner = replay_planner_config(&a.ros_args)?;
+            let node = replay_from_node(&a.ros_args)?;
             #[cfg(not(feature = "node"))]
-            let planner = dfps_nav::planner::PlannerConfig::default();
+            let node = ReplayFromNode::default();
+            let model = a.model.or(node.model).unwrap_or_else(|| PathBuf::from("models/dfps_nav.safetensors"));
+            // Roles whose topic the ROS arguments chose (no flag), so an error can say where the name came from.
+            let from_node: Vec<&str> = [
+                ("scan", a.scan_topic.is_none() && node.scan_topic.is_some()),
+                ("odom", a.odom_topic.is_none() && node.odom_topic.is_some()),
+                ("plan", a.plan_topic.is_none() && node.plan_topic.is_some()),
+                ("cmd-vel", a.cmd_vel_topic.is_none() && node.cmd_vel_topic.is_some()),
+            ]
+            .into_iter()
+            .filter_map(|(role, yes)| yes.then_some(role))
+            .collect();
             let opts = dfps_nav::replay::ReplayOptions {
-                planner,
-                control_rate_hz: a.rate,
-                scan_topic: a.scan_topic,
-                odom_topic: a.odom_topic,
-                plan_topic: a.plan_topic,
-                cmd_vel_topic: a.cmd_vel_topic,
+                planner: node.planner,
+                control_rate_hz: a.rate.or(node.rate_hz).unwrap_or(10.0),
+                scan_topic: a.scan_topic.or(node.scan_topic),
+                odom_topic: a.odom_topic.or(node.odom_topic),
+                plan_topic: a.plan_topic.or(node.plan_topic),
+                cmd_vel_topic: a.cmd_vel_topic.or(node.cmd_vel_topic),
                 out_dir: a.out.clone(),
                 plot: a.plot,
                 write_mcap: a.mcap,
                 progress: !a.json,
             };
-            let r = dfps_nav::replay::run_file(&a.bag, &a.model, &opts).map_err(|e| e.to_string())?;
+            let r = dfps_nav::replay::run_file(&a.bag, &model, &opts).map_err(|e| match e {
+                dfps_nav::replay::ReplayError::Topic { role, topic, why } if from_node.contains(&role) => format!(
+                    "{topic}, the node's {} topic after the remaps and namespace in the ROS arguments: {why}; \
+                     fix the remap or pass --{role}-topic",
+                    role.replace('-', "_")
+                ),
+                e => e.to_string(),
+            })?;
             if a.json {
                 #[derive(serde::Serialize)]
                 struct Out<'a> {

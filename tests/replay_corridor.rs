@@ -477,3 +477,78 @@ fn replay_takes_the_nodes_ros_arguments() {
     let (ok, _, err) = replay_cli(&["--", "--ros-args", "-p", "max_speed:=0.9"]);
     assert!(!ok && err.contains("max_speed") && err.contains("0.5"), "{err}");
 }
+
+/// The rest of the node's command line applies too: remaps and the namespace pick the topics the node would
+/// subscribe, `control_frequency` the tick rate, `model_path` the model; the replay's flags win over them.
+#[cfg(feature = "node")]
+#[test]
+fn replay_follows_the_nodes_remaps_rate_and_model() {
+    let bag = fixtures().join("corridor_mcap");
+    let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/dfps_nav.safetensors");
+    let replay_cli = |flags: &[&str], ros: &[&str]| {
+        let out = std::process::Command::new(env!("CARGO_BIN_EXE_dfps-nav"))
+            .arg("replay")
+            .arg(&bag)
+            .arg("--json")
+            .args(flags)
+            .arg("--")
+            .arg("--ros-args")
+            .args(ros)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
+        let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+        let json = out
+            .status
+            .success()
+            .then(|| serde_json::from_str::<serde_json::Value>(stdout.lines().last().unwrap()).unwrap());
+        (json, String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+    let (plain, err) = replay_cli(&[], &[]);
+    let plain = plain.unwrap_or_else(|| panic!("{err}"));
+    assert_eq!(plain["roles"]["scan"], "/scan");
+    assert_eq!(plain["control_rate_hz"], 10.0);
+
+    // A remap to a topic the bag does not have: the node would hear nothing there, so the replay refuses.
+    let (none, err) = replay_cli(&[], &["-r", "scan:=/front/scan"]);
+    assert!(none.is_none() && err.contains("/front/scan") && err.contains("not in the bag"), "{err}");
+    // So does a namespace, which moves every relative topic.
+    let (none, err) = replay_cli(&[], &["-r", "__ns:=/robot"]);
+    assert!(none.is_none() && err.contains("/robot/scan"), "{err}");
+    // A remap onto the recorded name is followed, and --scan-topic wins over a remap.
+    let (r, err) = replay_cli(
+        &[],
+        &[
+            "-r",
+            "__ns:=/robot",
+            "-r",
+            "scan:=/scan",
+            "-r",
+            "odom:=/odom",
+            "-r",
+            "plan:=/plan",
+            "-r",
+            "cmd_vel:=/cmd_vel",
+        ],
+    );
+    let r = r.unwrap_or_else(|| panic!("{err}"));
+    assert_eq!(r["roles"]["scan"], "/scan");
+    let (r, err) = replay_cli(&["--scan-topic", "/scan"], &["-r", "scan:=/front/scan"]);
+    assert!(r.is_some(), "--scan-topic wins over the remap: {err}");
+
+    // control_frequency sets the tick rate on bag time; --rate wins.
+    let (r, err) = replay_cli(&[], &["-p", "control_frequency:=5.0"]);
+    let r = r.unwrap_or_else(|| panic!("{err}"));
+    assert_eq!(r["control_rate_hz"], 5.0);
+    let ratio = r["ticks"].as_f64().unwrap() / plain["ticks"].as_f64().unwrap();
+    assert!((ratio - 0.5).abs() < 0.02, "half the ticks at 5 Hz: {ratio}");
+    let (r, err) = replay_cli(&["--rate", "20"], &["-p", "control_frequency:=5.0"]);
+    assert_eq!(r.unwrap_or_else(|| panic!("{err}"))["control_rate_hz"], 20.0);
+
+    // model_path picks the model (a missing one is named); --model wins.
+    let (none, err) = replay_cli(&[], &["-p", "model_path:=/nonexistent/policy.safetensors"]);
+    assert!(none.is_none() && err.contains("/nonexistent/policy.safetensors"), "{err}");
+    let (r, err) =
+        replay_cli(&["--model", shipped.to_str().unwrap()], &["-p", "model_path:=/nonexistent/policy.safetensors"]);
+    assert_eq!(r.unwrap_or_else(|| panic!("{err}"))["ticks"], plain["ticks"]);
+}
