@@ -15,6 +15,13 @@
 //! cargo run --release --example buffer_memory -- overhead 3 num_envs=60 rollout_len=200 minibatch_size=6000
 //! ```
 //! (`overhead ITERATIONS KEY=VALUE...`: the rest are `--set` overrides of `configs/dfps.toml`.)
+//!
+//! A third times the experience file that lets `--resume` continue a PSIL/FAL run exactly (`CAPACITY` samples
+//! in each of B_PSIL and B_FAL; the file is written in `DIR`, default the temp directory, and deleted):
+//!
+//! ```text
+//! cargo run --release --example buffer_memory -- experience 5000000 runs/
+//! ```
 
 use std::time::Instant;
 
@@ -131,10 +138,73 @@ fn overhead(args: &[String]) -> Result<(), Box<dyn std::error::Error>> {
     Ok(())
 }
 
+/// Save and load the experience file (`rl::experience_state`) of `configs/dfps.toml`'s modules, each buffer
+/// filled to `capacity` samples with random trajectories: file size, seconds, and peak memory of the load.
+fn experience(args: &[String]) -> Result<(), Box<dyn std::error::Error>> {
+    let capacity: usize = args.first().and_then(|a| a.parse().ok()).unwrap_or(1_000_000);
+    let dir = args.get(1).map_or_else(std::env::temp_dir, std::path::PathBuf::from);
+    let path = dir.join(dfps_nav::rl::experience_state::FILE);
+    let sets = [
+        format!("psil_buffer_size={capacity}"),
+        format!("fal_buffer_size={capacity}"),
+        "num_envs=2".to_string(),
+        "rollout_len=8".to_string(),
+        "minibatch_size=16".to_string(),
+    ];
+    let cfg = TrainConfig::load(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("configs/dfps.toml"), &sets)?;
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(0);
+    let pool: Vec<Trajectory> = (0..16)
+        .map(|k| random_trajectory(&mut rng, 500, if k % 2 == 0 { Outcome::Success } else { Outcome::Collision }))
+        .collect();
+    let mut mods = experience_modules(&cfg)?;
+    let mut k = 0;
+    while mods.iter().any(|m| m.len() < capacity) {
+        mods.iter_mut().for_each(|m| m.on_trajectory(&pool[k % pool.len()]));
+        k += 1;
+    }
+    let held: Vec<(&str, usize)> = mods.iter().map(|m| (m.name(), m.len())).collect();
+    let t = Trainer::new(cfg.clone(), mods)?;
+    let start = Instant::now();
+    let bytes = t.save_experience(&path)?;
+    let save_s = start.elapsed().as_secs_f64();
+    let file_bytes = std::fs::metadata(&path)?.len();
+    drop(t);
+    let (hwm_before, _) = memory();
+    let mut fresh = Trainer::new(cfg.clone(), experience_modules(&cfg)?)?;
+    let start = Instant::now();
+    fresh.load_experience(&path)?;
+    let load_s = start.elapsed().as_secs_f64();
+    let (hwm_after, rss) = memory();
+    let back: Vec<(&str, usize)> = fresh.modules.iter().map(|m| (m.name(), m.len())).collect();
+    assert_eq!(held, back);
+    println!(
+        "buffers {held:?}: {:.3} GB of samples, file {:.3} GB at {}",
+        bytes as f64 / 1e9,
+        file_bytes as f64 / 1e9,
+        path.display()
+    );
+    println!(
+        "save {save_s:.2} s ({:.0} MB/s), load {load_s:.2} s ({:.0} MB/s)",
+        file_bytes as f64 / 1e6 / save_s,
+        file_bytes as f64 / 1e6 / load_s
+    );
+    println!(
+        "peak RSS before load {:.3} GiB, after {:.3} GiB (current {:.3} GiB)",
+        gib(hwm_before),
+        gib(hwm_after),
+        gib(rss)
+    );
+    std::fs::remove_file(&path)?;
+    Ok(())
+}
+
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let args: Vec<String> = std::env::args().skip(1).collect();
     if args.first().map(String::as_str) == Some("overhead") {
         return overhead(&args[1..]);
+    }
+    if args.first().map(String::as_str) == Some("experience") {
+        return experience(&args[1..]);
     }
     let capacity: usize = match args.first() {
         Some(a) => a.parse().map_err(|_| format!("capacity must be a positive integer, got {a:?}"))?,

@@ -237,6 +237,8 @@ pub fn run_study(spec: &Spec, opts: &StudyOptions) -> Result<(Vec<RunResult>, bo
         let json = serde_json::to_string_pretty(&res).map_err(|e| e.to_string())?;
         crate::model::atomic_write(&dir.join("result.json"), json.as_bytes())
             .map_err(|e| format!("{}: {e}", dir.display()))?;
+        // A finished run is never resumed by the study, so its buffers (hundreds of MB) are only disk used.
+        let _ = std::fs::remove_file(dir.join(crate::rl::experience_state::FILE));
         trained += 1;
         write_report(spec)?;
     }

@@ -105,3 +105,72 @@ fn checkpoint_rejects_other_files() {
     let e = Checkpoint::load(&p).unwrap_err().to_string();
     assert!(e.contains("without --resume"), "{e}");
 }
+
+/// With PSIL, FAL and SIL on, `--resume` is bit-exact too when the experience file saved at the checkpoint is
+/// loaded: the buffers (small here, so they wrap and evict), their priorities and counters come back, and the
+/// resumed run draws the same batches as the uninterrupted one. Without the file it refills from empty and
+/// drifts, which is what the file is for.
+#[test]
+fn resume_with_experience_buffers_matches_uninterrupted_run() {
+    use dfps_nav::rl::psil::experience_modules;
+    let mut cfg = small_config();
+    // A 0.6 m × 0.6 m box with close goals: successes (PSIL) and wall hits (FAL) from the first iterations.
+    cfg.sim.map_half_size = 0.3;
+    cfg.sim.min_start_goal_distance = 0.1;
+    cfg.sim.static_count = dfps_nav::sim::config::Range { lo: 0, hi: 0 };
+    cfg.lambda_psil = 1.0;
+    cfg.lambda_fal = 0.1;
+    cfg.sil_coef = 0.5;
+    cfg.psil_buffer_size = 10;
+    cfg.psil_batch_size = 16;
+    cfg.fal_buffer_size = 40;
+    cfg.fal_batch_size = 16;
+    cfg.fal_segment_len = 5;
+    cfg.sil_buffer_size = 100;
+    cfg.sil_batch_size = 16;
+    cfg.validate().unwrap();
+    let modules = |c: &TrainConfig| experience_modules(c).unwrap();
+    let fill = |t: &Trainer| t.modules.iter().map(|m| (m.name(), m.len())).collect::<Vec<_>>();
+    let metrics = |t: &Trainer| t.modules.iter().flat_map(|m| m.metrics()).collect::<Vec<_>>();
+
+    let mut a = Trainer::new(cfg.clone(), modules(&cfg)).unwrap();
+    for _ in 0..8 {
+        a.iterate().unwrap();
+    }
+
+    let mut b = Trainer::new(cfg.clone(), modules(&cfg)).unwrap();
+    for _ in 0..4 {
+        b.iterate().unwrap();
+    }
+    let held = fill(&b);
+    assert!(held.iter().all(|&(_, n)| n > 0), "every buffer holds samples at the checkpoint: {held:?}");
+    let dir = tempfile::tempdir().unwrap();
+    let (ck, exp) = (dir.path().join("ck.safetensors"), dir.path().join("experience.safetensors"));
+    b.save_experience(&exp).unwrap();
+    b.checkpoint().save(&ck).unwrap();
+    let metrics_before = metrics(&b);
+    drop(b);
+
+    let mut c = Trainer::from_checkpoint(Checkpoint::load(&ck).unwrap(), None, modules(&cfg)).unwrap();
+    c.load_experience(&exp).unwrap();
+    assert_eq!(fill(&c), held);
+    assert_eq!(metrics(&c), metrics_before, "counters come back");
+    let mut d = Trainer::from_checkpoint(Checkpoint::load(&ck).unwrap(), None, modules(&cfg)).unwrap();
+    for _ in 0..4 {
+        c.iterate().unwrap();
+        d.iterate().unwrap();
+    }
+    assert!(a.agent == c.agent, "networks, log-std and Adam state differ after a resume with the experience file");
+    assert_eq!(a.rng, c.rng);
+    assert_eq!(metrics(&a), metrics(&c));
+    assert!(a.agent != d.agent, "without the file the buffers start empty and the run differs");
+
+    // A file from another iteration is refused, naming both; so is one from a run with other modules.
+    let mut late = Trainer::from_checkpoint(Checkpoint::load(&ck).unwrap(), None, modules(&cfg)).unwrap();
+    late.iterate().unwrap();
+    let e = late.load_experience(&exp).unwrap_err().to_string();
+    assert!(e.contains("iteration 4") && e.contains("iteration 5"), "{e}");
+    let mut plain = Trainer::from_checkpoint(Checkpoint::load(&ck).unwrap(), None, Vec::new()).unwrap();
+    let e = plain.load_experience(&exp).unwrap_err().to_string();
+    assert!(e.contains("psil,fal,sil"), "{e}");
+}

@@ -183,3 +183,47 @@ fn scheduled_log_std_follows_its_schedule_and_is_not_trained() {
     let bad = TrainConfig::from_toml_str(CFG, &["final_log_std=nan".into()], "test");
     assert!(bad.is_err_and(|e| e.to_string().contains("final_log_std")), "nan must be refused");
 }
+
+/// A PSIL/FAL run saves its buffers beside the checkpoint when it stops (`save_experience = "exit"`, the
+/// default), and `--resume` takes them back: the resumed FAL module goes on counting from the trajectories it
+/// had. Without the file (deleted here, or `save_experience = "never"`) it starts from empty.
+#[test]
+fn resume_takes_the_experience_buffers_back() {
+    let dir = tempfile::tempdir().unwrap();
+    let modules =
+        |c: &dfps_nav::rl::config::TrainConfig| dfps_nav::rl::psil::experience_modules(c).map_err(|e| e.to_string());
+    let set = [
+        "sim.map_half_size=0.3",
+        "sim.min_start_goal_distance=0.1",
+        "sim.static_count={lo=0,hi=0}",
+        "lambda_fal=0.1",
+        "fal_buffer_size=1000",
+        "fal_batch_size=8",
+    ];
+    let fal_trajectories = |t: &dfps_nav::rl::train::Trainer| {
+        t.modules.iter().flat_map(|m| m.metrics()).find(|(k, _)| *k == "fal_trajectories").unwrap().1
+    };
+    let mut resumed = Vec::new();
+    for (name, keep_file) in [("with", true), ("without", false)] {
+        let mut opts = new_run(dir.path(), name, &set);
+        let first = run(&opts, &modules).unwrap();
+        let file = opts.out.join(dfps_nav::rl::experience_state::FILE);
+        assert!(file.exists(), "the run saved its buffers when it stopped");
+        assert!(fal_trajectories(&first) > 0.0, "the test needs collisions before the stop");
+        if !keep_file {
+            std::fs::remove_file(&file).unwrap();
+        }
+        (opts.resume, opts.steps) = (true, Some(320));
+        opts.overrides.clear();
+        let t = run(&opts, &modules).unwrap();
+        resumed.push((fal_trajectories(&first), fal_trajectories(&t)));
+    }
+    let [(before, with), (_, without)] = resumed[..] else { unreachable!() };
+    assert!(with > before, "resumed counting from {before}: {with}");
+    assert!(without < with, "without the file the count restarts: {without} vs {with}");
+
+    let mut opts = new_run(dir.path(), "never", &set);
+    opts.overrides.push("save_experience=\"never\"".into());
+    run(&opts, &modules).unwrap();
+    assert!(!opts.out.join(dfps_nav::rl::experience_state::FILE).exists());
+}

@@ -29,6 +29,7 @@ use rayon::prelude::*;
 use thiserror::Error;
 
 use super::experience::ExperienceBatch;
+use super::experience_state::{StateReader, StateWriter};
 use super::sum_tree::SumTreeError;
 
 /// Values kept as half floats per sample: goal and velocity.
@@ -296,6 +297,65 @@ impl CompactStore {
             + self.lidar.capacity()
             + self.signs.capacity()
             + self.scalars.capacity() * 4
+    }
+
+    /// Add the filled part of every column and the ring counters to `w`, under `prefix` (e.g. `psil.store`).
+    pub fn save_state<'a>(&'a self, w: &mut StateWriter<'a>, prefix: &str) {
+        w.column(&format!("{prefix}.dense"), &self.dense);
+        w.column(&format!("{prefix}.lidar"), &self.lidar);
+        w.column(&format!("{prefix}.actions"), &self.actions);
+        match self.kind {
+            ScalarKind::None => {}
+            ScalarKind::Sign => w.column(&format!("{prefix}.signs"), &self.signs),
+            ScalarKind::F32 => w.column(&format!("{prefix}.scalars"), &self.scalars),
+        }
+        w.counter(&format!("{prefix}.capacity"), self.capacity as u64);
+        w.counter(&format!("{prefix}.n_beams"), self.n_beams as u64);
+        w.counter(&format!("{prefix}.lidar_range"), self.quant.range as f64);
+        w.counter(&format!("{prefix}.head"), self.head as u64);
+        w.counter(&format!("{prefix}.len"), self.len as u64);
+        w.counter(&format!("{prefix}.pushed"), self.pushed);
+    }
+
+    /// Restore what [`CompactStore::save_state`] wrote into this (empty or not) store of the same capacity,
+    /// beam count and LiDAR range, keeping the columns' reserved capacity.
+    pub fn load_state(&mut self, r: &mut StateReader, prefix: &str) -> Result<(), String> {
+        let key = |k: &str| format!("{prefix}.{k}");
+        r.expect_eq(&key("capacity"), r.usize(&key("capacity"))?, self.capacity)?;
+        r.expect_eq(&key("n_beams"), r.usize(&key("n_beams"))?, self.n_beams)?;
+        r.expect_eq(&key("lidar_range"), r.f64(&key("lidar_range"))?, self.quant.range as f64)?;
+        let (head, len) = (r.usize(&key("head"))?, r.usize(&key("len"))?);
+        if len > self.capacity || head >= self.capacity || (len < self.capacity && head != len) {
+            return Err(format!(
+                "{prefix}: ring position head {head}, len {len} is impossible at capacity {}",
+                self.capacity
+            ));
+        }
+        r.column_into(&key("dense"), &mut self.dense)?;
+        r.column_into(&key("lidar"), &mut self.lidar)?;
+        r.column_into(&key("actions"), &mut self.actions)?;
+        match self.kind {
+            ScalarKind::None => {}
+            ScalarKind::Sign => r.column_into(&key("signs"), &mut self.signs)?,
+            ScalarKind::F32 => r.column_into(&key("scalars"), &mut self.scalars)?,
+        }
+        let scalar_len = match self.kind {
+            ScalarKind::None => 0,
+            ScalarKind::Sign => self.signs.len(),
+            ScalarKind::F32 => self.scalars.len(),
+        };
+        let want_scalars = if self.kind == ScalarKind::None { 0 } else { len };
+        if self.dense.len() != len * DENSE_DIM
+            || self.lidar.len() != len * self.n_beams
+            || self.actions.len() != len * ACT_DIM
+            || scalar_len != want_scalars
+        {
+            return Err(format!("{prefix}: column lengths do not match {len} samples"));
+        }
+        self.head = head;
+        self.len = len;
+        self.pushed = r.u64(&key("pushed"))?;
+        Ok(())
     }
 
     /// Validate one sample without storing it.

@@ -38,6 +38,18 @@ pub enum ConfigError {
     Invalid(String),
 }
 
+/// When the experience buffers are written beside the checkpoint (`TrainConfig::save_experience`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SaveExperience {
+    /// Never: a resumed run refills its buffers from empty.
+    Never,
+    /// At the end of the run and on Ctrl-C.
+    Exit,
+    /// At every checkpoint too.
+    Checkpoint,
+}
+
 /// All trainer hyper-parameters. Field names are the config keys.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -98,6 +110,11 @@ pub struct TrainConfig {
     pub stats_window: usize,
     /// Checkpoint every this many iterations (0: only at the end / on Ctrl-C).
     pub checkpoint_every: u64,
+    /// When the PSIL/FAL/SIL buffers are saved beside the checkpoint (`experience.safetensors`), so that
+    /// `--resume` continues bit-for-bit: `exit` (default: at the end and on Ctrl-C), `checkpoint` (also at every
+    /// checkpoint, so a crash loses nothing either; each save writes the whole buffers, ≈ 192 bytes a sample)
+    /// or `never` (a resumed run refills them from empty).
+    pub save_experience: SaveExperience,
     /// λ_PSIL of Eq. 9 (paper: 1; 0 turns PSIL off).
     pub lambda_psil: f64,
     /// λ_FAL of Eq. 9 (paper: 0.1; 0 turns FAL off).
@@ -185,6 +202,7 @@ impl Default for TrainConfig {
             obs_clip: 10.0,
             stats_window: 500,
             checkpoint_every: 10,
+            save_experience: SaveExperience::Exit,
             lambda_psil: 0.0,
             lambda_fal: 0.0,
             psil_buffer_size: 20_000_000,

@@ -18,6 +18,7 @@
 use ndarray::{Array1, Array2, ArrayView1, ArrayView2};
 use rand_xoshiro::Xoshiro256PlusPlus;
 
+use super::experience_state::{StateReader, StateWriter};
 use super::gaussian::HeadGrad;
 use super::trajectory::Trajectory;
 
@@ -99,6 +100,15 @@ pub trait ExperienceModule: Send {
         log_std: [f32; 2],
         values: Option<ArrayView1<'_, f32>>,
     ) -> ModuleLoss;
+
+    /// Add this module's buffer and counters to the experience file ([`super::experience_state`]) that lets
+    /// `--resume` continue bit-for-bit. A module that keeps nothing between calls keeps the default.
+    fn save_state<'a>(&'a self, _w: &mut StateWriter<'a>) {}
+
+    /// Restore what [`ExperienceModule::save_state`] wrote, into a module built from the same config.
+    fn load_state(&mut self, _r: &mut StateReader) -> Result<(), String> {
+        Ok(())
+    }
 
     /// Number of samples currently stored (logged).
     fn len(&self) -> usize;

@@ -33,6 +33,7 @@ use serde::{Deserialize, Serialize};
 use super::buffer::{CompactStore, ReplayBatch, ReplayError, ScalarKind};
 use super::config::TrainConfig;
 use super::experience::{ExperienceBatch, ExperienceModule, ModuleLoss, TrainRng};
+use super::experience_state::{StateReader, StateWriter};
 use super::gaussian::HeadGrad;
 use super::psil::{check_loss_shapes, check_trajectory, log_prob_loss};
 use super::trajectory::Trajectory;
@@ -299,6 +300,27 @@ impl FalBuffer {
         Ok(stats)
     }
 
+    /// Add samples and counters to the experience file under `prefix`.
+    pub fn save_state<'a>(&'a self, w: &mut StateWriter<'a>, prefix: &str) {
+        self.store.save_state(w, &format!("{prefix}.store"));
+        w.counter(&format!("{prefix}.trajectories"), self.trajectories);
+        w.counter(&format!("{prefix}.totals.steps"), self.totals.steps as u64);
+        w.counter(&format!("{prefix}.totals.imitate"), self.totals.imitate as u64);
+        w.counter(&format!("{prefix}.totals.avoid"), self.totals.avoid as u64);
+    }
+
+    /// Restore what [`FalBuffer::save_state`] wrote.
+    pub fn load_state(&mut self, r: &mut StateReader, prefix: &str) -> Result<(), String> {
+        self.store.load_state(r, &format!("{prefix}.store"))?;
+        self.trajectories = r.u64(&format!("{prefix}.trajectories"))?;
+        self.totals = FalLabelStats {
+            steps: r.usize(&format!("{prefix}.totals.steps"))?,
+            imitate: r.usize(&format!("{prefix}.totals.imitate"))?,
+            avoid: r.usize(&format!("{prefix}.totals.avoid"))?,
+        };
+        Ok(())
+    }
+
     /// Draw `n` samples uniformly with replacement; the batch's `weights` are their `w_guide`.
     pub fn sample(&self, n: usize, rng: &mut impl Rng) -> Result<ReplayBatch, ReplayError> {
         let len = self.store.len();
@@ -352,6 +374,22 @@ impl FalModule {
 impl ExperienceModule for FalModule {
     fn name(&self) -> &'static str {
         "fal"
+    }
+
+    fn save_state<'a>(&'a self, w: &mut StateWriter<'a>) {
+        self.buf.save_state(w, "fal");
+        w.counter("fal.samples_drawn", self.samples_drawn);
+        w.counter("fal.rejected", self.rejected);
+        w.counter("fal.last_imitate", self.last_fractions.0);
+        w.counter("fal.last_avoid", self.last_fractions.1);
+    }
+
+    fn load_state(&mut self, r: &mut StateReader) -> Result<(), String> {
+        self.buf.load_state(r, "fal")?;
+        self.samples_drawn = r.u64("fal.samples_drawn")?;
+        self.rejected = r.u64("fal.rejected")?;
+        self.last_fractions = (r.f64("fal.last_imitate")?, r.f64("fal.last_avoid")?);
+        Ok(())
     }
 
     fn metrics(&self) -> Vec<(&'static str, f64)> {

@@ -6,6 +6,7 @@ pub mod buffer;
 pub mod checkpoint;
 pub mod config;
 pub mod experience;
+pub mod experience_state;
 pub mod fal;
 pub mod gae;
 pub mod gaussian;

@@ -20,6 +20,7 @@ use serde::{Deserialize, Serialize};
 use super::buffer::{CompactStore, ReplayBatch, ReplayError, ScalarKind};
 use super::config::TrainConfig;
 use super::experience::{ExperienceBatch, ExperienceModule, ModuleLoss, TrainRng};
+use super::experience_state::{StateReader, StateWriter};
 use super::fal::{FalConfig, FalModule};
 use super::gaussian::{log_prob, log_prob_grad, HeadGrad};
 use super::sil::{SilConfig, SilModule};
@@ -317,6 +318,21 @@ impl PsilBuffer {
         Ok(batch)
     }
 
+    /// Add samples, priorities and counters to the experience file under `prefix`.
+    pub fn save_state<'a>(&'a self, w: &mut StateWriter<'a>, prefix: &str) {
+        self.store.save_state(w, &format!("{prefix}.store"));
+        self.tree.save_state(w, &format!("{prefix}.tree"));
+        w.counter(&format!("{prefix}.trajectories"), self.trajectories);
+    }
+
+    /// Restore what [`PsilBuffer::save_state`] wrote.
+    pub fn load_state(&mut self, r: &mut StateReader, prefix: &str) -> Result<(), String> {
+        self.store.load_state(r, &format!("{prefix}.store"))?;
+        self.tree.load_state(r, &format!("{prefix}.tree"))?;
+        self.trajectories = r.u64(&format!("{prefix}.trajectories"))?;
+        Ok(())
+    }
+
     /// Probability that one draw returns `slot` (for diagnostics and tests).
     pub fn probability(&self, slot: usize) -> f64 {
         self.tree.probability(slot)
@@ -392,6 +408,23 @@ impl PsilModule {
 impl ExperienceModule for PsilModule {
     fn name(&self) -> &'static str {
         "psil"
+    }
+
+    fn save_state<'a>(&'a self, w: &mut StateWriter<'a>) {
+        self.buf.save_state(w, "psil");
+        w.counter("psil.steps_seen", self.steps_seen);
+        w.counter("psil.samples_drawn", self.samples_drawn);
+        w.counter("psil.rejected", self.rejected);
+        w.counter("psil.last_score", self.last_score);
+    }
+
+    fn load_state(&mut self, r: &mut StateReader) -> Result<(), String> {
+        self.buf.load_state(r, "psil")?;
+        self.steps_seen = r.u64("psil.steps_seen")?;
+        self.samples_drawn = r.u64("psil.samples_drawn")?;
+        self.rejected = r.u64("psil.rejected")?;
+        self.last_score = r.f64("psil.last_score")?;
+        Ok(())
     }
 
     fn metrics(&self) -> Vec<(&'static str, f64)> {

@@ -27,6 +27,7 @@ use serde::{Deserialize, Serialize};
 use super::buffer::{CompactStore, ReplayBatch, ReplayError, ScalarKind};
 use super::config::TrainConfig;
 use super::experience::{ExperienceBatch, ExperienceModule, ModuleLoss, TrainRng};
+use super::experience_state::{StateReader, StateWriter};
 use super::gaussian::HeadGrad;
 use super::psil::{check_loss_shapes, check_trajectory, importance_weights, log_prob_loss};
 use super::sum_tree::SumTree;
@@ -269,6 +270,21 @@ impl SilBuffer {
         self.store.gather(slots, w)
     }
 
+    /// Add samples, priorities and counters to the experience file under `prefix`.
+    pub fn save_state<'a>(&'a self, w: &mut StateWriter<'a>, prefix: &str) {
+        self.store.save_state(w, &format!("{prefix}.store"));
+        self.tree.save_state(w, &format!("{prefix}.tree"));
+        w.counter(&format!("{prefix}.max_priority"), self.max_priority);
+    }
+
+    /// Restore what [`SilBuffer::save_state`] wrote.
+    pub fn load_state(&mut self, r: &mut StateReader, prefix: &str) -> Result<(), String> {
+        self.store.load_state(r, &format!("{prefix}.store"))?;
+        self.tree.load_state(r, &format!("{prefix}.tree"))?;
+        self.max_priority = r.f64(&format!("{prefix}.max_priority"))?;
+        Ok(())
+    }
+
     /// Set the priorities of sampled `slots` to `max(A, 10⁻⁶)^α` from the loss's advantages. Call it before
     /// adding new trajectories, which may overwrite the sampled slots.
     pub fn update_priorities(&mut self, slots: &[usize], advantages: &[f64]) -> Result<(), ReplayError> {
@@ -322,6 +338,21 @@ impl SilModule {
 impl ExperienceModule for SilModule {
     fn name(&self) -> &'static str {
         "sil"
+    }
+
+    fn save_state<'a>(&'a self, w: &mut StateWriter<'a>) {
+        self.buf.save_state(w, "sil");
+        w.counter("sil.samples_drawn", self.samples_drawn);
+        w.counter("sil.rejected", self.rejected);
+        w.counter("sil.last_valid", self.last_valid);
+    }
+
+    fn load_state(&mut self, r: &mut StateReader) -> Result<(), String> {
+        self.buf.load_state(r, "sil")?;
+        self.samples_drawn = r.u64("sil.samples_drawn")?;
+        self.rejected = r.u64("sil.rejected")?;
+        self.last_valid = r.f64("sil.last_valid")?;
+        Ok(())
     }
 
     fn metrics(&self) -> Vec<(&'static str, f64)> {

@@ -16,6 +16,8 @@
 use rand::Rng;
 use thiserror::Error;
 
+use super::experience_state::{StateReader, StateWriter};
+
 /// Leaves per block: the linear scan per draw is at most this long.
 pub const BLOCK: usize = 64;
 
@@ -73,6 +75,25 @@ impl SumTree {
         tree.try_reserve_exact(2 * n_blocks).map_err(|_| SumTreeError::Alloc { capacity })?;
         tree.resize(2 * n_blocks, 0.0);
         Ok(Self { capacity, leaves, tree, n_blocks })
+    }
+
+    /// Add the written leaves and the block sums to `w` under `prefix` (the sums are saved, not recomputed, so
+    /// a restored tree samples exactly as the saved one did).
+    pub fn save_state<'a>(&'a self, w: &mut StateWriter<'a>, prefix: &str) {
+        w.column(&format!("{prefix}.leaves"), &self.leaves);
+        w.column(&format!("{prefix}.sums"), &self.tree);
+        w.counter(&format!("{prefix}.capacity"), self.capacity as u64);
+    }
+
+    /// Restore what [`SumTree::save_state`] wrote into this tree of the same capacity.
+    pub fn load_state(&mut self, r: &mut StateReader, prefix: &str) -> Result<(), String> {
+        r.expect_eq(&format!("{prefix}.capacity"), r.usize(&format!("{prefix}.capacity"))?, self.capacity)?;
+        r.column_into(&format!("{prefix}.leaves"), &mut self.leaves)?;
+        r.column_into(&format!("{prefix}.sums"), &mut self.tree)?;
+        if self.leaves.len() > self.capacity || self.tree.len() != 2 * self.n_blocks {
+            return Err(format!("{prefix}: tree columns do not match capacity {}", self.capacity));
+        }
+        Ok(())
     }
 
     /// Make slots `0..n` addressable (new ones zero), within the reserved capacity.

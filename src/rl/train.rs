@@ -13,8 +13,9 @@ use rand::SeedableRng;
 use thiserror::Error;
 
 use super::checkpoint::{Checkpoint, CheckpointError, CheckpointMeta};
-use super::config::{ConfigError, TrainConfig};
+use super::config::{ConfigError, SaveExperience, TrainConfig};
 use super::experience::{ExperienceModule, TrainRng};
+use super::experience_state::{self, StateReader, StateWriter};
 use super::normalizer::{RunningNorm, NORM_EPS};
 use super::ppo::{update, Agent, UpdateStats, UpdateWork};
 use super::rollout::{Collector, RolloutBuffer};
@@ -193,6 +194,52 @@ impl Trainer {
             },
             traj_actions,
         }
+    }
+
+    /// Write every experience module's buffers and counters to `path` (atomically), tagged with this
+    /// trainer's iteration and env steps; returns the bytes of sample data written. Write it before the
+    /// checkpoint of the same iteration: [`Trainer::load_experience`] only takes a file whose tag matches.
+    pub fn save_experience(&self, path: &Path) -> Result<usize, TrainError> {
+        let mut w = StateWriter::default();
+        for m in &self.modules {
+            m.save_state(&mut w);
+        }
+        w.counter("modules", self.module_names());
+        let bytes = w.data_bytes();
+        w.write(path, self.iteration, self.env_steps).map_err(TrainError::Other)?;
+        Ok(bytes)
+    }
+
+    /// Restore the experience modules from a file [`Trainer::save_experience`] wrote at this trainer's
+    /// iteration (after [`Trainer::from_checkpoint`]). On error, modules may be partly restored: rebuild them.
+    pub fn load_experience(&mut self, path: &Path) -> Result<(), TrainError> {
+        let mut r = StateReader::open(path).map_err(TrainError::Other)?;
+        if (r.iteration, r.env_steps) != (self.iteration, self.env_steps) {
+            return Err(TrainError::Other(format!(
+                "{} was written at iteration {} ({} env steps), the checkpoint at iteration {} ({} env steps)",
+                path.display(),
+                r.iteration,
+                r.env_steps,
+                self.iteration,
+                self.env_steps
+            )));
+        }
+        let names = r.counter_str("modules").map_err(TrainError::Other)?;
+        if names != self.module_names() {
+            return Err(TrainError::Other(format!(
+                "{} holds modules [{names}] but the run has [{}]",
+                path.display(),
+                self.module_names()
+            )));
+        }
+        for m in &mut self.modules {
+            m.load_state(&mut r).map_err(TrainError::Other)?;
+        }
+        Ok(())
+    }
+
+    fn module_names(&self) -> String {
+        self.modules.iter().map(|m| m.name()).collect::<Vec<_>>().join(",")
     }
 
     /// Rebuild a trainer from a checkpoint: learner state is restored exactly and every environment is put
@@ -430,6 +477,60 @@ fn stop_flag() -> Arc<AtomicBool> {
     }))
 }
 
+/// On `--resume`, restore the experience buffers from `path` when it belongs to the checkpoint; otherwise say
+/// why they start empty (the run then goes on, but not bit-exact with an uninterrupted one).
+fn resume_experience(
+    t: &mut Trainer,
+    path: &Path,
+    cfg: &TrainConfig,
+    make_modules: &ModuleFactory,
+) -> Result<(), TrainError> {
+    if t.modules.is_empty() {
+        return Ok(());
+    }
+    let why = if !path.exists() {
+        format!("there is no {} (save_experience = \"never\", or the run was killed, not stopped)", path.display())
+    } else {
+        match t.load_experience(path) {
+            Ok(()) => {
+                let held: usize = t.modules.iter().map(|m| m.len()).sum();
+                eprintln!("resumed the experience buffers ({held} samples) from {}", path.display());
+                return Ok(());
+            }
+            Err(e) => {
+                // A failed load may have restored some modules: start them all over.
+                t.modules = make_modules(cfg).map_err(TrainError::Other)?;
+                e.to_string()
+            }
+        }
+    };
+    eprintln!(
+        "note: the experience buffers start empty, so this resumed run is not bit-exact with an uninterrupted \
+         one: {why}"
+    );
+    Ok(())
+}
+
+/// Save the experience buffers into `out`. A failure is reported, not fatal: the checkpoint and the policy
+/// still get written, and a later resume refills the buffers.
+fn write_experience(t: &Trainer, out: &Path, announce: bool) {
+    if t.modules.is_empty() {
+        return;
+    }
+    let path = out.join(experience_state::FILE);
+    let start = Instant::now();
+    match t.save_experience(&path) {
+        Ok(bytes) if announce => eprintln!(
+            "saved the experience buffers for --resume: {:.1} MB in {:.1} s to {}",
+            bytes as f64 / 1e6,
+            start.elapsed().as_secs_f64(),
+            path.display()
+        ),
+        Ok(_) => {}
+        Err(e) => eprintln!("warning: the experience buffers were not saved ({e}); a resume will refill them"),
+    }
+}
+
 /// Builds the experience modules a config switches on (e.g. `|c| rl::psil::experience_modules(c)`); the error
 /// is shown to the user.
 pub type ModuleFactory = dyn Fn(&TrainConfig) -> Result<Vec<Box<dyn ExperienceModule>>, String>;
@@ -456,8 +557,9 @@ pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer,
         }
         let ck = Checkpoint::load(&ck_path)?;
         let cfg = ck.config()?;
-        let t = Trainer::from_checkpoint(ck, opts.steps, make_modules(&cfg).map_err(TrainError::Other)?)?;
+        let mut t = Trainer::from_checkpoint(ck, opts.steps, make_modules(&cfg).map_err(TrainError::Other)?)?;
         truncate_metrics(&metrics_path, t.iteration).map_err(io(&metrics_path))?;
+        resume_experience(&mut t, &opts.out.join(experience_state::FILE), &cfg, make_modules)?;
         t
     } else {
         // A fresh run would overwrite the checkpoint and truncate the log of whatever trained here before.
@@ -523,11 +625,17 @@ pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer,
             100.0 * s.rate(Outcome::Collision)
         ));
         if trainer.cfg.checkpoint_every > 0 && trainer.iteration % trainer.cfg.checkpoint_every == 0 {
+            if trainer.cfg.save_experience == SaveExperience::Checkpoint {
+                write_experience(&trainer, &opts.out, false);
+            }
             trainer.checkpoint().save(&ck_path)?;
             let _ = super::plot::plot_runs(std::slice::from_ref(&opts.out), &opts.out.join(files::CURVES));
         }
     }
     bar.finish();
+    if trainer.cfg.save_experience != SaveExperience::Never {
+        write_experience(&trainer, &opts.out, true);
+    }
     trainer.checkpoint().save(&ck_path)?;
     trainer.policy_model().save(&opts.out.join(files::POLICY))?;
     super::plot::plot_runs(std::slice::from_ref(&opts.out), &opts.out.join(files::CURVES))
