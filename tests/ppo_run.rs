@@ -227,3 +227,49 @@ fn resume_takes_the_experience_buffers_back() {
     run(&opts, &modules).unwrap();
     assert!(!opts.out.join(dfps_nav::rl::experience_state::FILE).exists());
 }
+
+/// `eval_every`: the mean policy is evaluated every N iterations and at the end, on the validation episodes
+/// at full density, into the `eval_*` columns (empty in the other rows), and curves.svg draws it. A run whose
+/// metrics.csv predates those columns gets them named in its header when resumed.
+#[test]
+fn periodic_evaluation_of_the_mean_policy_is_logged_and_drawn() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut opts = new_run(dir.path(), "eval", &["eval_every=2", "eval_episodes=5"]);
+    let t = run(&opts, &|_| Ok(Vec::new())).unwrap();
+    assert_eq!(t.iteration, 3);
+    let metrics_path = opts.out.join(files::METRICS);
+    let text = std::fs::read_to_string(&metrics_path).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (sr, cr, to) = (col("eval_success_rate"), col("eval_collision_rate"), col("eval_timeout_rate"));
+    let rows: Vec<Vec<&str>> = text.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    assert!(rows.iter().all(|r| r.len() == header.len()), "every row has every column");
+    // Iteration 1: no evaluation; 2: every 2nd; 3: the end.
+    assert_eq!(rows[0][sr], "");
+    for r in &rows[1..] {
+        let v = |c: usize| r[c].parse::<f64>().unwrap();
+        assert!((v(sr) + v(cr) + v(to) - 1.0).abs() < 1e-5, "outcome rates of 5 episodes sum to 1: {r:?}");
+    }
+    let svg = std::fs::read_to_string(opts.out.join(files::CURVES)).unwrap();
+    assert!(svg.contains("the mean policy on the validation episodes"));
+
+    // The same episodes give the same numbers: the evaluation does not depend on the training RNG's state.
+    let again = new_run(dir.path(), "eval2", &["eval_every=2", "eval_episodes=5"]);
+    run(&again, &|_| Ok(Vec::new())).unwrap();
+    let tail = |p: &std::path::Path| {
+        let text = std::fs::read_to_string(p).unwrap();
+        text.lines().map(|l| l.rsplitn(5, ',').take(4).collect::<Vec<_>>().join(",")).collect::<Vec<_>>()
+    };
+    assert_eq!(tail(&metrics_path), tail(&again.out.join(files::METRICS)));
+
+    // An older metrics.csv (no eval columns) is resumed with its header completed.
+    let old_header = header[..sr].join(",");
+    let old_rows: Vec<String> = rows.iter().map(|r| r[..sr].join(",")).collect();
+    std::fs::write(&metrics_path, format!("{old_header}\n{}\n", old_rows.join("\n"))).unwrap();
+    (opts.resume, opts.steps) = (true, Some(320));
+    opts.overrides.clear();
+    run(&opts, &|_| Ok(Vec::new())).unwrap();
+    let text = std::fs::read_to_string(&metrics_path).unwrap();
+    assert_eq!(text.lines().next().unwrap().split(',').collect::<Vec<_>>(), header);
+    assert_eq!(text.lines().count(), 1 + 5);
+}

@@ -115,6 +115,16 @@ pub struct TrainConfig {
     /// checkpoint, so a crash loses nothing either; each save writes the whole buffers, ≈ 192 bytes a sample)
     /// or `never` (a resumed run refills them from empty).
     pub save_experience: SaveExperience,
+    /// Evaluate the mean (deterministic) policy, the one the robot runs, every this many iterations and at the
+    /// end, on `eval_episodes` fixed episodes of the run's scenario at full Table I density (0: never). The
+    /// training success rate is the sampled policy's on the curriculum's current maps, which can be far from
+    /// it (results/FINDINGS.md §4). Logged as `eval_*` columns of metrics.csv and drawn dashed in curves.svg.
+    pub eval_every: u64,
+    /// Episodes of each periodic evaluation (100 take about half a second).
+    pub eval_episodes: usize,
+    /// Episode-set seed of the periodic evaluation: a validation set, kept apart from the seeds the model card
+    /// reports (777–779), so choosing a checkpoint by it does not tune on the test episodes.
+    pub eval_seed: u64,
     /// λ_PSIL of Eq. 9 (paper: 1; 0 turns PSIL off).
     pub lambda_psil: f64,
     /// λ_FAL of Eq. 9 (paper: 0.1; 0 turns FAL off).
@@ -203,6 +213,9 @@ impl Default for TrainConfig {
             stats_window: 500,
             checkpoint_every: 10,
             save_experience: SaveExperience::Exit,
+            eval_every: 20,
+            eval_episodes: 100,
+            eval_seed: 1000,
             lambda_psil: 0.0,
             lambda_fal: 0.0,
             psil_buffer_size: 20_000_000,
@@ -295,6 +308,11 @@ impl TrainConfig {
         }
         if self.minibatch_size == 0 || self.epochs == 0 {
             return bad("minibatch_size and epochs must be ≥ 1".into());
+        }
+        if self.eval_every > 0 && self.eval_episodes == 0 {
+            return bad(
+                "eval_episodes must be ≥ 1 when eval_every > 0 (eval_every = 0 turns the evaluation off)".into()
+            );
         }
         if !(0.0..1.0).contains(&self.gamma) || !(0.0..=1.0).contains(&self.gae_lambda) {
             return bad(format!(

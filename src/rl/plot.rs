@@ -1,6 +1,8 @@
 //! Training curves in the layout of the paper's Fig. 4: (a) mean reward, (b) policy entropy, (c) success
 //! rate, (d) collision rate, each against environment steps; one line per run, so `dfps-nav plot runs/A
-//! runs/B --out fig.svg` overlays runs.
+//! runs/B --out fig.svg` overlays runs. Where a run logged the periodic evaluation of its mean policy
+//! (`eval_every`), panels (c) and (d) draw it dashed with dots, in the run's colour, beside the training rates
+//! of the sampled policy.
 
 use std::path::{Path, PathBuf};
 
@@ -39,7 +41,12 @@ pub struct RunCurves {
     pub steps: Vec<f64>,
     /// The four panels' series, in Fig. 4 order.
     pub series: [Vec<f64>; 4],
+    /// Periodic evaluations of the mean policy `(env steps, value)` per panel (empty where none).
+    pub eval: [Vec<(f64, f64)>; 4],
 }
+
+/// The evaluation column drawn on each panel, if any.
+pub const PANEL_EVAL: [Option<&str>; 4] = [None, None, Some("eval_success_rate"), Some("eval_collision_rate")];
 
 /// Columns plotted, with panel titles.
 pub const PANELS: [(&str, &str); 4] = [
@@ -59,6 +66,8 @@ pub fn read_run(dir: &Path) -> Result<RunCurves, PlotError> {
     let col = |name: &str| header.iter().position(|h| *h == name).ok_or_else(|| err(format!("no column `{name}`")));
     let steps_c = col("env_steps")?;
     let cols = [col(PANELS[0].0)?, col(PANELS[1].0)?, col(PANELS[2].0)?, col(PANELS[3].0)?];
+    // Runs from before the periodic evaluation have no such columns: nothing to draw.
+    let eval_cols = PANEL_EVAL.map(|c| c.and_then(|name| header.iter().position(|h| *h == name)));
     let label = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| dir.display().to_string());
     let mut rc = RunCurves { label, ..Default::default() };
     for line in lines {
@@ -67,6 +76,11 @@ pub fn read_run(dir: &Path) -> Result<RunCurves, PlotError> {
         rc.steps.push(get(steps_c));
         for (k, &c) in cols.iter().enumerate() {
             rc.series[k].push(get(c));
+        }
+        for (k, c) in eval_cols.iter().enumerate() {
+            if let Some(y) = c.map(get).filter(|y| y.is_finite()) {
+                rc.eval[k].push((get(steps_c), y));
+            }
         }
     }
     Ok(rc)
@@ -82,7 +96,7 @@ fn bounds(curves: &[RunCurves], k: usize) -> (f64, f64, f64, f64) {
     let mut xmax: f64 = 1.0;
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
     for c in curves {
-        for (x, y) in c.steps.iter().zip(&c.series[k]) {
+        for (x, y) in c.steps.iter().zip(&c.series[k]).chain(c.eval[k].iter().map(|(x, y)| (x, y))) {
             if x.is_finite() {
                 xmax = xmax.max(*x);
             }
@@ -136,6 +150,20 @@ fn draw(curves: &[RunCurves], out: &Path) -> Result<(), PlotError> {
                 .map_err(|e| derr(e.to_string()))?
                 .label(c.label.clone())
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+            let ev: Vec<(f64, f64)> = c.eval[k].iter().copied().filter(|(x, _)| x.is_finite()).collect();
+            if !ev.is_empty() {
+                chart
+                    .draw_series(DashedLineSeries::new(ev.clone(), 6, 4, color.stroke_width(2)))
+                    .map_err(|e| derr(e.to_string()))?;
+                chart
+                    .draw_series(ev.into_iter().map(|p| Circle::new(p, 3, color.filled())))
+                    .map_err(|e| derr(e.to_string()))?;
+            }
+        }
+        if curves.iter().any(|c| !c.eval[k].is_empty()) {
+            let note = "dashed, dots: the mean policy on the validation episodes (eval_every)";
+            area.draw(&Text::new(note, (70, 40), ("sans-serif", 13).into_font().color(&BLACK.mix(0.7))))
+                .map_err(|e| derr(e.to_string()))?;
         }
         if k == 0 {
             chart

@@ -413,12 +413,42 @@ fn metrics_header(modules: &[Box<dyn ExperienceModule>]) -> String {
     let mut h: Vec<String> = METRIC_COLUMNS.iter().map(|s| s.to_string()).collect();
     h.extend(modules.iter().map(|m| format!("loss_{}", m.name())));
     h.extend(modules.iter().flat_map(|m| m.metrics()).map(|(k, _)| k.to_string()));
-    // Last, so a run resumed from a checkpoint written before this column existed keeps its columns aligned.
+    // Last, so a run resumed from a checkpoint written before these columns existed keeps its columns aligned
+    // (and `upgrade_metrics_header` names them there).
     h.push("curriculum_level".to_string());
+    h.extend(EVAL_COLUMNS.iter().map(|s| s.to_string()));
     h.join(",")
 }
 
-fn metrics_row(t: &Trainer, r: &IterationReport) -> String {
+/// Columns of the periodic evaluation of the mean policy (`eval_every`); empty in rows without one.
+pub const EVAL_COLUMNS: &[&str] = &["eval_success_rate", "eval_collision_rate", "eval_timeout_rate", "eval_spl"];
+
+/// The periodic evaluation: the mean policy on the run's validation episodes at full density.
+fn periodic_eval(t: &Trainer) -> Result<crate::eval::Metrics, TrainError> {
+    let opts = crate::eval::EvalOptions {
+        scenario: t.cfg.scenario,
+        episodes: t.cfg.eval_episodes,
+        seed: t.cfg.eval_seed,
+        sim: t.cfg.sim.clone(),
+        ..Default::default()
+    };
+    let r = crate::eval::evaluate(&t.policy_model(), &opts)
+        .map_err(|e| TrainError::Other(format!("periodic evaluation (eval_every): {e}")))?;
+    Ok(r.metrics)
+}
+
+/// A resumed run whose metrics.csv was started by an older build has a header without the newest columns
+/// (always appended at the end): name them, so its new rows line up with a header again.
+fn upgrade_metrics_header(path: &Path, header: &str) -> std::io::Result<()> {
+    let text = std::fs::read_to_string(path)?;
+    let Some((old, rest)) = text.split_once('\n') else { return Ok(()) };
+    if old != header && header.starts_with(old) && header[old.len()..].starts_with(',') {
+        crate::model::atomic_write(path, format!("{header}\n{rest}").as_bytes())?;
+    }
+    Ok(())
+}
+
+fn metrics_row(t: &Trainer, r: &IterationReport, eval: Option<&crate::eval::Metrics>) -> String {
     let s = &t.collector.stats;
     let u = &r.update;
     let ent = u.term("entropy").unwrap_or(f64::NAN);
@@ -446,6 +476,10 @@ fn metrics_row(t: &Trainer, r: &IterationReport) -> String {
     v.extend(t.modules.iter().map(|m| format!("{:.6}", u.term(m.name()).unwrap_or(0.0))));
     v.extend(t.modules.iter().flat_map(|m| m.metrics()).map(|(_, x)| format!("{x:.6}")));
     v.push(format!("{:.2}", t.collector.level()));
+    match eval {
+        Some(m) => v.extend([m.sr, m.cr, m.timeout, m.spl].iter().map(|x| format!("{x:.6}"))),
+        None => v.extend(EVAL_COLUMNS.iter().map(|_| String::new())),
+    }
     v.join(",")
 }
 
@@ -593,9 +627,14 @@ pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer,
     if fresh_metrics {
         metrics.set_len(0).map_err(io(&metrics_path))?;
         writeln!(metrics, "{}", metrics_header(&trainer.modules)).map_err(io(&metrics_path))?;
+    } else {
+        drop(metrics);
+        upgrade_metrics_header(&metrics_path, &metrics_header(&trainer.modules)).map_err(io(&metrics_path))?;
+        metrics = OpenOptions::new().append(true).open(&metrics_path).map_err(io(&metrics_path))?;
     }
 
     let stop = stop_flag();
+    let mut last_eval = String::new();
     let total = trainer.cfg.total_steps;
     let bar = if opts.progress {
         let b = indicatif::ProgressBar::new(total);
@@ -613,17 +652,25 @@ pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer,
     };
     while trainer.env_steps < total && !stop.load(Ordering::SeqCst) {
         let r = trainer.iterate()?;
-        writeln!(metrics, "{}", metrics_row(&trainer, &r)).map_err(io(&metrics_path))?;
+        let every = trainer.cfg.eval_every;
+        let eval_now = every > 0 && (trainer.iteration % every == 0 || trainer.env_steps >= total);
+        let eval = if eval_now { Some(periodic_eval(&trainer)?) } else { None };
+        if let Some(m) = &eval {
+            last_eval = format!(" · mean policy SR {:.1}% CR {:.1}%", 100.0 * m.sr, 100.0 * m.cr);
+        }
+        writeln!(metrics, "{}", metrics_row(&trainer, &r, eval.as_ref())).map_err(io(&metrics_path))?;
         metrics.flush().map_err(io(&metrics_path))?;
         let s = &trainer.collector.stats;
         bar.set_position(trainer.env_steps.min(total));
-        bar.set_message(format!(
-            "{:.0} steps/s · return {:.2} · success {:.1}% · collision {:.1}%",
-            r.samples as f64 / (r.rollout_s + r.update_s).max(1e-9),
-            s.mean_return(),
-            100.0 * s.rate(Outcome::Success),
-            100.0 * s.rate(Outcome::Collision)
-        ));
+        bar.set_message(
+            format!(
+                "{:.0} steps/s · return {:.2} · success {:.1}% · collision {:.1}%",
+                r.samples as f64 / (r.rollout_s + r.update_s).max(1e-9),
+                s.mean_return(),
+                100.0 * s.rate(Outcome::Success),
+                100.0 * s.rate(Outcome::Collision)
+            ) + &last_eval,
+        );
         if trainer.cfg.checkpoint_every > 0 && trainer.iteration % trainer.cfg.checkpoint_every == 0 {
             if trainer.cfg.save_experience == SaveExperience::Checkpoint {
                 write_experience(&trainer, &opts.out, false);
