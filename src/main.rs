@@ -599,6 +599,17 @@ fn run(cli: Cli) -> Result<(), String> {
                 t.collector.stats.recent.len(),
                 a.out.display()
             );
+            if let Some(b) = t.best_eval {
+                eprintln!(
+                    "best evaluation of the mean policy: SR {:.1}% CR {:.1}% at {} env steps ({} validation episodes); \
+                     its policy is {}",
+                    100.0 * b.sr,
+                    100.0 * b.cr,
+                    b.env_steps,
+                    t.cfg.eval_episodes,
+                    a.out.join(rl::train::files::BEST_POLICY).display()
+                );
+            }
         }
         Command::Experiment(a) => {
             let spec = dfps_nav::experiment::Spec::load(&a.spec)?;

@@ -252,6 +252,18 @@ fn periodic_evaluation_of_the_mean_policy_is_logged_and_drawn() {
     }
     let svg = std::fs::read_to_string(opts.out.join(files::CURVES)).unwrap();
     assert!(svg.contains("the mean policy on the validation episodes"));
+    // The best evaluation's policy is kept beside the last one, and the checkpoint remembers which it was.
+    let best = t.best_eval.expect("two evaluations ran");
+    assert!([2, 3].contains(&best.iteration));
+    let best_row = &rows[best.iteration as usize - 1];
+    assert_eq!(best_row[sr].parse::<f64>().unwrap(), best.sr);
+    for r in &rows[1..] {
+        assert!(r[sr].parse::<f64>().unwrap() <= best.sr, "no evaluation beats the kept one");
+    }
+    let kept = PolicyModel::load(&opts.out.join(files::BEST_POLICY)).unwrap();
+    assert_eq!(kept.info.env_steps, best.env_steps);
+    let ck = dfps_nav::rl::checkpoint::Checkpoint::load(&opts.out.join(files::CHECKPOINT)).unwrap();
+    assert_eq!(ck.meta.best_eval, Some(best));
 
     // The same episodes give the same numbers: the evaluation does not depend on the training RNG's state.
     let again = new_run(dir.path(), "eval2", &["eval_every=2", "eval_episodes=5"]);

@@ -80,6 +80,30 @@ pub struct CheckpointMeta {
     pub critic_sizes: Vec<usize>,
     /// Activation name.
     pub activation: String,
+    /// The best periodic evaluation so far (the one `best_policy.safetensors` holds); absent before the first
+    /// and in checkpoints from before `eval_every`.
+    #[serde(default)]
+    pub best_eval: Option<BestEval>,
+}
+
+/// A periodic evaluation of the mean policy, as kept for `best_policy.safetensors`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct BestEval {
+    /// Iteration it was taken at.
+    pub iteration: u64,
+    /// Env steps then.
+    pub env_steps: u64,
+    /// Success rate on the validation episodes.
+    pub sr: f64,
+    /// Collision rate on them.
+    pub cr: f64,
+}
+
+impl BestEval {
+    /// Whether `self` beats `other`: higher success, then fewer collisions; a tie keeps the earlier one.
+    pub fn beats(&self, other: &BestEval) -> bool {
+        self.sr > other.sr || (self.sr == other.sr && self.cr < other.cr)
+    }
 }
 
 /// All trainer state that a checkpoint restores.

@@ -12,7 +12,7 @@ use msg_bridge::contract::ObservationContract;
 use rand::SeedableRng;
 use thiserror::Error;
 
-use super::checkpoint::{Checkpoint, CheckpointError, CheckpointMeta};
+use super::checkpoint::{BestEval, Checkpoint, CheckpointError, CheckpointMeta};
 use super::config::{ConfigError, SaveExperience, TrainConfig};
 use super::experience::{ExperienceModule, TrainRng};
 use super::experience_state::{self, StateReader, StateWriter};
@@ -85,6 +85,8 @@ pub struct Trainer {
     pub env_steps: u64,
     /// Wall-clock seconds trained (all sessions).
     pub wall_s: f64,
+    /// The best periodic evaluation of the mean policy so far (`eval_every`; `best_policy.safetensors`).
+    pub best_eval: Option<BestEval>,
     work: UpdateWork,
 }
 
@@ -111,6 +113,7 @@ impl Trainer {
             iteration: 0,
             env_steps: 0,
             wall_s: 0.0,
+            best_eval: None,
             work: UpdateWork::default(),
             cfg,
         })
@@ -191,6 +194,7 @@ impl Trainer {
                 actor_sizes: self.agent.actor.sizes(),
                 critic_sizes: self.agent.critic.sizes(),
                 activation: self.agent.actor.activation.as_str().into(),
+                best_eval: self.best_eval,
             },
             traj_actions,
         }
@@ -280,6 +284,7 @@ impl Trainer {
             iteration: ck.meta.iteration,
             env_steps: ck.meta.env_steps,
             wall_s: ck.meta.wall_s,
+            best_eval: ck.meta.best_eval,
             work: UpdateWork::default(),
             cfg,
         })
@@ -382,6 +387,8 @@ pub mod files {
     pub const CHECKPOINT: &str = "checkpoint.safetensors";
     /// Exported policy.
     pub const POLICY: &str = "policy.safetensors";
+    /// The policy of the best periodic evaluation so far (`eval_every`).
+    pub const BEST_POLICY: &str = "best_policy.safetensors";
     /// Config as used.
     pub const CONFIG: &str = "config.toml";
 }
@@ -523,7 +530,11 @@ fn resume_experience(
         return Ok(());
     }
     let why = if !path.exists() {
-        format!("there is no {} (save_experience = \"never\", or the run was killed, not stopped)", path.display())
+        format!(
+            "there is no {} (it is not committed with a run, and not written with save_experience = \"never\" or \
+             when a run is killed rather than stopped)",
+            path.display()
+        )
     } else {
         match t.load_experience(path) {
             Ok(()) => {
@@ -657,6 +668,11 @@ pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer,
         let eval = if eval_now { Some(periodic_eval(&trainer)?) } else { None };
         if let Some(m) = &eval {
             last_eval = format!(" · mean policy SR {:.1}% CR {:.1}%", 100.0 * m.sr, 100.0 * m.cr);
+            let this = BestEval { iteration: trainer.iteration, env_steps: trainer.env_steps, sr: m.sr, cr: m.cr };
+            if trainer.best_eval.is_none_or(|b| this.beats(&b)) {
+                trainer.policy_model().save(&opts.out.join(files::BEST_POLICY))?;
+                trainer.best_eval = Some(this);
+            }
         }
         writeln!(metrics, "{}", metrics_row(&trainer, &r, eval.as_ref())).map_err(io(&metrics_path))?;
         metrics.flush().map_err(io(&metrics_path))?;
