@@ -749,9 +749,20 @@ def follow_path(dp, domain, node, distro):
     driving = [c for c in world.cmds_after(t_goal) if c[1] > 0.05]
     check(len(driving) >= 5, f"goal 2: only {len(driving)} driving commands in 1.5 s")
     t_cancel = time.time()
-    reply = call(cancel, goal_info=GoalInfo(goal_id, Time()))
+    reply = await_reply(cancel, cancel.send(goal_info=GoalInfo(goal_id, Time())), 5.0)
+    if reply is None:
+        # The reply, not the cancel, can be lost the same way as a parameter reply (see `call`); once in a
+        # loaded clean-clone CI run it was. Ask again: if the first request got through, the goal is
+        # canceling or terminated by now and the node refuses a second cancel (ros2-client answers
+        # ERROR_REJECTED; ERROR_UNKNOWN_GOAL_ID or ERROR_GOAL_TERMINATED would mean the same); the result and
+        # the commands below still show whether the cancel worked.
+        print("cyclone peer: no reply from follow_path/_action/cancel_goal within 5.0 s; asking once more")
+        reply = call(cancel, goal_info=GoalInfo(goal_id, Time()))
+        canceled_before = reply.return_code in (1, 2, 3)
+    else:
+        canceled_before = False
     canceling = [list(g.goal_id.uuid) for g in reply.goals_canceling]
-    check(reply.return_code == 0 and list(goal_id.uuid) in canceling,
+    check(canceled_before or (reply.return_code == 0 and list(goal_id.uuid) in canceling),
           f"cancel answered return_code {reply.return_code}, canceling {len(canceling)} goals")
     res = await_reply(get_result, result_seq, 5.0)
     check(res is not None, "goal 2: no result within 5 s of the cancel")
