@@ -339,16 +339,15 @@ impl CompactStore {
             ScalarKind::Sign => r.column_into(&key("signs"), &mut self.signs)?,
             ScalarKind::F32 => r.column_into(&key("scalars"), &mut self.scalars)?,
         }
-        let scalar_len = match self.kind {
-            ScalarKind::None => 0,
-            ScalarKind::Sign => self.signs.len(),
-            ScalarKind::F32 => self.scalars.len(),
+        let scalars_fit = match self.kind {
+            ScalarKind::None => true,
+            ScalarKind::Sign => self.signs.len() == len,
+            ScalarKind::F32 => self.scalars.len() == len,
         };
-        let want_scalars = if self.kind == ScalarKind::None { 0 } else { len };
         if self.dense.len() != len * DENSE_DIM
             || self.lidar.len() != len * self.n_beams
             || self.actions.len() != len * ACT_DIM
-            || scalar_len != want_scalars
+            || !scalars_fit
         {
             return Err(format!("{prefix}: column lengths do not match {len} samples"));
         }

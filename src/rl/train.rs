@@ -421,7 +421,7 @@ fn metrics_header(modules: &[Box<dyn ExperienceModule>]) -> String {
     h.extend(modules.iter().map(|m| format!("loss_{}", m.name())));
     h.extend(modules.iter().flat_map(|m| m.metrics()).map(|(k, _)| k.to_string()));
     // Last, so a run resumed from a checkpoint written before these columns existed keeps its columns aligned
-    // (and `upgrade_metrics_header` names them there).
+    // (and `truncate_metrics` names them there).
     h.push("curriculum_level".to_string());
     h.extend(EVAL_COLUMNS.iter().map(|s| s.to_string()));
     h.join(",")
@@ -430,8 +430,8 @@ fn metrics_header(modules: &[Box<dyn ExperienceModule>]) -> String {
 /// Columns of the periodic evaluation of the mean policy (`eval_every`); empty in rows without one.
 pub const EVAL_COLUMNS: &[&str] = &["eval_success_rate", "eval_collision_rate", "eval_timeout_rate", "eval_spl"];
 
-/// The periodic evaluation: the mean policy on the run's validation episodes at full density.
-fn periodic_eval(t: &Trainer) -> Result<crate::eval::Metrics, TrainError> {
+/// The periodic evaluation: `policy` (the trainer's mean policy) on the run's validation episodes at full density.
+fn periodic_eval(t: &Trainer, policy: &PolicyModel) -> Result<crate::eval::Metrics, TrainError> {
     let opts = crate::eval::EvalOptions {
         scenario: t.cfg.scenario,
         episodes: t.cfg.eval_episodes,
@@ -439,20 +439,9 @@ fn periodic_eval(t: &Trainer) -> Result<crate::eval::Metrics, TrainError> {
         sim: t.cfg.sim.clone(),
         ..Default::default()
     };
-    let r = crate::eval::evaluate(&t.policy_model(), &opts)
+    let r = crate::eval::evaluate(policy, &opts)
         .map_err(|e| TrainError::Other(format!("periodic evaluation (eval_every): {e}")))?;
     Ok(r.metrics)
-}
-
-/// A resumed run whose metrics.csv was started by an older build has a header without the newest columns
-/// (always appended at the end): name them, so its new rows line up with a header again.
-fn upgrade_metrics_header(path: &Path, header: &str) -> std::io::Result<()> {
-    let text = std::fs::read_to_string(path)?;
-    let Some((old, rest)) = text.split_once('\n') else { return Ok(()) };
-    if old != header && header.starts_with(old) && header[old.len()..].starts_with(',') {
-        crate::model::atomic_write(path, format!("{header}\n{rest}").as_bytes())?;
-    }
-    Ok(())
 }
 
 fn metrics_row(t: &Trainer, r: &IterationReport, eval: Option<&crate::eval::Metrics>) -> String {
@@ -491,12 +480,17 @@ fn metrics_row(t: &Trainer, r: &IterationReport, eval: Option<&crate::eval::Metr
 }
 
 /// Keep header + rows with `iteration ≤ keep` (rows logged after the last checkpoint are replayed on resume).
-fn truncate_metrics(path: &Path, keep: u64) -> std::io::Result<()> {
+/// A header written by an older build lacks the newest columns (always appended at the end): it becomes
+/// `header`, so the resumed run's rows line up with a header again.
+fn truncate_metrics(path: &Path, keep: u64, header: &str) -> std::io::Result<()> {
     let Ok(text) = std::fs::read_to_string(path) else { return Ok(()) };
     let mut out = String::new();
     for (i, line) in text.lines().enumerate() {
         let it: Option<u64> = line.split(',').next().and_then(|s| s.parse().ok());
-        if i == 0 || it.is_some_and(|it| it <= keep) {
+        if i == 0 && line != header && header.starts_with(line) && header[line.len()..].starts_with(',') {
+            out.push_str(header);
+            out.push('\n');
+        } else if i == 0 || it.is_some_and(|it| it <= keep) {
             out.push_str(line);
             out.push('\n');
         }
@@ -603,7 +597,7 @@ pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer,
         let ck = Checkpoint::load(&ck_path)?;
         let cfg = ck.config()?;
         let mut t = Trainer::from_checkpoint(ck, opts.steps, make_modules(&cfg).map_err(TrainError::Other)?)?;
-        truncate_metrics(&metrics_path, t.iteration).map_err(io(&metrics_path))?;
+        truncate_metrics(&metrics_path, t.iteration, &metrics_header(&t.modules)).map_err(io(&metrics_path))?;
         resume_experience(&mut t, &opts.out.join(experience_state::FILE), &cfg, make_modules)?;
         t
     } else {
@@ -638,10 +632,6 @@ pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer,
     if fresh_metrics {
         metrics.set_len(0).map_err(io(&metrics_path))?;
         writeln!(metrics, "{}", metrics_header(&trainer.modules)).map_err(io(&metrics_path))?;
-    } else {
-        drop(metrics);
-        upgrade_metrics_header(&metrics_path, &metrics_header(&trainer.modules)).map_err(io(&metrics_path))?;
-        metrics = OpenOptions::new().append(true).open(&metrics_path).map_err(io(&metrics_path))?;
     }
 
     let stop = stop_flag();
@@ -665,14 +655,17 @@ pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer,
         let r = trainer.iterate()?;
         let every = trainer.cfg.eval_every;
         let eval_now = every > 0 && (trainer.iteration % every == 0 || trainer.env_steps >= total);
-        let eval = if eval_now { Some(periodic_eval(&trainer)?) } else { None };
-        if let Some(m) = &eval {
+        let mut eval = None;
+        if eval_now {
+            let policy = trainer.policy_model();
+            let m = periodic_eval(&trainer, &policy)?;
             last_eval = format!(" · mean policy SR {:.1}% CR {:.1}%", 100.0 * m.sr, 100.0 * m.cr);
             let this = BestEval { iteration: trainer.iteration, env_steps: trainer.env_steps, sr: m.sr, cr: m.cr };
             if trainer.best_eval.is_none_or(|b| this.beats(&b)) {
-                trainer.policy_model().save(&opts.out.join(files::BEST_POLICY))?;
+                policy.save(&opts.out.join(files::BEST_POLICY))?;
                 trainer.best_eval = Some(this);
             }
+            eval = Some(m);
         }
         writeln!(metrics, "{}", metrics_row(&trainer, &r, eval.as_ref())).map_err(io(&metrics_path))?;
         metrics.flush().map_err(io(&metrics_path))?;
