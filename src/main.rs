@@ -152,6 +152,12 @@ struct ReplayArgs {
     /// Recorded Twist/TwistStamped command topic to compare with (default: found by type, preferring /cmd_vel).
     #[arg(long)]
     cmd_vel_topic: Option<String>,
+    /// TFMessage topic of the transforms (default: /tf, else the first TFMessage topic not ending in tf_static).
+    #[arg(long)]
+    tf_topic: Option<String>,
+    /// TFMessage topic of the static transforms (default: /tf_static, else the first ending in tf_static).
+    #[arg(long)]
+    tf_static_topic: Option<String>,
     /// Control rate on bag time, Hz [default: the node's `control_frequency`, 10].
     #[arg(long)]
     rate: Option<f64>,
@@ -418,6 +424,8 @@ struct ReplayFromNode {
     odom_topic: Option<String>,
     plan_topic: Option<String>,
     cmd_vel_topic: Option<String>,
+    tf_topic: Option<String>,
+    tf_static_topic: Option<String>,
 }
 
 #[cfg(all(feature = "node", feature = "replay"))]
@@ -447,6 +455,8 @@ fn replay_from_node(ros_args: &[String]) -> Result<ReplayFromNode, String> {
         odom_topic: moved(&t.odom, &d.odom),
         plan_topic: moved(&t.plan, &d.plan),
         cmd_vel_topic: moved(&t.cmd_vel, &d.cmd_vel),
+        tf_topic: moved(&t.tf, &d.tf),
+        tf_static_topic: moved(&t.tf_static, &d.tf_static),
     })
 }
 
@@ -714,6 +724,8 @@ fn run(cli: Cli) -> Result<(), String> {
                 ("odom", a.odom_topic.is_none() && node.odom_topic.is_some()),
                 ("plan", a.plan_topic.is_none() && node.plan_topic.is_some()),
                 ("cmd-vel", a.cmd_vel_topic.is_none() && node.cmd_vel_topic.is_some()),
+                ("tf", a.tf_topic.is_none() && node.tf_topic.is_some()),
+                ("tf-static", a.tf_static_topic.is_none() && node.tf_static_topic.is_some()),
             ]
             .into_iter()
             .filter_map(|(role, yes)| yes.then_some(role))
@@ -725,6 +737,8 @@ fn run(cli: Cli) -> Result<(), String> {
                 odom_topic: a.odom_topic.or(node.odom_topic),
                 plan_topic: a.plan_topic.or(node.plan_topic),
                 cmd_vel_topic: a.cmd_vel_topic.or(node.cmd_vel_topic),
+                tf_topic: a.tf_topic.or(node.tf_topic),
+                tf_static_topic: a.tf_static_topic.or(node.tf_static_topic),
                 out_dir: a.out.clone(),
                 plot: a.plot,
                 write_mcap: a.mcap,

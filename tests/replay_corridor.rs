@@ -52,8 +52,8 @@ fn every_message_is_read_and_the_planner_inputs_decoded_with_the_truth_counts() 
         assert_eq!(r.roles.odom.as_deref(), Some("/odom"));
         assert_eq!(r.roles.plan.as_deref(), Some("/plan"));
         assert_eq!(r.roles.cmd_vel.as_deref(), Some("/cmd_vel"));
-        assert_eq!(r.roles.tf, ["/tf"]);
-        assert_eq!(r.roles.tf_static, ["/tf_static"]);
+        assert_eq!(r.roles.tf.as_deref(), Some("/tf"));
+        assert_eq!(r.roles.tf_static.as_deref(), Some("/tf_static"));
         assert_eq!(r.plans_received, 15);
         assert_eq!(r.plans_rejected, 0, "{:?}", r.plan_rejections);
         assert!(r.tf_errors.is_empty(), "{:?}", r.tf_errors);
@@ -551,4 +551,97 @@ fn replay_follows_the_nodes_remaps_rate_and_model() {
     let (r, err) =
         replay_cli(&["--model", shipped.to_str().unwrap()], &["-p", "model_path:=/nonexistent/policy.safetensors"]);
     assert_eq!(r.unwrap_or_else(|| panic!("{err}"))["ticks"], plain["ticks"]);
+}
+
+/// The corridor bag as one MCAP file with a second robot's transforms beside the first's: `/robot2/tf`
+/// carries every `/tf` message again with each translation moved 3 m along x (same frame names, as in a
+/// multi-robot recording).
+fn two_robot_bag(path: &Path) {
+    use msg_bridge::msgs::{encode, TFMessage};
+    let bag = Bag::open(fixtures().join("corridor_mcap")).unwrap();
+    let mut w = mcap::Writer::new(std::io::BufWriter::new(fs::File::create(path).unwrap())).unwrap();
+    let mut channels = Vec::new();
+    for t in bag.topics() {
+        let s = w.add_schema(&t.type_name, "ros2msg", b"").unwrap();
+        channels.push(w.add_channel(s, &t.name, "cdr", &Default::default()).unwrap());
+    }
+    let tf_schema = w.add_schema("tf2_msgs/msg/TFMessage", "ros2msg", b"").unwrap();
+    let robot2 = w.add_channel(tf_schema, "/robot2/tf", "cdr", &Default::default()).unwrap();
+    for (k, m) in bag.messages(&TopicSelection::All).unwrap().enumerate() {
+        let m = m.unwrap();
+        let t = m.log_time_ns as u64;
+        let h =
+            |channel_id| mcap::records::MessageHeader { channel_id, sequence: k as u32, log_time: t, publish_time: t };
+        w.write_to_known_channel(&h(channels[m.topic_index]), &m.data).unwrap();
+        if &*m.topic == "/tf" {
+            let mut tf: TFMessage = decode(&m.data).unwrap();
+            for x in &mut tf.transforms {
+                x.transform.translation.x += 3.0;
+            }
+            w.write_to_known_channel(&h(robot2), &encode(&tf)).unwrap();
+        }
+    }
+    w.finish().unwrap();
+}
+
+/// A bag with two robots' `/tf` (the same frame names on `/tf` and `/robot2/tf`) replays one robot: `/tf` by
+/// default, exactly as the one-robot bag; the other with `--tf-topic` or the node's `/tf` remap; a name that is
+/// not in the bag is an error listing the TF topics.
+#[test]
+fn a_two_robot_bag_replays_the_tf_topic_asked_for_not_both() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("two_robots.mcap");
+    two_robot_bag(&bag);
+    let poses = |bag: &Path, opts: &ReplayOptions| {
+        let mut p = Vec::new();
+        let r = run_with(bag, &model(), opts, |t, _| p.push((t.robot_pose, t.velocity))).unwrap();
+        (r, p)
+    };
+    let (one, one_poses) = poses(&fixtures().join("corridor_mcap"), &ReplayOptions::default());
+    let (two, two_poses) = poses(&bag, &ReplayOptions::default());
+    assert_eq!(two.roles.tf.as_deref(), Some("/tf"));
+    assert_eq!(two.roles.tf_static.as_deref(), Some("/tf_static"));
+    assert!(two.tf_errors.is_empty(), "{:?}", two.tf_errors);
+    assert_eq!(two.topics["/robot2/tf"].decoded, 0, "the other robot's transforms are not read");
+    assert_eq!(two_poses, one_poses, "the first robot's poses and commands, untouched by the second's TF");
+    assert_eq!(one.ticks, two.ticks);
+
+    let opts = ReplayOptions { tf_topic: Some("/robot2/tf".into()), ..Default::default() };
+    let (r2, r2_poses) = poses(&bag, &opts);
+    assert_eq!(r2.roles.tf.as_deref(), Some("/robot2/tf"));
+    assert_eq!(r2.topics["/tf"].decoded, 0);
+    let shifted = r2_poses
+        .iter()
+        .zip(&one_poses)
+        .filter_map(|((a, _), (b, _))| Some(((*a)?[0] - (*b)?[0]).abs()))
+        .collect::<Vec<_>>();
+    assert!(!shifted.is_empty() && shifted.iter().all(|d| *d > 1.0), "robot2's poses: {shifted:?}");
+
+    let opts = ReplayOptions { tf_topic: Some("/robot3/tf".into()), ..Default::default() };
+    let e = run(&bag, &model(), &opts).unwrap_err().to_string();
+    assert!(e.contains("/robot3/tf") && e.contains("/robot2/tf") && e.contains("/tf_static"), "{e}");
+
+    // Through the CLI, the node's remap picks the topic (Nav2's multi-robot launch remaps `/tf`), and a
+    // remap to a missing topic names where the name came from.
+    let cli = |ros: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_dfps-nav"))
+            .arg("replay")
+            .arg(&bag)
+            .arg("--json")
+            .arg("--")
+            .arg("--ros-args")
+            .args(ros)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap()
+    };
+    let out = cli(&["-r", "/tf:=/robot2/tf"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let json: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    assert_eq!(json["roles"]["tf"], "/robot2/tf");
+    let out = cli(&["-r", "/tf:=/robot3/tf"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("the node's tf topic after the remaps"), "{err}");
+    assert!(err.contains("--tf-topic"), "{err}");
 }

@@ -131,9 +131,18 @@ fn closed_loop_over_dds_matches_in_process_runs() {
     // The criterion: SR over DDS within 10 points of in-process SR on the same seeds.
     assert!((m_dds.sr - m_in.sr).abs() <= 0.10, "SR over DDS {} vs in-process {}", m_dds.sr, m_in.sr);
     assert!((m_dds.cr - m_in.cr).abs() <= 0.10, "CR over DDS {} vs in-process {}", m_dds.cr, m_in.cr);
-    // Stronger: lock-step makes the DDS loop reproduce the in-process one episode by episode.
-    let same = dds.iter().zip(in_process).filter(|(a, b)| a.record.outcome == b.record.outcome).count();
-    assert!(same * 10 >= jobs.len() * 9, "only {same}/{} episodes ended the same way", jobs.len());
+    // Stronger: lock-step makes the DDS loop reproduce the in-process one step by step, also on a loaded
+    // machine (the node waits for a step's sensors when DDS delivers its /clock first).
+    for (job, (a, b)) in jobs.iter().zip(dds.iter().zip(in_process)) {
+        assert_eq!(
+            (a.record.outcome, a.record.steps),
+            (b.record.outcome, b.record.steps),
+            "{job:?}: DDS vs in-process ({} lock-step waits in the run)",
+            loops.node.lockstep_waits
+        );
+        assert_eq!(a.trajectory, b.trajectory, "{job:?}: the DDS trajectory left the in-process one");
+    }
+    assert_eq!(loops.node.lockstep_incomplete, 0, "a step ran without its own sensors");
     // The node stepped once per simulated step (lock-step on /clock), plus one for each cancel.
     let steps: u64 = dds.iter().map(|r| r.record.steps as u64).sum();
     assert!(loops.node.ticks >= steps, "node ran {} ticks for {steps} steps", loops.node.ticks);

@@ -166,7 +166,8 @@ pub struct RunOptions {
     /// Record per-tick timings into [`RunStats`].
     pub record_timing: bool,
     /// With `use_sim_time`: run one control step per `/clock` sample instead of on the wall-clock timer,
-    /// after every sensor sample that arrived before it. A simulator that publishes a step's scan, odometry
+    /// once a scan, odometry and TF stamped at that time have arrived (waiting up to [`LOCKSTEP_WAIT`] for
+    /// them: DDS does not order samples across topics). A simulator that publishes a step's scan, odometry
     /// and TF, then its `/clock`, and waits for that step's `cmd_vel` (the sim-robot of `dfps-nav demo`)
     /// then gets exactly one command per simulated step at whatever speed it runs — the lock-step that lets
     /// a closed loop over DDS reproduce an in-process run. Ignored without `use_sim_time`.
@@ -192,7 +193,18 @@ pub struct RunStats {
     pub slow_polls: BTreeMap<&'static str, (u64, f64)>,
     /// Control periods skipped because the thread woke late (missed ticks are skipped, not bunched).
     pub ticks_missed: u64,
+    /// With `tick_on_clock`: steps whose scan, odometry or TF had not arrived with their `/clock` sample,
+    /// so the step waited for them (DDS does not order samples across topics).
+    pub lockstep_waits: u64,
+    /// With `tick_on_clock`: steps that ran without one of their inputs after [`LOCKSTEP_WAIT`].
+    pub lockstep_incomplete: u64,
 }
+
+/// With `tick_on_clock`, how long a step waits for the scan, odometry and TF stamped at its `/clock` time
+/// before it runs on what it has. Longer than the sim-robot's step timeout (0.5 s), so a best-effort scan
+/// lost on the way is made good by the step's republication; a simulator that publishes no `/tf` would step
+/// at this pace.
+pub const LOCKSTEP_WAIT: Duration = Duration::from_secs(1);
 
 /// A single poll longer than this is logged and counted in [`RunStats::slow_polls`].
 pub const SLOW_POLL: Duration = Duration::from_millis(10);
@@ -685,6 +697,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         tf_static: tf_static_sub,
         limit: limit_sub,
         wall_arrival: !use_sim_time,
+        newest: Default::default(),
     };
     // Only the latency benchmark wakes per scan; otherwise the readers are drained once per step.
     let scan_stream = inputs.scan.async_stream();
@@ -775,12 +788,35 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
                 }
             },
             // With tick_on_clock the simulator has published the step's sensor samples before its /clock
-            // sample, so the drain below sees all of them.
+            // sample; the step below waits for any that DDS delivers after it.
             _ = clock_sample.notified(), if tick_on_clock => timed_tick = true,
         }
         if timed_tick {
             let now = now_s(&node);
             inputs.drain(&mut planner, &mut ctl, now, &mut throttle, &mut stats);
+            if tick_on_clock && !inputs.newest.all_at(now) {
+                // The simulator wrote this step's sensors before its /clock, but DDS keeps no order across
+                // topics (a loaded machine delivers the clock first now and then): wait for them, so the
+                // step is computed from its own sensors, as in-process.
+                stats.lockstep_waits += 1;
+                let t0 = Instant::now();
+                while !inputs.newest.all_at(now) {
+                    if t0.elapsed() >= LOCKSTEP_WAIT {
+                        stats.lockstep_incomplete += 1;
+                        throttle.report(
+                            "lock-step",
+                            format!(
+                                "the /clock step at {now:.3} s ran without its {} after {} ms",
+                                inputs.newest.missing(now),
+                                LOCKSTEP_WAIT.as_millis()
+                            ),
+                        );
+                        break;
+                    }
+                    tokio::time::sleep(Duration::from_millis(1)).await;
+                    inputs.drain(&mut planner, &mut ctl, now, &mut throttle, &mut stats);
+                }
+            }
             if opts.record_timing {
                 stats.tick_times_s.push(start.elapsed().as_secs_f64());
             }
@@ -875,6 +911,46 @@ struct Inputs {
     /// ROS time is the wall clock, the clock of DDS receive timestamps (false with `use_sim_time`: a
     /// sample's arrival is then the simulated time of the drain).
     wall_arrival: bool,
+    /// The newest header stamps drained, for the lock-step on `/clock`.
+    newest: NewestStamps,
+}
+
+/// The newest header stamp (seconds) of the scans, odometry and transforms drained so far.
+struct NewestStamps {
+    scan: std::cell::Cell<f64>,
+    odom: std::cell::Cell<f64>,
+    tf: std::cell::Cell<f64>,
+}
+
+impl Default for NewestStamps {
+    fn default() -> Self {
+        let none = || std::cell::Cell::new(f64::NEG_INFINITY);
+        Self { scan: none(), odom: none(), tf: none() }
+    }
+}
+
+impl NewestStamps {
+    /// A stamp this close below `now` counts as `now` (stamps travel as integer nanoseconds).
+    const SLACK_S: f64 = 1e-6;
+
+    fn note(cell: &std::cell::Cell<f64>, stamp: msgs::Time) {
+        cell.set(cell.get().max(stamp.to_nanos() as f64 * 1e-9));
+    }
+
+    /// The inputs not yet drained at ROS time `now`, by name.
+    fn missing(&self, now: f64) -> String {
+        let late: Vec<&str> = [("scan", &self.scan), ("odometry", &self.odom), ("TF", &self.tf)]
+            .into_iter()
+            .filter(|(_, c)| c.get() < now - Self::SLACK_S)
+            .map(|(n, _)| n)
+            .collect();
+        late.join(", ")
+    }
+
+    /// Whether a scan, odometry and a transform stamped `now` (or later) have all been drained.
+    fn all_at(&self, now: f64) -> bool {
+        [&self.scan, &self.odom, &self.tf].iter().all(|c| c.get() >= now - Self::SLACK_S)
+    }
 }
 
 impl Inputs {
@@ -897,6 +973,7 @@ impl Inputs {
         now: f64,
     ) {
         stats.scans += 1;
+        NewestStamps::note(&self.newest.scan, scan.header.stamp);
         planner.on_scan(scan, self.arrival(now, info));
     }
 
@@ -918,13 +995,25 @@ impl Inputs {
         for e in planner.take_tf_errors() {
             throttle.report("tf_static", e);
         }
-        drain_reader(&self.tf, |tf, _| planner.on_tf(&tf, false), |e| throttle.report("tf", format!("{e:?}")));
+        drain_reader(
+            &self.tf,
+            |tf, _| {
+                for t in &tf.transforms {
+                    NewestStamps::note(&self.newest.tf, t.header.stamp);
+                }
+                planner.on_tf(&tf, false)
+            },
+            |e| throttle.report("tf", format!("{e:?}")),
+        );
         for e in planner.take_tf_errors() {
             throttle.report("tf", e);
         }
         drain_reader(
             &self.odom,
-            |odom, info| planner.on_odom(&odom, self.arrival(now, &info)),
+            |odom, info| {
+                NewestStamps::note(&self.newest.odom, odom.header.stamp);
+                planner.on_odom(&odom, self.arrival(now, &info))
+            },
             |e| throttle.report("odom", format!("{e:?}")),
         );
         drain_reader(

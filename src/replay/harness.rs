@@ -54,6 +54,12 @@ pub struct ReplayOptions {
     pub plan_topic: Option<String>,
     /// Recorded command topic to compare with; `None` picks a Twist/TwistStamped topic (preferring `/cmd_vel`).
     pub cmd_vel_topic: Option<String>,
+    /// Transform topic; `None` picks a TFMessage topic whose name does not end in `tf_static` (preferring
+    /// `/tf`). One topic only: a multi-robot bag holds one `…/tf` per robot, with the same frame names.
+    pub tf_topic: Option<String>,
+    /// Static transform topic; `None` picks a TFMessage topic whose name ends in `tf_static` (preferring
+    /// `/tf_static`).
+    pub tf_static_topic: Option<String>,
     /// Write `commands.csv`, `report.json` (and the plot / MCAP if asked) into this directory.
     pub out_dir: Option<PathBuf>,
     /// Also draw `path.svg` into `out_dir`.
@@ -73,6 +79,8 @@ impl Default for ReplayOptions {
             odom_topic: None,
             plan_topic: None,
             cmd_vel_topic: None,
+            tf_topic: None,
+            tf_static_topic: None,
             out_dir: None,
             plot: false,
             write_mcap: false,
@@ -210,10 +218,10 @@ pub struct TopicRoles {
     pub plan: Option<String>,
     /// Recorded command topic.
     pub cmd_vel: Option<String>,
-    /// Dynamic TF topics.
-    pub tf: Vec<String>,
-    /// Static TF topics.
-    pub tf_static: Vec<String>,
+    /// Transform topic.
+    pub tf: Option<String>,
+    /// Static transform topic.
+    pub tf_static: Option<String>,
 }
 
 /// Per-topic message counts.
@@ -355,6 +363,18 @@ fn pick(
     over: Option<&str>,
     role: &'static str,
 ) -> Result<Option<usize>, ReplayError> {
+    pick_named(topics, types, |_| true, preferred, over, role)
+}
+
+/// [`pick`], where only topics whose name passes `by_name` are found without an override.
+fn pick_named(
+    topics: &[TopicInfo],
+    types: &[&str],
+    by_name: impl Fn(&str) -> bool,
+    preferred: &str,
+    over: Option<&str>,
+    role: &'static str,
+) -> Result<Option<usize>, ReplayError> {
     let candidates: Vec<usize> = (0..topics.len()).filter(|&i| types.contains(&topics[i].type_name.as_str())).collect();
     if let Some(name) = over {
         let Some(i) = topics.iter().position(|t| t.name == name) else {
@@ -380,7 +400,10 @@ fn pick(
     if let Some(&i) = candidates.iter().find(|&&i| topics[i].name == preferred) {
         return Ok(Some(i));
     }
-    Ok(candidates.into_iter().min_by(|&a, &b| topics[a].name.cmp(&topics[b].name)))
+    Ok(candidates
+        .into_iter()
+        .filter(|&i| by_name(&topics[i].name))
+        .min_by(|&a, &b| topics[a].name.cmp(&topics[b].name)))
 }
 
 fn roles(bag: &Bag, opts: &ReplayOptions) -> Result<(Vec<Role>, TopicRoles), ReplayError> {
@@ -404,17 +427,28 @@ fn roles(bag: &Bag, opts: &ReplayOptions) -> Result<(Vec<Role>, TopicRoles), Rep
         r[i] = Role::CmdVel { stamped: topics[i].type_name == TWIST_STAMPED_TYPE };
         names.cmd_vel = Some(topics[i].name.clone());
     }
-    for (i, t) in topics.iter().enumerate() {
-        if t.type_name == TF_TYPE {
-            // rosbag2 records both as TFMessage; only the name tells latched static transforms apart.
-            let is_static = t.name.ends_with("tf_static");
-            r[i] = Role::Tf { is_static };
-            if is_static {
-                names.tf_static.push(t.name.clone());
-            } else {
-                names.tf.push(t.name.clone());
-            }
+    // rosbag2 records both as TFMessage; without an override only the name tells latched static transforms
+    // apart.
+    let is_static_name = |n: &str| n.ends_with("tf_static");
+    let tf = pick_named(topics, &[TF_TYPE], |n| !is_static_name(n), "/tf", opts.tf_topic.as_deref(), "tf")?;
+    let tf_static =
+        pick_named(topics, &[TF_TYPE], is_static_name, "/tf_static", opts.tf_static_topic.as_deref(), "tf-static")?;
+    if let (Some(a), Some(b)) = (tf, tf_static) {
+        if a == b {
+            return Err(ReplayError::Topic {
+                role: "tf-static",
+                topic: topics[a].name.clone(),
+                why: "is also the transform topic; pass --tf-topic and --tf-static-topic with two topics".into(),
+            });
         }
+    }
+    if let Some(i) = tf {
+        r[i] = Role::Tf { is_static: false };
+        names.tf = Some(topics[i].name.clone());
+    }
+    if let Some(i) = tf_static {
+        r[i] = Role::Tf { is_static: true };
+        names.tf_static = Some(topics[i].name.clone());
     }
     Ok((r, names))
 }
@@ -792,12 +826,12 @@ impl Report {
         let opt = |o: &Option<String>| o.clone().unwrap_or_else(|| "(none)".into());
         let _ = writeln!(
             s,
-            "  topics: scan {}, odom {}, plan {}, tf [{}], tf_static [{}], recorded cmd_vel {}",
+            "  topics: scan {}, odom {}, plan {}, tf {}, tf_static {}, recorded cmd_vel {}",
             opt(&r.scan),
             opt(&r.odom),
             opt(&r.plan),
-            r.tf.join(", "),
-            r.tf_static.join(", "),
+            opt(&r.tf),
+            opt(&r.tf_static),
             opt(&r.cmd_vel)
         );
         let _ = writeln!(

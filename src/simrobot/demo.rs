@@ -116,6 +116,10 @@ pub struct DemoReport {
     pub republished_steps: u64,
     /// Control steps the node ran.
     pub node_ticks: u64,
+    /// Steps whose scan, odometry or TF reached the node after their `/clock` sample, so it waited for them.
+    pub node_lockstep_waits: u64,
+    /// Steps the node ran without one of them (after `node::run::LOCKSTEP_WAIT`); 0 in a sound run.
+    pub node_lockstep_incomplete: u64,
     /// The DDS episodes.
     pub dds_episodes: Vec<EpisodeRun>,
     /// The trajectory drawing.
@@ -288,6 +292,8 @@ pub fn run_demo(opts: &DemoOptions) -> Result<DemoReport, DemoError> {
         max_cmd_speed: loops.dds.max_cmd_speed,
         republished_steps: loops.dds.republished_steps,
         node_ticks: loops.node.ticks,
+        node_lockstep_waits: loops.node.lockstep_waits,
+        node_lockstep_incomplete: loops.node.lockstep_incomplete,
         dds_episodes: loops.dds.runs,
         svg,
     };
@@ -322,6 +328,10 @@ impl DemoReport {
             self.commands_received,
             self.max_cmd_speed,
             self.republished_steps
+        );
+        s += &format!(
+            "the node waited for a step's sensors {} times (they came after its /clock); {} steps ran without them\n",
+            self.node_lockstep_waits, self.node_lockstep_incomplete
         );
         s += &format!("wrote {} (total {:.1} s)\n", self.svg.display(), self.total_wall_s);
         s
