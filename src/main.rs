@@ -158,6 +158,10 @@ struct ReplayArgs {
     /// TFMessage topic of the static transforms (default: /tf_static, else the first ending in tf_static).
     #[arg(long)]
     tf_static_topic: Option<String>,
+    /// Drive toward the goals on this PoseStamped topic, as the node with `accept_goal_pose` does [default:
+    /// with `-p accept_goal_pose:=true` in the ROS arguments, found by type, preferring /goal_pose].
+    #[arg(long)]
+    goal_pose_topic: Option<String>,
     /// Control rate on bag time, Hz [default: the node's `control_frequency`, 10].
     #[arg(long)]
     rate: Option<f64>,
@@ -426,6 +430,8 @@ struct ReplayFromNode {
     cmd_vel_topic: Option<String>,
     tf_topic: Option<String>,
     tf_static_topic: Option<String>,
+    accept_goal_pose: bool,
+    goal_pose_topic: Option<String>,
 }
 
 #[cfg(all(feature = "node", feature = "replay"))]
@@ -457,6 +463,8 @@ fn replay_from_node(ros_args: &[String]) -> Result<ReplayFromNode, String> {
         cmd_vel_topic: moved(&t.cmd_vel, &d.cmd_vel),
         tf_topic: moved(&t.tf, &d.tf),
         tf_static_topic: moved(&t.tf_static, &d.tf_static),
+        accept_goal_pose: p.accept_goal_pose,
+        goal_pose_topic: moved(&t.goal_pose, &d.goal_pose),
     })
 }
 
@@ -726,6 +734,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 ("cmd-vel", a.cmd_vel_topic.is_none() && node.cmd_vel_topic.is_some()),
                 ("tf", a.tf_topic.is_none() && node.tf_topic.is_some()),
                 ("tf-static", a.tf_static_topic.is_none() && node.tf_static_topic.is_some()),
+                ("goal-pose", a.goal_pose_topic.is_none() && node.accept_goal_pose && node.goal_pose_topic.is_some()),
             ]
             .into_iter()
             .filter_map(|(role, yes)| yes.then_some(role))
@@ -739,6 +748,8 @@ fn run(cli: Cli) -> Result<(), String> {
                 cmd_vel_topic: a.cmd_vel_topic.or(node.cmd_vel_topic),
                 tf_topic: a.tf_topic.or(node.tf_topic),
                 tf_static_topic: a.tf_static_topic.or(node.tf_static_topic),
+                accept_goal_pose: a.goal_pose_topic.is_some() || node.accept_goal_pose,
+                goal_pose_topic: a.goal_pose_topic.or(node.goal_pose_topic.filter(|_| node.accept_goal_pose)),
                 out_dir: a.out.clone(),
                 plot: a.plot,
                 write_mcap: a.mcap,

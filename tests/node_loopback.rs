@@ -338,6 +338,79 @@ fn node_use_sim_time_waits_for_clock_then_drives() {
     .unwrap();
 }
 
+/// `goal_pose` (RViz's "2D Goal Pose") drives the robot only with `accept_goal_pose`: off, the node does
+/// not even subscribe and stays silent; on, it drives toward the pose, stops there, and a later `plan`
+/// replaces the goal.
+#[test]
+fn node_drives_to_a_goal_pose_only_with_accept_goal_pose() {
+    const DOMAIN: u16 = 74;
+    if !enter_netns("node_drives_to_a_goal_pose_only_with_accept_goal_pose", DOMAIN) {
+        return;
+    }
+    block_on_local(async {
+        let mut h = harness_node(DOMAIN, "rviz").unwrap();
+        let world = Rc::new(RefCell::new(World::default()));
+        spawn_robot(&mut h, Rc::clone(&world)).unwrap();
+        let cmd = record_cmd_vel(&mut h, "/cmd_vel").unwrap();
+        // What RViz's goal tool publishes: reliable, volatile.
+        let goal_pub = publisher::<msgs::PoseStamped>(&mut h, "/goal_pose", qos(true, false, 5)).unwrap();
+        let plan_pub = publisher::<msgs::Path>(&mut h, "/plan", qos(true, false, 1)).unwrap();
+        let goal = |x: f64, y: f64| msgs::PoseStamped {
+            header: msgs::Header::new(msgs::Time::default(), "map"),
+            pose: msgs::Pose { position: msgs::Point { x, y, z: 0.0 }, orientation: msgs::Quaternion::IDENTITY },
+        };
+
+        // Off (the default): goal poses are not heard.
+        let setup = NodeSetup::from_args_and_env(Vec::<String>::new(), dds(DOMAIN)).unwrap();
+        let (stop, join) = start_node(setup, Arc::new(Mutex::new(Seen::default())));
+        let t0 = Instant::now();
+        while t0.elapsed() < Duration::from_secs(3) {
+            let _ = goal_pub.publish(Wire(goal(0.0, 2.0)));
+            tokio::time::sleep(Duration::from_millis(200)).await;
+        }
+        assert!(cmd.borrow().iter().all(|(_, v)| norm(*v) == 0.0), "drove on a goal_pose without accept_goal_pose");
+        stop.send(()).unwrap();
+        tokio::task::spawn_blocking(move || join.join().unwrap()).await.unwrap();
+        cmd.borrow_mut().clear();
+
+        // On: it drives toward the pose (+y).
+        let setup = NodeSetup::from_args_and_env(["--ros-args", "-p", "accept_goal_pose:=true"], dds(DOMAIN)).unwrap();
+        let (stop, join) = start_node(setup, Arc::new(Mutex::new(Seen::default())));
+        let end = Instant::now() + Duration::from_secs(20);
+        let mut driving = false;
+        while !driving && Instant::now() < end {
+            let _ = goal_pub.publish(Wire(goal(0.0, 2.0)));
+            driving = wait_until(Duration::from_millis(500), || cmd.borrow().iter().any(|(_, v)| norm(*v) > 0.0)).await;
+        }
+        assert!(driving, "no cmd_vel toward the goal_pose within 20 s");
+        let t1 = Instant::now();
+        tokio::time::sleep(Duration::from_secs(1)).await;
+        let window = between(&cmd, t1, Instant::now());
+        assert!(window.len() >= 8, "{} commands in 1 s", window.len());
+        assert!(window.iter().all(|(_, v)| v[1] > 0.25 && v[0].abs() < 1e-6), "not toward the goal: {window:?}");
+
+        // A plan replaces it (topic mode: latest wins): now +x.
+        let end = Instant::now() + Duration::from_secs(10);
+        let mut turned = false;
+        while !turned && Instant::now() < end {
+            let _ = plan_pub.publish(Wire(straight_path([2.0, 0.0])));
+            turned =
+                wait_until(Duration::from_millis(500), || cmd.borrow().last().is_some_and(|(_, v)| v[0] > 0.25)).await;
+        }
+        assert!(turned, "a plan after the goal_pose did not take over");
+
+        // At the goal it stops.
+        let _ = goal_pub.publish(Wire(goal(0.0, 2.0)));
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        world.borrow_mut().pose = [0.0, 2.0];
+        tokio::time::sleep(Duration::from_millis(600)).await;
+        assert_eq!(cmd.borrow().last().unwrap().1, [0.0, 0.0], "no stop at the goal_pose");
+        stop.send(()).unwrap();
+        tokio::task::spawn_blocking(move || join.join().unwrap()).await.unwrap();
+    })
+    .unwrap();
+}
+
 /// Signals this thread's mask blocks, read from `/proc/self/task/TID/status` (`SigBlk`, a hex bit set).
 fn blocked_signals(task_status: &str) -> u64 {
     let line = task_status.lines().find(|l| l.starts_with("SigBlk:")).expect("SigBlk line");

@@ -553,10 +553,10 @@ fn replay_follows_the_nodes_remaps_rate_and_model() {
     assert_eq!(r.unwrap_or_else(|| panic!("{err}"))["ticks"], plain["ticks"]);
 }
 
-/// The corridor bag as one MCAP file with a second robot's transforms beside the first's: `/robot2/tf`
-/// carries every `/tf` message again with each translation moved 3 m along x (same frame names, as in a
-/// multi-robot recording).
-fn two_robot_bag(path: &Path) {
+/// The corridor bag rewritten as one MCAP file, without the topics in `drop`, and with `robot2_tf` a second
+/// robot's transforms beside the first's: `/robot2/tf` carries every `/tf` message again with each
+/// translation moved 3 m along x (same frame names, as in a multi-robot recording).
+fn corridor_rewritten(path: &Path, drop: &[&str], robot2_tf: bool) {
     use msg_bridge::msgs::{encode, TFMessage};
     let bag = Bag::open(fixtures().join("corridor_mcap")).unwrap();
     let mut w = mcap::Writer::new(std::io::BufWriter::new(fs::File::create(path).unwrap())).unwrap();
@@ -572,8 +572,10 @@ fn two_robot_bag(path: &Path) {
         let t = m.log_time_ns as u64;
         let h =
             |channel_id| mcap::records::MessageHeader { channel_id, sequence: k as u32, log_time: t, publish_time: t };
-        w.write_to_known_channel(&h(channels[m.topic_index]), &m.data).unwrap();
-        if &*m.topic == "/tf" {
+        if !drop.contains(&&*m.topic) {
+            w.write_to_known_channel(&h(channels[m.topic_index]), &m.data).unwrap();
+        }
+        if robot2_tf && &*m.topic == "/tf" {
             let mut tf: TFMessage = decode(&m.data).unwrap();
             for x in &mut tf.transforms {
                 x.transform.translation.x += 3.0;
@@ -591,7 +593,7 @@ fn two_robot_bag(path: &Path) {
 fn a_two_robot_bag_replays_the_tf_topic_asked_for_not_both() {
     let dir = tempfile::tempdir().unwrap();
     let bag = dir.path().join("two_robots.mcap");
-    two_robot_bag(&bag);
+    corridor_rewritten(&bag, &[], true);
     let poses = |bag: &Path, opts: &ReplayOptions| {
         let mut p = Vec::new();
         let r = run_with(bag, &model(), opts, |t, _| p.push((t.robot_pose, t.velocity))).unwrap();
@@ -644,4 +646,64 @@ fn a_two_robot_bag_replays_the_tf_topic_asked_for_not_both() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(!out.status.success() && err.contains("the node's tf topic after the remaps"), "{err}");
     assert!(err.contains("--tf-topic"), "{err}");
+}
+
+/// A bag without a plan but with the `/goal_pose` the operator sent: with the node's `accept_goal_pose` the
+/// planner drives toward it, the local goal on the straight line from the robot to the goal and at most
+/// `lookahead_distance` away, and stops when the recorded robot gets there; without it, nothing drives.
+#[test]
+fn a_goal_pose_drives_a_bag_without_a_plan_with_accept_goal_pose() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("no_plan.mcap");
+    corridor_rewritten(&bag, &["/plan"], false);
+    let truth = truth();
+    let goal = pts(&serde_json::json!([truth["goal_pose"]["pose_map"]]))[0];
+
+    let off = run(&bag, &model(), &ReplayOptions::default()).unwrap();
+    assert_eq!(off.roles.goal_pose, None);
+    assert_eq!(off.stopped.get("no_plan").copied(), Some(off.ticks), "{:?}", off.stopped);
+
+    let opts = ReplayOptions { accept_goal_pose: true, ..Default::default() };
+    let mut ticks = Vec::new();
+    let on = run_with(&bag, &model(), &opts, |t, _| ticks.push(t.clone())).unwrap();
+    assert_eq!(on.roles.goal_pose.as_deref(), Some("/goal_pose"));
+    assert_eq!((on.plans_received, on.plans_rejected), (1, 0));
+    let lookahead = opts.planner.lookahead_distance;
+    let mut driven = 0;
+    for t in &ticks {
+        let (Some(g), Some([x, y, yaw])) = (t.local_goal, t.robot_pose) else { continue };
+        driven += 1;
+        // The goal in base_link, from the TF pose: the local goal lies on the way to it.
+        let (dx, dy) = (goal[0] - x, goal[1] - y);
+        let to_goal = [yaw.cos() * dx + yaw.sin() * dy, -yaw.sin() * dx + yaw.cos() * dy];
+        let (ng, nt) = (g[0].hypot(g[1]), to_goal[0].hypot(to_goal[1]));
+        assert!(ng <= lookahead + 1e-9, "t {:.1}: local goal {ng:.3} m away", t.t);
+        assert!((g[0] * to_goal[0] + g[1] * to_goal[1]) / (ng * nt) > 0.999, "t {:.1}: {g:?} vs {to_goal:?}", t.t);
+        assert!((ng - nt.min(lookahead)).abs() < 1e-6, "t {:.1}: {ng} vs {nt}", t.t);
+    }
+    assert!(driven > 100, "only {driven} of {} ticks drove", ticks.len());
+    assert_eq!(on.final_decision, "goal_reached", "{:?}", on.stopped);
+
+    // Through the CLI: the node's parameter turns it on, its remap moves the topic.
+    let cli = |ros: &[&str]| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_dfps-nav"))
+            .arg("replay")
+            .arg(&bag)
+            .arg("--json")
+            .arg("--")
+            .arg("--ros-args")
+            .args(ros)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap()
+    };
+    let out = cli(&["-p", "accept_goal_pose:=true"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let json: serde_json::Value =
+        serde_json::from_str(String::from_utf8_lossy(&out.stdout).lines().last().unwrap()).unwrap();
+    assert_eq!(json["roles"]["goal_pose"], "/goal_pose");
+    assert_eq!(json["final_decision"], "goal_reached");
+    let out = cli(&["-p", "accept_goal_pose:=true", "-r", "goal_pose:=/operator/goal"]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!out.status.success() && err.contains("/operator/goal") && err.contains("goal_pose topic"), "{err}");
 }

@@ -61,3 +61,8 @@ dfps_nav_local_planner:
     escape_time: 3.0
     # Seed of the escape's noise: the same seed and inputs give the same commands.
     escape_seed: 0
+    # Drive straight toward each geometry_msgs/PoseStamped on goal_pose (RViz's "2D Goal Pose"; remap
+    # goal_pose to change the topic) while no follow_path goal is active: bring-up without Nav2. The local
+    # goal is lookahead_distance along the line from the robot to the pose, so the policy steers round
+    # what it sees but knows no map. Leave off under Nav2: its bt_navigator takes goal_pose and plans.
+    accept_goal_pose: false

@@ -97,6 +97,19 @@ pub fn local_goal(points: &[[f64; 2]], cfg: &LocalGoalConfig) -> Result<LocalGoa
         return Err(PathError::NonFinite(i));
     }
     let last = points[points.len() - 1];
+    if points.len() == 1 {
+        // One pose means "go there" (a `goal_pose`, or a planner's path when start and goal coincide): the
+        // straight line from the robot, with the carrot `lookahead_distance` along it as on any path.
+        let d = last[0].hypot(last[1]);
+        let f = if d > cfg.lookahead_distance { cfg.lookahead_distance / d } else { 1.0 };
+        return Ok(LocalGoal {
+            goal: [last[0] * f, last[1] * f],
+            final_position: last,
+            remaining_length: d,
+            cross_track: 0.0,
+            goal_reached: d <= cfg.xy_goal_tolerance,
+        });
+    }
 
     // Closest point over all segments; ties go to the earliest segment (the start of the path).
     let mut best: Option<(usize, [f64; 2], f64)> = None; // (segment, point, distance)
@@ -241,10 +254,25 @@ mod tests {
     }
 
     #[test]
+    fn a_single_pose_is_the_straight_line_from_the_robot() {
+        let cfg = LocalGoalConfig::default();
+        let g = local_goal(&[[3.0, 4.0]], &cfg).unwrap();
+        close(g.goal, [0.48, 0.64], 1e-12);
+        assert_eq!(g.final_position, [3.0, 4.0]);
+        assert_eq!((g.remaining_length, g.cross_track, g.goal_reached), (5.0, 0.0, false));
+        // Closer than the look-ahead: the carrot is the pose; within the tolerance: reached.
+        let g = local_goal(&[[0.3, 0.0]], &cfg).unwrap();
+        assert_eq!(g.goal, [0.3, 0.0]);
+        assert!(!g.goal_reached);
+        assert!(local_goal(&[[0.05, 0.05]], &cfg).unwrap().goal_reached);
+        assert_eq!(local_goal(&[[f64::NAN, 0.0]], &cfg), Err(PathError::NonFinite(0)));
+    }
+
+    #[test]
     fn empty_degenerate_and_nan_are_errors() {
         let cfg = LocalGoalConfig::default();
         assert_eq!(local_goal(&[], &cfg), Err(PathError::Empty));
-        assert_eq!(local_goal(&[[1.0, 1.0]], &cfg), Err(PathError::Degenerate(1)));
+        // One pose is not degenerate: it is the straight line from the robot (below).
         assert_eq!(local_goal(&[[1.0, 1.0]; 4], &cfg), Err(PathError::Degenerate(4)));
         assert_eq!(local_goal(&[[0.0, 0.0], [f64::NAN, 1.0]], &cfg), Err(PathError::NonFinite(1)));
         let bad = LocalGoalConfig { lookahead_distance: -1.0, ..cfg };

@@ -137,10 +137,31 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
     /// A path arrived on the `plan` topic. Ignored while an action goal runs (the action owns the robot);
     /// an empty path clears the plan and stops the robot.
     pub fn on_plan_topic(&mut self, planner: &mut impl PlannerCore, path: msgs::Path) -> Option<String> {
+        self.topic_plan(planner, path, "plan", None)
+    }
+
+    /// A pose on `goal_pose` (with `accept_goal_pose`): drive straight toward it in topic mode, as a one-pose
+    /// path (the local goal is `lookahead_distance` along the line from the robot). Ignored while a
+    /// `follow_path` goal is active, like a path on `plan`.
+    pub fn on_goal_pose(&mut self, planner: &mut impl PlannerCore, pose: msgs::PoseStamped) -> Option<String> {
+        let p = pose.pose.position;
+        let said = format!("goal_pose: driving straight toward ({:.2}, {:.2}) in {}", p.x, p.y, pose.header.frame_id);
+        let path = msgs::Path { header: pose.header.clone(), poses: vec![pose] };
+        self.topic_plan(planner, path, "goal_pose", Some(said))
+    }
+
+    /// Topic mode from a path on `topic`; `accepted` is what to log when it is taken.
+    fn topic_plan(
+        &mut self,
+        planner: &mut impl PlannerCore,
+        path: msgs::Path,
+        topic: &str,
+        accepted: Option<String>,
+    ) -> Option<String> {
         if matches!(self.mode, Mode::Action { .. }) {
             // Nav2's planner republishes `plan` on every replan while bt_navigator runs the action: say it once.
             return (!std::mem::replace(&mut self.plan_ignored_logged, true))
-                .then(|| "ignoring paths on `plan` while a follow_path goal is active".to_string());
+                .then(|| format!("ignoring `{topic}` while a follow_path goal is active"));
         }
         if path.poses.is_empty() {
             planner.clear_plan();
@@ -148,12 +169,12 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                 self.owe_stop = true;
             }
             self.mode = Mode::Idle;
-            return Some("empty path on `plan`: stopping".into());
+            return Some(format!("empty path on `{topic}`: stopping"));
         }
         match planner.set_plan(path) {
             Ok(()) => {
                 self.mode = Mode::Topic;
-                None
+                accepted
             }
             Err(e) => {
                 planner.clear_plan();
@@ -161,7 +182,7 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                     self.owe_stop = true;
                 }
                 self.mode = Mode::Idle;
-                Some(format!("rejected path on `plan`: {e}"))
+                Some(format!("rejected {topic}: {e}"))
             }
         }
     }

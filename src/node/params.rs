@@ -79,6 +79,9 @@ pub struct NodeParams {
     pub escape_time: f64,
     /// Seed of the escape's noise (≥ 0).
     pub escape_seed: u64,
+    /// Drive straight toward each `geometry_msgs/PoseStamped` on `goal_pose` (RViz's "2D Goal Pose") while no
+    /// `follow_path` goal is active. Off by default: under Nav2, bt_navigator takes `goal_pose` and plans.
+    pub accept_goal_pose: bool,
 }
 
 impl Default for NodeParams {
@@ -113,6 +116,7 @@ impl Default for NodeParams {
             stall_radius: pc.stall_radius,
             escape_time: pc.escape_time,
             escape_seed: pc.escape_seed,
+            accept_goal_pose: false,
         }
     }
 }
@@ -288,6 +292,12 @@ impl NodeParams {
                 doc: "seed of the stall escape's noise (same seed and inputs, same commands)",
                 default: ParamValue::Int(d.escape_seed as i64),
             },
+            ParamSpec {
+                name: "accept_goal_pose",
+                doc: "drive straight toward each PoseStamped on goal_pose (RViz 2D Goal Pose) while no follow_path \
+                      goal is active; leave off under Nav2, whose bt_navigator takes goal_pose",
+                default: ParamValue::Bool(d.accept_goal_pose),
+            },
         ]
     }
 
@@ -344,6 +354,7 @@ impl NodeParams {
                 "progress_distance" => p.progress_distance = as_f64()?,
                 "nav2_distro" => p.nav2_distro = as_str()?.to_ascii_lowercase(),
                 "stall_escape" => p.stall_escape = as_bool()?,
+                "accept_goal_pose" => p.accept_goal_pose = as_bool()?,
                 "stall_time" => p.stall_time = as_f64()?,
                 "stall_radius" => p.stall_radius = as_f64()?,
                 "escape_time" => p.escape_time = as_f64()?,

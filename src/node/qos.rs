@@ -44,6 +44,9 @@ pub const TF: QosProfile = reader(true, Durability::Volatile, 100);
 /// `/tf_static`: tf2's static listener QoS; transient local so a node started after the static
 /// broadcaster still receives the transforms.
 pub const TF_STATIC: QosProfile = reader(true, Durability::TransientLocal, 100);
+/// `goal_pose` (with `accept_goal_pose`): reliable volatile keep last 5, what RViz's goal tool and
+/// `ros2 topic pub` offer (bt_navigator reads it with the same).
+pub const GOAL_POSE: QosProfile = reader(true, Durability::Volatile, 5);
 /// `speed_limit`: Nav2's `QoS(10)`.
 pub const SPEED_LIMIT: QosProfile = reader(true, Durability::Volatile, 10);
 /// `/clock` (with `use_sim_time`): rclcpp's `ClockQoS` (best effort, keep last 1), which matches both

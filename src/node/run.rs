@@ -80,6 +80,8 @@ pub struct Topics {
     pub tf_static: String,
     /// `speed_limit`.
     pub speed_limit: String,
+    /// `goal_pose` (read only with `accept_goal_pose`).
+    pub goal_pose: String,
     /// `cmd_vel`.
     pub cmd_vel: String,
     /// `local_goal`.
@@ -140,6 +142,7 @@ impl NodeSetup {
             tf: t("/tf"),
             tf_static: t("/tf_static"),
             speed_limit: t("speed_limit"),
+            goal_pose: t("goal_pose"),
             cmd_vel: t("cmd_vel"),
             local_goal: t("local_goal"),
             follow_path: t("follow_path"),
@@ -388,6 +391,7 @@ fn current_values(p: &NodeParams) -> BTreeMap<String, ParameterValue> {
         ("stall_radius", D(p.stall_radius)),
         ("escape_time", D(p.escape_time)),
         ("escape_seed", ParameterValue::Integer(p.escape_seed as i64)),
+        ("accept_goal_pose", B(p.accept_goal_pose)),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
@@ -477,6 +481,10 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     let tf_sub = subscribe::<msgs::TFMessage>(&mut node, &tp.tf, qos::TF)?;
     let tf_static_sub = subscribe::<msgs::TFMessage>(&mut node, &tp.tf_static, qos::TF_STATIC)?;
     let limit_sub = subscribe::<msgs::SpeedLimit>(&mut node, &tp.speed_limit, qos::SPEED_LIMIT)?;
+    let goal_pose_sub = match p.accept_goal_pose {
+        true => Some(subscribe::<msgs::PoseStamped>(&mut node, &tp.goal_pose, qos::GOAL_POSE)?),
+        false => None,
+    };
     let cmd_pub = if p.enable_stamped_cmd_vel {
         CmdVelPub::Stamped(publisher::<msgs::TwistStamped>(&mut node, &tp.cmd_vel, qos::COMMAND)?)
     } else {
@@ -696,6 +704,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         tf: tf_sub,
         tf_static: tf_static_sub,
         limit: limit_sub,
+        goal_pose: goal_pose_sub,
         wall_arrival: !use_sim_time,
         newest: Default::default(),
     };
@@ -908,6 +917,8 @@ struct Inputs {
     tf: ros2_client::Subscription<Wire<msgs::TFMessage>>,
     tf_static: ros2_client::Subscription<Wire<msgs::TFMessage>>,
     limit: ros2_client::Subscription<Wire<msgs::SpeedLimit>>,
+    /// `goal_pose`, with `accept_goal_pose`.
+    goal_pose: Option<ros2_client::Subscription<Wire<msgs::PoseStamped>>>,
     /// ROS time is the wall clock, the clock of DDS receive timestamps (false with `use_sim_time`: a
     /// sample's arrival is then the simulated time of the drain).
     wall_arrival: bool,
@@ -978,7 +989,7 @@ impl Inputs {
     }
 
     /// Apply every sample received since the last drain, oldest first: static transforms and transforms
-    /// (a scan's or a plan's frame may need them), odometry, scans, speed limits, then the plan.
+    /// (a scan's or a plan's frame may need them), odometry, scans, speed limits, then the plan and goal poses.
     fn drain<P: PlannerCore>(
         &self,
         planner: &mut P,
@@ -1043,6 +1054,17 @@ impl Inputs {
             },
             |e| throttle.report("plan", format!("{e:?}")),
         );
+        if let Some(sub) = &self.goal_pose {
+            drain_reader(
+                sub,
+                |pose, _| {
+                    if let Some(l) = ctl.on_goal_pose(planner, pose) {
+                        info!("{l}");
+                    }
+                },
+                |e| throttle.report("goal_pose", format!("{e:?}")),
+            );
+        }
     }
 }
 

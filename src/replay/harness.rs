@@ -15,7 +15,7 @@ use super::bag::{Bag, BagError, TopicInfo, TopicSelection};
 use crate::model::{ModelError, PolicyModel};
 use crate::planner::{Decision, Planner, PlannerConfig, PlannerError, StopReason};
 use msg_bridge::msgs::{
-    decode, DecodeError, LaserScan, Odometry, Path as PathMsg, TFMessage, Time, Twist, TwistStamped,
+    decode, DecodeError, LaserScan, Odometry, Path as PathMsg, PoseStamped, TFMessage, Time, Twist, TwistStamped,
 };
 use msg_bridge::tf::planar;
 use serde::Serialize;
@@ -35,6 +35,8 @@ pub const TF_TYPE: &str = "tf2_msgs/msg/TFMessage";
 pub const TWIST_TYPE: &str = "geometry_msgs/msg/Twist";
 /// Recorded velocity command, stamped (Nav2 Jazzy `enable_stamped_cmd_vel`).
 pub const TWIST_STAMPED_TYPE: &str = "geometry_msgs/msg/TwistStamped";
+/// A goal (`goal_pose`, read with `accept_goal_pose`).
+pub const POSE_STAMPED_TYPE: &str = "geometry_msgs/msg/PoseStamped";
 
 /// Most ticks one replay runs: 10 million (about 11.6 days of bag time at 10 Hz).
 pub const MAX_TICKS: i64 = 10_000_000;
@@ -60,6 +62,11 @@ pub struct ReplayOptions {
     /// Static transform topic; `None` picks a TFMessage topic whose name ends in `tf_static` (preferring
     /// `/tf_static`).
     pub tf_static_topic: Option<String>,
+    /// Drive straight toward each pose on the goal topic, as the node does with `accept_goal_pose` (a goal
+    /// pose and a plan each replace the other, latest first).
+    pub accept_goal_pose: bool,
+    /// Goal topic (with `accept_goal_pose`); `None` picks a PoseStamped topic (preferring `/goal_pose`).
+    pub goal_pose_topic: Option<String>,
     /// Write `commands.csv`, `report.json` (and the plot / MCAP if asked) into this directory.
     pub out_dir: Option<PathBuf>,
     /// Also draw `path.svg` into `out_dir`.
@@ -81,6 +88,8 @@ impl Default for ReplayOptions {
             cmd_vel_topic: None,
             tf_topic: None,
             tf_static_topic: None,
+            accept_goal_pose: false,
+            goal_pose_topic: None,
             out_dir: None,
             plot: false,
             write_mcap: false,
@@ -222,6 +231,8 @@ pub struct TopicRoles {
     pub tf: Option<String>,
     /// Static transform topic.
     pub tf_static: Option<String>,
+    /// Goal topic (with `accept_goal_pose`).
+    pub goal_pose: Option<String>,
 }
 
 /// Per-topic message counts.
@@ -296,7 +307,7 @@ pub struct Report {
     pub speed: SpeedStats,
     /// Smallest scan clearance over the driving ticks, m, and the tick time (s) it occurred.
     pub min_clearance: Option<(f32, f64)>,
-    /// Plans received / rejected by `set_plan`.
+    /// Plans (and goal poses) received / rejected by `set_plan`.
     pub plans_received: u64,
     /// Plans rejected.
     pub plans_rejected: u64,
@@ -351,6 +362,7 @@ enum Role {
     Plan,
     CmdVel { stamped: bool },
     Tf { is_static: bool },
+    GoalPose,
     Other,
 }
 
@@ -449,6 +461,13 @@ fn roles(bag: &Bag, opts: &ReplayOptions) -> Result<(Vec<Role>, TopicRoles), Rep
     if let Some(i) = tf_static {
         r[i] = Role::Tf { is_static: true };
         names.tf_static = Some(topics[i].name.clone());
+    }
+    if opts.accept_goal_pose {
+        let over = opts.goal_pose_topic.as_deref();
+        if let Some(i) = pick(topics, &[POSE_STAMPED_TYPE], "/goal_pose", over, "goal-pose")? {
+            r[i] = Role::GoalPose;
+            names.goal_pose = Some(topics[i].name.clone());
+        }
     }
     Ok((r, names))
 }
@@ -578,8 +597,14 @@ pub fn run_with(
         match role_of[i] {
             Role::Scan => planner.on_scan(&decode_as::<LaserScan>(data, topic, index, lt, "scan")?, now),
             Role::Odom => planner.on_odom(&decode_as::<Odometry>(data, topic, index, lt, "odom")?, now),
-            Role::Plan => {
-                let p = decode_as::<PathMsg>(data, topic, index, lt, "plan")?;
+            Role::Plan | Role::GoalPose => {
+                let p = if role_of[i] == Role::Plan {
+                    decode_as::<PathMsg>(data, topic, index, lt, "plan")?
+                } else {
+                    // The node's `accept_goal_pose`: a one-pose path, the straight line from the robot.
+                    let g = decode_as::<PoseStamped>(data, topic, index, lt, "goal-pose")?;
+                    PathMsg { header: g.header.clone(), poses: vec![g] }
+                };
                 plans_received += 1;
                 if let Err(e) = planner.set_plan(p) {
                     plans_rejected += 1;
@@ -824,9 +849,10 @@ impl Report {
         );
         let r = &self.roles;
         let opt = |o: &Option<String>| o.clone().unwrap_or_else(|| "(none)".into());
+        let goal = r.goal_pose.as_ref().map(|g| format!(", goal_pose {g}")).unwrap_or_default();
         let _ = writeln!(
             s,
-            "  topics: scan {}, odom {}, plan {}, tf {}, tf_static {}, recorded cmd_vel {}",
+            "  topics: scan {}, odom {}, plan {}{goal}, tf {}, tf_static {}, recorded cmd_vel {}",
             opt(&r.scan),
             opt(&r.odom),
             opt(&r.plan),
