@@ -478,6 +478,28 @@ fn replay_takes_the_nodes_ros_arguments() {
     assert!(!ok && err.contains("max_speed") && err.contains("0.5"), "{err}");
 }
 
+/// `dfps-nav replay BAG --json FLAGS -- --ros-args ROS`: the report (`None` when the replay failed) and stderr.
+#[cfg(feature = "node")]
+fn replay_json(bag: &Path, flags: &[&str], ros: &[&str]) -> (Option<serde_json::Value>, String) {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_dfps-nav"))
+        .arg("replay")
+        .arg(bag)
+        .arg("--json")
+        .args(flags)
+        .arg("--")
+        .arg("--ros-args")
+        .args(ros)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
+    let json = out
+        .status
+        .success()
+        .then(|| serde_json::from_str::<serde_json::Value>(stdout.lines().last().unwrap()).unwrap());
+    (json, String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
 /// The rest of the node's command line applies too: remaps and the namespace pick the topics the node would
 /// subscribe, `control_frequency` the tick rate, `model_path` the model; the replay's flags win over them.
 #[cfg(feature = "node")]
@@ -485,25 +507,7 @@ fn replay_takes_the_nodes_ros_arguments() {
 fn replay_follows_the_nodes_remaps_rate_and_model() {
     let bag = fixtures().join("corridor_mcap");
     let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("models/dfps_nav.safetensors");
-    let replay_cli = |flags: &[&str], ros: &[&str]| {
-        let out = std::process::Command::new(env!("CARGO_BIN_EXE_dfps-nav"))
-            .arg("replay")
-            .arg(&bag)
-            .arg("--json")
-            .args(flags)
-            .arg("--")
-            .arg("--ros-args")
-            .args(ros)
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .output()
-            .unwrap();
-        let stdout = String::from_utf8_lossy(&out.stdout).into_owned();
-        let json = out
-            .status
-            .success()
-            .then(|| serde_json::from_str::<serde_json::Value>(stdout.lines().last().unwrap()).unwrap());
-        (json, String::from_utf8_lossy(&out.stderr).into_owned())
-    };
+    let replay_cli = |flags: &[&str], ros: &[&str]| replay_json(&bag, flags, ros);
     let (plain, err) = replay_cli(&[], &[]);
     let plain = plain.unwrap_or_else(|| panic!("{err}"));
     assert_eq!(plain["roles"]["scan"], "/scan");
@@ -625,27 +629,14 @@ fn a_two_robot_bag_replays_the_tf_topic_asked_for_not_both() {
 
     // Through the CLI, the node's remap picks the topic (Nav2's multi-robot launch remaps `/tf`), and a
     // remap to a missing topic names where the name came from.
-    let cli = |ros: &[&str]| {
-        std::process::Command::new(env!("CARGO_BIN_EXE_dfps-nav"))
-            .arg("replay")
-            .arg(&bag)
-            .arg("--json")
-            .arg("--")
-            .arg("--ros-args")
-            .args(ros)
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .output()
-            .unwrap()
-    };
-    let out = cli(&["-r", "/tf:=/robot2/tf"]);
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let json: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
-    assert_eq!(json["roles"]["tf"], "/robot2/tf");
-    let out = cli(&["-r", "/tf:=/robot3/tf"]);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && err.contains("the node's tf topic after the remaps"), "{err}");
-    assert!(err.contains("--tf-topic"), "{err}");
+    #[cfg(feature = "node")]
+    {
+        let (json, err) = replay_json(&bag, &[], &["-r", "/tf:=/robot2/tf"]);
+        assert_eq!(json.unwrap_or_else(|| panic!("{err}"))["roles"]["tf"], "/robot2/tf");
+        let (json, err) = replay_json(&bag, &[], &["-r", "/tf:=/robot3/tf"]);
+        assert!(json.is_none() && err.contains("the node's tf topic after the remaps"), "{err}");
+        assert!(err.contains("--tf-topic"), "{err}");
+    }
 }
 
 /// A bag without a plan but with the `/goal_pose` the operator sent: with the node's `accept_goal_pose` the
@@ -685,25 +676,13 @@ fn a_goal_pose_drives_a_bag_without_a_plan_with_accept_goal_pose() {
     assert_eq!(on.final_decision, "goal_reached", "{:?}", on.stopped);
 
     // Through the CLI: the node's parameter turns it on, its remap moves the topic.
-    let cli = |ros: &[&str]| {
-        std::process::Command::new(env!("CARGO_BIN_EXE_dfps-nav"))
-            .arg("replay")
-            .arg(&bag)
-            .arg("--json")
-            .arg("--")
-            .arg("--ros-args")
-            .args(ros)
-            .current_dir(env!("CARGO_MANIFEST_DIR"))
-            .output()
-            .unwrap()
-    };
-    let out = cli(&["-p", "accept_goal_pose:=true"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
-    let json: serde_json::Value =
-        serde_json::from_str(String::from_utf8_lossy(&out.stdout).lines().last().unwrap()).unwrap();
-    assert_eq!(json["roles"]["goal_pose"], "/goal_pose");
-    assert_eq!(json["final_decision"], "goal_reached");
-    let out = cli(&["-p", "accept_goal_pose:=true", "-r", "goal_pose:=/operator/goal"]);
-    let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && err.contains("/operator/goal") && err.contains("goal_pose topic"), "{err}");
+    #[cfg(feature = "node")]
+    {
+        let (json, err) = replay_json(&bag, &[], &["-p", "accept_goal_pose:=true"]);
+        let json = json.unwrap_or_else(|| panic!("{err}"));
+        assert_eq!(json["roles"]["goal_pose"], "/goal_pose");
+        assert_eq!(json["final_decision"], "goal_reached");
+        let (json, err) = replay_json(&bag, &[], &["-p", "accept_goal_pose:=true", "-r", "goal_pose:=/operator/goal"]);
+        assert!(json.is_none() && err.contains("/operator/goal") && err.contains("goal_pose topic"), "{err}");
+    }
 }

@@ -140,6 +140,9 @@ fn create<T>(what: &str, r: Result<T, impl std::fmt::Debug>) -> Result<T, NodeEr
 /// A received command: its stamp (stamped commands only) and its planar velocity.
 type Received = (Option<i64>, [f64; 2]);
 
+/// How many writers a command reader has matched.
+type PublisherCount = Box<dyn Fn(&Node) -> usize>;
+
 /// Run `jobs` over DDS against whatever local planner serves `follow_path` on the domain. Must be called
 /// inside a `tokio::task::LocalSet` on a current-thread runtime (see `node::run::block_on_local`).
 pub async fn run_episodes(
@@ -172,42 +175,12 @@ pub async fn run_episodes(
     let (cmd_tx, mut cmd_rx) = mpsc::unbounded_channel::<Received>();
     let max_speed = Rc::new(Cell::new(0.0f64));
     let received = Rc::new(Cell::new(0u64));
-    let cmd_counts: Box<dyn Fn(&Node) -> usize> = if opts.stamped_cmd_vel {
-        let sub = subscription::<msgs::TwistStamped>(&mut node, "/cmd_vel", qos(true, false, 10))?;
-        let sub = Rc::new(sub);
-        let s2 = Rc::clone(&sub);
-        let (tx, ms, n) = (cmd_tx.clone(), Rc::clone(&max_speed), Rc::clone(&received));
-        tasks.push(tokio::task::spawn_local(async move {
-            let s = s2.async_stream();
-            futures::pin_mut!(s);
-            while let Some(r) = s.next().await {
-                if let Ok((Wire(t), _)) = r {
-                    let v = [t.twist.linear.x, t.twist.linear.y];
-                    ms.set(ms.get().max(v[0].hypot(v[1])));
-                    n.set(n.get() + 1);
-                    let _ = tx.send((Some(t.header.stamp.to_nanos()), v));
-                }
-            }
-        }));
-        Box::new(move |node: &Node| sub.get_publisher_count(node))
+    let cmd_counts: PublisherCount = if opts.stamped_cmd_vel {
+        let read = |t: &msgs::TwistStamped| (Some(t.header.stamp.to_nanos()), [t.twist.linear.x, t.twist.linear.y]);
+        command_reader(&mut node, &mut tasks, read, &cmd_tx, &max_speed, &received)?
     } else {
-        let sub = subscription::<msgs::Twist>(&mut node, "/cmd_vel", qos(true, false, 10))?;
-        let sub = Rc::new(sub);
-        let s2 = Rc::clone(&sub);
-        let (tx, ms, n) = (cmd_tx.clone(), Rc::clone(&max_speed), Rc::clone(&received));
-        tasks.push(tokio::task::spawn_local(async move {
-            let s = s2.async_stream();
-            futures::pin_mut!(s);
-            while let Some(r) = s.next().await {
-                if let Ok((Wire(t), _)) = r {
-                    let v = [t.linear.x, t.linear.y];
-                    ms.set(ms.get().max(v[0].hypot(v[1])));
-                    n.set(n.get() + 1);
-                    let _ = tx.send((None, v));
-                }
-            }
-        }));
-        Box::new(move |node: &Node| sub.get_publisher_count(node))
+        let read = |t: &msgs::Twist| (None, [t.linear.x, t.linear.y]);
+        command_reader(&mut node, &mut tasks, read, &cmd_tx, &max_speed, &received)?
     };
     drop(cmd_tx);
 
@@ -395,6 +368,38 @@ pub async fn run_episodes(
         let _ = t.await;
     }
     result
+}
+
+/// A base controller's reliable `/cmd_vel` reader of type `T`: a task hands every sample, as `read` makes
+/// it a [`Received`], to `tx` and keeps the count and the fastest speed; returns the reader's publisher count.
+fn command_reader<T>(
+    node: &mut Node,
+    tasks: &mut Vec<tokio::task::JoinHandle<()>>,
+    read: impl Fn(&T) -> Received + 'static,
+    tx: &mpsc::UnboundedSender<Received>,
+    max_speed: &Rc<Cell<f64>>,
+    received: &Rc<Cell<u64>>,
+) -> Result<PublisherCount, NodeError>
+where
+    T: msg_bridge::msgs::RosMessage + 'static,
+    Wire<T>: serde::de::DeserializeOwned,
+{
+    let sub = Rc::new(subscription::<T>(node, "/cmd_vel", qos(true, false, 10))?);
+    let s2 = Rc::clone(&sub);
+    let (tx, ms, n) = (tx.clone(), Rc::clone(max_speed), Rc::clone(received));
+    tasks.push(tokio::task::spawn_local(async move {
+        let s = s2.async_stream();
+        futures::pin_mut!(s);
+        while let Some(r) = s.next().await {
+            if let Ok((Wire(t), _)) = r {
+                let (stamp, v) = read(&t);
+                ms.set(ms.get().max(v[0].hypot(v[1])));
+                n.set(n.get() + 1);
+                let _ = tx.send((stamp, v));
+            }
+        }
+    }));
+    Ok(Box::new(move |node: &Node| sub.get_publisher_count(node)))
 }
 
 /// The command for the step stamped `stamp`, or `None` after `timeout`.
