@@ -311,6 +311,10 @@ struct EvalArgs {
     /// 5 s within 0.15 m of one spot, 3 s of the policy's own samples (seeded per episode)
     #[arg(long)]
     stall_escape: bool,
+    /// Show the policy the goal at most this far away (m), on the straight line to it: the node's view with
+    /// `accept_goal_pose` (no global plan) at its `lookahead_distance`, e.g. 0.8
+    #[arg(long)]
+    goal_lookahead: Option<f32>,
 }
 
 #[derive(Subcommand)]
@@ -679,8 +683,12 @@ fn run(cli: Cli) -> Result<(), String> {
                 progress: !a.json,
                 stochastic: a.stochastic,
                 stall_escape: a.stall_escape.then(dfps_nav::planner::escape::EscapeConfig::default),
+                goal_lookahead: a.goal_lookahead,
                 ..Default::default()
             };
+            if a.goal_lookahead.is_some_and(|l| !(l.is_finite() && l > 0.0)) {
+                return Err("--goal-lookahead must be a distance > 0 in metres".into());
+            }
             let r =
                 dfps_nav::eval::evaluate_file(&a.model, &opts).map_err(|e| format!("{}: {e}", a.model.display()))?;
             if a.json {

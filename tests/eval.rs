@@ -107,3 +107,17 @@ fn timeouts_are_broken_down_and_the_stall_escape_gets_a_parked_policy_moving() {
         t.parked
     );
 }
+
+/// `--goal-lookahead`: the policy sees the goal at most that far away on the straight line to it (the node's
+/// view with `accept_goal_pose`); a bound beyond every goal changes nothing, a short one changes the episodes
+/// but the goal is still reached.
+#[test]
+fn goal_lookahead_clips_the_goal_the_policy_sees() {
+    let (_dir, path) = common::goal_seeking_model_file(2.0, 1.5);
+    let base = evaluate_file(&path, &opts(777, 30)).unwrap();
+    let far = evaluate_file(&path, &EvalOptions { goal_lookahead: Some(100.0), ..opts(777, 30) }).unwrap();
+    assert_eq!(far.records, base.records);
+    let near = evaluate_file(&path, &EvalOptions { goal_lookahead: Some(0.3), ..opts(777, 30) }).unwrap();
+    assert_ne!(near.records, base.records, "a 0.3 m look-ahead must change what the policy does");
+    assert!(near.metrics.sr > 0.05, "the goal is still reached: SR {}", near.metrics.sr);
+}

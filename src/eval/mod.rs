@@ -44,6 +44,10 @@ pub struct EvalOptions {
     /// Run the mean policy with the planner's stall escape (`--stall-escape`, `planner::escape`): sampled
     /// actions only while the agent is stalled, as the node does with `stall_escape: true`. Seeded per episode.
     pub stall_escape: Option<EscapeConfig>,
+    /// Show the policy the goal at most this far away, m, on the straight line to it (`--goal-lookahead`):
+    /// what the node feeds it with `accept_goal_pose` (no global plan, `lookahead_distance` along the line
+    /// from the robot). `None`: the true goal, as in training and the paper.
+    pub goal_lookahead: Option<f32>,
 }
 
 impl Default for EvalOptions {
@@ -58,6 +62,7 @@ impl Default for EvalOptions {
             progress: false,
             stochastic: false,
             stall_escape: None,
+            goal_lookahead: None,
         }
     }
 }
@@ -123,6 +128,14 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
     let mut dynamic: Vec<Vec<[f32; 2]>> = world.dynamic.iter().map(|d| vec![[d.disc.x, d.disc.y]]).collect();
     loop {
         env.observe(&mut obs);
+        if let Some(l) = opts.goal_lookahead {
+            let g = &mut obs[msg_bridge::contract::GOAL_OFFSET..msg_bridge::contract::GOAL_OFFSET + 2];
+            let d = g[0].hypot(g[1]);
+            if d > l {
+                g[0] *= l / d;
+                g[1] *= l / d;
+            }
+        }
         // What the planner does at each tick: the position before the action, at the tick's time.
         let p = env.position();
         let escape_noise = escape.as_mut().and_then(|e| e.noise(env.steps() as f64 * dt, [p[0] as f64, p[1] as f64]));
