@@ -259,3 +259,37 @@ impl Drop for KillOnDrop {
 fn block_on_local_ok<F: std::future::Future<Output = ()>>(f: F) {
     dfps_nav::node::run::block_on_local(f).unwrap()
 }
+
+/// `local_planner --help` prints the command line, topics and every parameter, and exits 0 without joining
+/// DDS (run inside its own network namespace all the same, should it start a node by mistake).
+#[test]
+fn help_lists_the_parameters_and_starts_no_node() {
+    const DOMAIN: u16 = 75;
+    if !enter_netns("help_lists_the_parameters_and_starts_no_node", DOMAIN) {
+        return;
+    }
+    let mut child = Command::new(env!("CARGO_BIN_EXE_local_planner"))
+        .arg("--help")
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        if t0.elapsed() > Duration::from_secs(10) {
+            let _ = child.kill();
+            panic!("local_planner --help still running after 10 s: it started the node");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let mut out = String::new();
+    child.stdout.take().unwrap().read_to_string(&mut out).unwrap();
+    assert!(status.success(), "{status:?}");
+    assert!(out.contains("Usage: ros2 run dfps_nav local_planner"), "{out}");
+    for p in dfps_nav::node::params::NodeParams::specs() {
+        assert!(out.contains(&format!("  {} (", p.name)), "`{}` not in --help", p.name);
+    }
+}

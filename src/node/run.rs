@@ -1199,12 +1199,47 @@ where
     Ok(stats)
 }
 
-/// Entry point of the `local_planner` binary: [`run_main`], errors printed as one line, exit code 1.
+/// What `local_planner --help` prints: the command line, the topics and every declared parameter with its
+/// type, default and meaning (from [`NodeParams::specs`], so it cannot drift from the code).
+pub fn usage() -> String {
+    use super::args::ParamValue as V;
+    let mut s = String::from(
+        "local_planner: the DFPS-Nav ROS 2 local planner (node dfps_nav_local_planner)\n\n\
+         Usage: ros2 run dfps_nav local_planner [--ros-args [-p NAME:=VALUE]... [--params-file FILE]... \
+         [-r FROM:=TO]...]\n\n\
+         Topics (relative names follow the namespace; remap any with -r NAME:=NEW):\n  \
+         in:  scan (sensor_msgs/LaserScan), odom (nav_msgs/Odometry), plan (nav_msgs/Path), /tf, /tf_static,\n       \
+         speed_limit (nav2_msgs/SpeedLimit), goal_pose (geometry_msgs/PoseStamped, with accept_goal_pose)\n  \
+         out: cmd_vel (geometry_msgs/Twist, or TwistStamped), local_goal (geometry_msgs/PoseStamped)\n  \
+         action server: follow_path (nav2_msgs/action/FollowPath)\n\n\
+         Parameters (-p NAME:=VALUE or a params file; launch_docs/config/local_planner.yaml lists them all):\n",
+    );
+    for p in NodeParams::specs() {
+        let (ty, default) = match &p.default {
+            V::Bool(b) => ("bool", b.to_string()),
+            V::Int(i) => ("int", i.to_string()),
+            V::Double(d) => ("double", format!("{d:?}")),
+            V::Str(t) => ("string", format!("{t:?}")),
+            V::Other(t) => ("other", t.clone()),
+        };
+        s += &format!("  {} ({ty}, default {default})\n      {}\n", p.name, p.doc);
+    }
+    s += "\nEnvironment: ROS_DOMAIN_ID, ROS_LOCALHOST_ONLY=1, ROS_AUTOMATIC_DISCOVERY_RANGE (LOCALHOST | SUBNET | OFF).\n\
+          More: launch_docs/README.md (install, Nav2 without controller_server, behaviour, errors).\n";
+    s
+}
+
+/// Entry point of the `local_planner` binary: `--help` / `-h` (before any `--ros-args`) prints [`usage`];
+/// otherwise [`run_main`], errors printed as one line, exit code 1.
 pub fn main_with<P, F>(argv: Vec<String>, make: F) -> std::process::ExitCode
 where
     P: PlannerCore,
     F: FnOnce(&NodeSetup) -> Result<P, String>,
 {
+    if argv.iter().take_while(|a| *a != "--ros-args").any(|a| a == "--help" || a == "-h") {
+        print!("{}", usage());
+        return std::process::ExitCode::SUCCESS;
+    }
     match run_main(argv, make) {
         Ok(_) => std::process::ExitCode::SUCCESS,
         Err(e) => {
@@ -1218,6 +1253,19 @@ where
 mod tests {
     use super::*;
     use crate::node::args::ParamValue as Declared;
+
+    /// `--help` names every declared parameter with its default.
+    #[test]
+    fn usage_lists_every_parameter_and_topic() {
+        let u = usage();
+        for s in NodeParams::specs() {
+            assert!(u.contains(&format!("  {} (", s.name)), "`{}` missing from --help", s.name);
+        }
+        for t in ["scan", "odom", "plan", "/tf_static", "goal_pose", "cmd_vel", "follow_path"] {
+            assert!(u.contains(t), "{t}");
+        }
+        assert!(u.contains("max_speed (double, default 0.5)"), "{u}");
+    }
 
     /// `ros2 param get/list` see every declared parameter, with its declared type and, at the defaults, its
     /// declared default (three lists name the parameters: specs, from_values and this one).
