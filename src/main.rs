@@ -468,7 +468,8 @@ fn replay_from_node(ros_args: &[String]) -> Result<ReplayFromNode, String> {
         tf_topic: moved(&t.tf, &d.tf),
         tf_static_topic: moved(&t.tf_static, &d.tf_static),
         accept_goal_pose: p.accept_goal_pose,
-        goal_pose_topic: moved(&t.goal_pose, &d.goal_pose),
+        // The goal topic is read only with accept_goal_pose, so only then can a remap choose it.
+        goal_pose_topic: moved(&t.goal_pose, &d.goal_pose).filter(|_| p.accept_goal_pose),
     })
 }
 
@@ -742,7 +743,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 ("cmd-vel", a.cmd_vel_topic.is_none() && node.cmd_vel_topic.is_some()),
                 ("tf", a.tf_topic.is_none() && node.tf_topic.is_some()),
                 ("tf-static", a.tf_static_topic.is_none() && node.tf_static_topic.is_some()),
-                ("goal-pose", a.goal_pose_topic.is_none() && node.accept_goal_pose && node.goal_pose_topic.is_some()),
+                ("goal-pose", a.goal_pose_topic.is_none() && node.goal_pose_topic.is_some()),
             ]
             .into_iter()
             .filter_map(|(role, yes)| yes.then_some(role))
@@ -757,7 +758,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 tf_topic: a.tf_topic.or(node.tf_topic),
                 tf_static_topic: a.tf_static_topic.or(node.tf_static_topic),
                 accept_goal_pose: a.goal_pose_topic.is_some() || node.accept_goal_pose,
-                goal_pose_topic: a.goal_pose_topic.or(node.goal_pose_topic.filter(|_| node.accept_goal_pose)),
+                goal_pose_topic: a.goal_pose_topic.or(node.goal_pose_topic),
                 out_dir: a.out.clone(),
                 plot: a.plot,
                 write_mcap: a.mcap,

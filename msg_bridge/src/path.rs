@@ -10,7 +10,7 @@
 //! An empty or zero-length path is an error, never a `(0, 0)` goal: a zero goal would tell the policy it
 //! has already arrived, which silently stops the robot in the wrong place.
 
-use crate::msgs::{Path, Time};
+use crate::msgs::{Path, PoseStamped, Time};
 use crate::tf::{TfBuffer, TfError};
 use nalgebra::{Isometry3, Point3};
 
@@ -82,6 +82,20 @@ pub fn path_in_base(path: &Path, t_base_path: &Isometry3<f64>, out: &mut Vec<[f6
     Ok(())
 }
 
+/// A goal pose (`goal_pose`, RViz's "2D Goal Pose") as the path the planner follows: the one-pose path that
+/// [`local_goal`] reads as the straight line from the robot.
+pub fn goal_as_path(goal: PoseStamped) -> Path {
+    Path { header: goal.header.clone(), poses: vec![goal] }
+}
+
+/// The carrot on the straight line from the robot (at the origin) to `point`: `lookahead_distance` along it,
+/// or `point` itself when that is nearer.
+pub fn carrot_toward(point: [f64; 2], lookahead_distance: f64) -> [f64; 2] {
+    let d = point[0].hypot(point[1]);
+    let f = if d > lookahead_distance { lookahead_distance / d } else { 1.0 };
+    [point[0] * f, point[1] * f]
+}
+
 /// Local goal for a path already in the robot frame (robot at the origin).
 pub fn local_goal(points: &[[f64; 2]], cfg: &LocalGoalConfig) -> Result<LocalGoal, PathError> {
     if !(cfg.lookahead_distance.is_finite() && cfg.lookahead_distance >= 0.0) {
@@ -101,9 +115,8 @@ pub fn local_goal(points: &[[f64; 2]], cfg: &LocalGoalConfig) -> Result<LocalGoa
         // One pose means "go there" (a `goal_pose`, or a planner's path when start and goal coincide): the
         // straight line from the robot, with the carrot `lookahead_distance` along it as on any path.
         let d = last[0].hypot(last[1]);
-        let f = if d > cfg.lookahead_distance { cfg.lookahead_distance / d } else { 1.0 };
         return Ok(LocalGoal {
-            goal: [last[0] * f, last[1] * f],
+            goal: carrot_toward(last, cfg.lookahead_distance),
             final_position: last,
             remaining_length: d,
             cross_track: 0.0,

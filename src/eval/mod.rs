@@ -129,12 +129,10 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
     loop {
         env.observe(&mut obs);
         if let Some(l) = opts.goal_lookahead {
+            // The node's carrot on the straight line to the goal (`accept_goal_pose`).
             let g = &mut obs[msg_bridge::contract::GOAL_OFFSET..msg_bridge::contract::GOAL_OFFSET + 2];
-            let d = g[0].hypot(g[1]);
-            if d > l {
-                g[0] *= l / d;
-                g[1] *= l / d;
-            }
+            let c = msg_bridge::path::carrot_toward([g[0] as f64, g[1] as f64], l as f64);
+            g.copy_from_slice(&[c[0] as f32, c[1] as f32]);
         }
         // What the planner does at each tick: the position before the action, at the tick's time.
         let p = env.position();

@@ -146,8 +146,7 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
     pub fn on_goal_pose(&mut self, planner: &mut impl PlannerCore, pose: msgs::PoseStamped) -> Option<String> {
         let p = pose.pose.position;
         let said = format!("goal_pose: driving straight toward ({:.2}, {:.2}) in {}", p.x, p.y, pose.header.frame_id);
-        let path = msgs::Path { header: pose.header.clone(), poses: vec![pose] };
-        self.topic_plan(planner, path, "goal_pose", Some(said))
+        self.topic_plan(planner, msg_bridge::path::goal_as_path(pose), "goal_pose", Some(said))
     }
 
     /// Topic mode from a path on `topic`; `accepted` is what to log when it is taken.

@@ -602,8 +602,7 @@ pub fn run_with(
                     decode_as::<PathMsg>(data, topic, index, lt, "plan")?
                 } else {
                     // The node's `accept_goal_pose`: a one-pose path, the straight line from the robot.
-                    let g = decode_as::<PoseStamped>(data, topic, index, lt, "goal-pose")?;
-                    PathMsg { header: g.header.clone(), poses: vec![g] }
+                    msg_bridge::path::goal_as_path(decode_as::<PoseStamped>(data, topic, index, lt, "goal-pose")?)
                 };
                 plans_received += 1;
                 if let Err(e) = planner.set_plan(p) {
