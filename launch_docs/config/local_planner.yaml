@@ -39,9 +39,11 @@ dfps_nav_local_planner:
     # follow_path: abort with NO_VALID_CONTROL / TF_ERROR after this long without a valid command, s.
     failure_tolerance: 0.5
     # follow_path: abort with CONTROLLER_TIMED_OUT if the goal is not reached in this time (0 = never), s.
+    # A path on plan or goal_pose is given up (the robot stops) after as long.
     goal_timeout: 0.0
     # follow_path: abort with FAILED_TO_MAKE_PROGRESS if, while driving, the distance to the goal has not
-    # shrunk by progress_distance for this long (0 = off; Nav2's progress checker uses 10 s), s.
+    # shrunk by progress_distance for this long (0 = off; Nav2's progress checker uses 10 s), s. A path on
+    # plan or goal_pose is given up likewise; replans to the same goal do not restart either clock.
     progress_timeout: 0.0
     # How much closer to the goal counts as progress, m.
     progress_distance: 0.25

@@ -53,18 +53,92 @@ pub struct TickOutput<H> {
 enum Mode<H> {
     /// No goal, or the last one ended.
     Idle,
-    /// Following a path received on the `plan` topic.
-    Topic,
+    /// Following a path received on the `plan` or `goal_pose` topic.
+    Topic {
+        /// Where the path ends.
+        goal: TopicGoal,
+        /// Started at the first tick after the goal arrived (the topic callbacks have no clock).
+        clock: Option<GoalClock>,
+    },
     /// Executing a `follow_path` goal.
     Action {
         goal: H,
-        started: f64,
+        clock: GoalClock,
         /// Since when the planner has produced no valid control (stale inputs, TF, invalid input).
         failing_since: Option<f64>,
-        /// The progress checkpoint `(time, distance to goal)`: reset whenever the distance has shrunk by
-        /// `progress_distance`, and cleared while the robot is stopped (progress is measured while driving).
-        progress: Option<(f64, f64)>,
     },
+}
+
+/// The end of a topic-mode path, so that Nav2's planner republishing a path to the same goal (about once a
+/// second) keeps the goal's clocks running, and a goal given up on is not taken up again by its next replan.
+#[derive(Debug, Clone, PartialEq)]
+struct TopicGoal {
+    frame: String,
+    xy: [f64; 2],
+}
+
+impl TopicGoal {
+    fn of(path: &msgs::Path) -> Self {
+        let last = path.poses.last().map(|p| p.pose.position).unwrap_or_default();
+        Self { frame: path.header.frame_id.clone(), xy: [last.x, last.y] }
+    }
+
+    /// Same frame and within `tolerance` m: a replan, not a new goal.
+    fn same_as(&self, other: &TopicGoal, tolerance: f64) -> bool {
+        self.frame == other.frame && (self.xy[0] - other.xy[0]).hypot(self.xy[1] - other.xy[1]) <= tolerance
+    }
+}
+
+/// The clocks behind `goal_timeout` and `progress_timeout`, shared by action goals and topic mode.
+#[derive(Debug, Clone, Copy)]
+struct GoalClock {
+    started: f64,
+    /// The progress checkpoint `(time, distance to goal)`: reset whenever the distance has shrunk by
+    /// `progress_distance`, and cleared while the robot is stopped (progress is measured while driving).
+    progress: Option<(f64, f64)>,
+}
+
+impl GoalClock {
+    fn new(now: f64) -> Self {
+        Self { started: now, progress: None }
+    }
+
+    /// A tick that drove, `distance` m from the goal: the limit it ran into, if any, as `(error code, why)`.
+    fn on_drive(&mut self, limits: &GoalLimits, distance: f64, now: f64) -> Option<(u16, String)> {
+        let (t0, d0) = *self.progress.get_or_insert((now, distance));
+        if distance <= d0 - limits.progress_distance {
+            self.progress = Some((now, distance));
+        } else if limits.progress_timeout > 0.0 && now - t0 > limits.progress_timeout {
+            // Nav2's progress checker, folded into the controller it replaces: the BT then runs its recovery
+            // (back up, spin, replan) instead of waiting for the goal timeout.
+            return Some((
+                FollowPathResult::FAILED_TO_MAKE_PROGRESS,
+                format!(
+                    "no progress: {distance:.2} m from the goal, {d0:.2} m {:.1} s ago (progress_distance = {} m, \
+                     progress_timeout = {} s)",
+                    now - t0,
+                    limits.progress_distance,
+                    limits.progress_timeout
+                ),
+            ));
+        }
+        self.timed_out(limits, now)
+    }
+
+    /// A tick that stopped: the progress clock restarts at the next drive; only `goal_timeout` runs on.
+    fn on_stop(&mut self, limits: &GoalLimits, now: f64) -> Option<(u16, String)> {
+        self.progress = None;
+        self.timed_out(limits, now)
+    }
+
+    fn timed_out(&self, limits: &GoalLimits, now: f64) -> Option<(u16, String)> {
+        (limits.goal_timeout > 0.0 && now - self.started > limits.goal_timeout).then(|| {
+            (
+                FollowPathResult::CONTROLLER_TIMED_OUT,
+                format!("goal not reached within goal_timeout = {} s", limits.goal_timeout),
+            )
+        })
+    }
 }
 
 /// Limits that decide when an action goal fails.
@@ -92,17 +166,6 @@ impl GoalLimits {
     }
 }
 
-/// The `goal_timeout` abort of `goal` (started at `started`), if that much time has passed by `now`.
-fn timed_out<H>(limits: &GoalLimits, goal: H, started: f64, now: f64) -> Option<Finished<H>> {
-    (limits.goal_timeout > 0.0 && now - started > limits.goal_timeout).then(|| Finished {
-        goal,
-        end: GoalEnd::Aborted {
-            code: FollowPathResult::CONTROLLER_TIMED_OUT,
-            message: format!("goal not reached within goal_timeout = {} s", limits.goal_timeout),
-        },
-    })
-}
-
 /// The control state machine.
 #[derive(Debug)]
 pub struct Controller<H> {
@@ -113,12 +176,22 @@ pub struct Controller<H> {
     last_status: String,
     /// The "ignoring `plan`" message was logged for the current goal.
     plan_ignored_logged: bool,
+    /// The topic-mode goal last given up (`goal_timeout` / `progress_timeout`): paths to it on `plan` are
+    /// ignored until another goal comes, or the same one on `goal_pose` (a person asking again).
+    abandoned: Option<TopicGoal>,
 }
 
 impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
     /// Idle controller.
     pub fn new(limits: GoalLimits) -> Self {
-        Self { mode: Mode::Idle, limits, owe_stop: false, last_status: String::new(), plan_ignored_logged: false }
+        Self {
+            mode: Mode::Idle,
+            limits,
+            owe_stop: false,
+            last_status: String::new(),
+            plan_ignored_logged: false,
+            abandoned: None,
+        }
     }
 
     /// The active action goal, if any.
@@ -135,51 +208,69 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
     }
 
     /// A path arrived on the `plan` topic. Ignored while an action goal runs (the action owns the robot);
-    /// an empty path clears the plan and stops the robot.
+    /// an empty path clears the plan and stops the robot. A path that ends where the current one does (within
+    /// `progress_distance`) is a replan: the goal's `goal_timeout` and `progress_timeout` clocks run on.
     pub fn on_plan_topic(&mut self, planner: &mut impl PlannerCore, path: msgs::Path) -> Option<String> {
-        self.topic_plan(planner, path, "plan", None)
+        if let Some(gone) = &self.abandoned {
+            if !path.poses.is_empty() && TopicGoal::of(&path).same_as(gone, self.limits.progress_distance) {
+                return (!std::mem::replace(&mut self.plan_ignored_logged, true)).then(|| {
+                    "ignoring `plan` to the goal given up on; send a path to another goal or a goal_pose to try again"
+                        .to_string()
+                });
+            }
+        }
+        self.topic_plan(planner, path, "plan", None, true)
     }
 
     /// A pose on `goal_pose` (with `accept_goal_pose`): drive straight toward it in topic mode, as a one-pose
     /// path (the local goal is `lookahead_distance` along the line from the robot). Ignored while a
-    /// `follow_path` goal is active, like a path on `plan`.
+    /// `follow_path` goal is active, like a path on `plan`. Each pose is a new goal, with fresh clocks.
     pub fn on_goal_pose(&mut self, planner: &mut impl PlannerCore, pose: msgs::PoseStamped) -> Option<String> {
         let p = pose.pose.position;
         let said = format!("goal_pose: driving straight toward ({:.2}, {:.2}) in {}", p.x, p.y, pose.header.frame_id);
-        self.topic_plan(planner, msg_bridge::path::goal_as_path(pose), "goal_pose", Some(said))
+        self.topic_plan(planner, msg_bridge::path::goal_as_path(pose), "goal_pose", Some(said), false)
     }
 
-    /// Topic mode from a path on `topic`; `accepted` is what to log when it is taken.
+    /// Topic mode from a path on `topic`; `accepted` is what to log when it is taken. With `replan`, a path
+    /// to the current goal keeps its clocks; without, every path is a fresh start (even to a goal given up).
     fn topic_plan(
         &mut self,
         planner: &mut impl PlannerCore,
         path: msgs::Path,
         topic: &str,
         accepted: Option<String>,
+        replan: bool,
     ) -> Option<String> {
         if matches!(self.mode, Mode::Action { .. }) {
             // Nav2's planner republishes `plan` on every replan while bt_navigator runs the action: say it once.
             return (!std::mem::replace(&mut self.plan_ignored_logged, true))
                 .then(|| format!("ignoring `{topic}` while a follow_path goal is active"));
         }
+        let was_topic = matches!(self.mode, Mode::Topic { .. });
         if path.poses.is_empty() {
             planner.clear_plan();
-            if matches!(self.mode, Mode::Topic) {
-                self.owe_stop = true;
-            }
+            self.owe_stop |= was_topic;
             self.mode = Mode::Idle;
             return Some(format!("empty path on `{topic}`: stopping"));
         }
+        let goal = TopicGoal::of(&path);
         match planner.set_plan(path) {
             Ok(()) => {
-                self.mode = Mode::Topic;
+                self.abandoned = None;
+                self.plan_ignored_logged = false;
+                // A replan to the same goal keeps its clocks; a new goal starts them at the next tick.
+                let clock = match &self.mode {
+                    Mode::Topic { goal: g, clock } if replan && g.same_as(&goal, self.limits.progress_distance) => {
+                        *clock
+                    }
+                    _ => None,
+                };
+                self.mode = Mode::Topic { goal, clock };
                 accepted
             }
             Err(e) => {
                 planner.clear_plan();
-                if matches!(self.mode, Mode::Topic) {
-                    self.owe_stop = true;
-                }
+                self.owe_stop |= was_topic;
                 self.mode = Mode::Idle;
                 Some(format!("rejected {topic}: {e}"))
             }
@@ -208,7 +299,7 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
         }
         let res = if path.poses.is_empty() { Err("the path has no poses".to_string()) } else { planner.set_plan(path) };
         match res {
-            Ok(()) => self.mode = Mode::Action { goal, started: now, failing_since: None, progress: None },
+            Ok(()) => self.mode = Mode::Action { goal, clock: GoalClock::new(now), failing_since: None },
             Err(e) => {
                 planner.clear_plan();
                 self.owe_stop |= self.is_active();
@@ -260,6 +351,10 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
             self.status(&mut out, "idle", || "idle: waiting for a path on `plan` or a follow_path goal".into());
             return out;
         }
+        let limits = self.limits;
+        // The limit the goal ran into this tick, `(error code, why)`: an action goal is aborted with it, a
+        // topic-mode path given up.
+        let mut limit_hit = None;
         let decision = planner.step(now);
         match decision {
             Decision::Drive(cmd) => {
@@ -276,36 +371,17 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                 } else {
                     self.status(&mut out, "driving", || "driving".into());
                 }
-                if let Mode::Action { goal, started, ref mut failing_since, ref mut progress } = self.mode {
-                    *failing_since = None;
-                    let d = cmd.distance_to_goal;
-                    out.feedback = Some((goal, d as f32, cmd.speed));
-                    let (t0, d0) = *progress.get_or_insert((now, d));
-                    let stalled = self.limits.progress_timeout > 0.0 && now - t0 > self.limits.progress_timeout;
-                    if d <= d0 - self.limits.progress_distance {
-                        *progress = Some((now, d));
-                    } else if stalled {
-                        // Nav2's progress checker, folded into the controller it replaces: the BT then runs
-                        // its recovery (back up, spin, replan) instead of waiting for the goal timeout.
-                        out.finished = Some(Finished {
-                            goal,
-                            end: GoalEnd::Aborted {
-                                code: FollowPathResult::FAILED_TO_MAKE_PROGRESS,
-                                message: format!(
-                                    "no progress: {:.2} m from the goal, {:.2} m {:.1} s ago (progress_distance = \
-                                     {} m, progress_timeout = {} s)",
-                                    d,
-                                    d0,
-                                    now - t0,
-                                    self.limits.progress_distance,
-                                    self.limits.progress_timeout
-                                ),
-                            },
-                        });
+                let d = cmd.distance_to_goal;
+                match &mut self.mode {
+                    Mode::Action { goal, clock, failing_since } => {
+                        *failing_since = None;
+                        out.feedback = Some((*goal, d as f32, cmd.speed));
+                        limit_hit = clock.on_drive(&limits, d, now);
                     }
-                    if out.finished.is_none() {
-                        out.finished = timed_out(&self.limits, goal, started, now);
+                    Mode::Topic { clock, .. } => {
+                        limit_hit = clock.get_or_insert(GoalClock::new(now)).on_drive(&limits, d, now);
                     }
+                    Mode::Idle => {}
                 }
             }
             Decision::Stop(reason) => {
@@ -313,23 +389,27 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                 // Keyed by the reason's kind, so a stale scan whose age grows every tick is logged once.
                 self.status(&mut out, reason.label(), || format!("stopped: {reason}"));
                 match (&mut self.mode, &reason) {
-                    (Mode::Topic, StopReason::GoalReached) => {
+                    (Mode::Topic { .. }, StopReason::GoalReached) => {
                         planner.clear_plan();
                         self.mode = Mode::Idle;
+                    }
+                    (Mode::Topic { clock, .. }, _) => {
+                        // Stopped for a fault: the path waits for the inputs to come back, within goal_timeout.
+                        limit_hit = clock.get_or_insert(GoalClock::new(now)).on_stop(&limits, now);
                     }
                     (Mode::Action { goal, .. }, StopReason::GoalReached) => {
                         out.finished = Some(Finished { goal: *goal, end: GoalEnd::Succeeded });
                         out.feedback = Some((*goal, 0.0, 0.0));
                     }
-                    (Mode::Action { goal, started, failing_since, progress }, r) => {
-                        *progress = None;
+                    (Mode::Action { goal, clock, failing_since }, r) => {
                         let since = *failing_since.get_or_insert(now);
                         let code = match r {
                             StopReason::Tf(_) => FollowPathResult::TF_ERROR,
                             StopReason::NoPlan | StopReason::InvalidPlan(_) => FollowPathResult::INVALID_PATH,
                             _ => FollowPathResult::NO_VALID_CONTROL,
                         };
-                        if now - since >= self.limits.failure_tolerance {
+                        limit_hit = clock.on_stop(&limits, now);
+                        if now - since >= limits.failure_tolerance {
                             out.finished = Some(Finished {
                                 goal: *goal,
                                 end: GoalEnd::Aborted {
@@ -337,16 +417,36 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                                     message: format!(
                                         "no valid control for {:.2} s (failure_tolerance = {} s): {r}",
                                         now - since,
-                                        self.limits.failure_tolerance
+                                        limits.failure_tolerance
                                     ),
                                 },
                             });
-                        } else {
-                            out.finished = timed_out(&self.limits, *goal, *started, now);
                         }
                     }
-                    _ => {}
+                    (Mode::Idle, _) => {}
                 }
+            }
+        }
+        if let Some((code, message)) = limit_hit {
+            match std::mem::replace(&mut self.mode, Mode::Idle) {
+                Mode::Action { goal, .. } => {
+                    out.finished.get_or_insert(Finished { goal, end: GoalEnd::Aborted { code, message } });
+                }
+                Mode::Topic { goal, .. } => {
+                    out.log = Some(format!(
+                        "giving up the path to ({:.2}, {:.2}) in {}: {message}; stopped. Send a path to another \
+                         goal, or a goal_pose, to try again",
+                        goal.xy[0], goal.xy[1], goal.frame
+                    ));
+                    self.last_status = "gave up".into();
+                    self.plan_ignored_logged = false;
+                    self.abandoned = Some(goal);
+                    planner.clear_plan();
+                    if out.cmd_vel != Some([0.0, 0.0]) {
+                        out.cmd_vel = Some([0.0, 0.0]);
+                    }
+                }
+                Mode::Idle => {}
             }
         }
         if out.finished.is_some() {
@@ -542,6 +642,78 @@ mod tests {
         let mut c = Controller::<u32>::new(LIM);
         c.on_new_goal(&mut p, 3, path(), 0.0);
         assert!(c.tick(&mut p, 0.0).finished.is_none() && c.tick(&mut p, 1000.0).finished.is_none());
+    }
+
+    fn path_to(x: f64, y: f64) -> msgs::Path {
+        let mut pose = msgs::PoseStamped::default();
+        pose.pose.position.x = x;
+        pose.pose.position.y = y;
+        let header = msgs::Header { frame_id: "map".into(), ..Default::default() };
+        msgs::Path { header, poses: vec![pose] }
+    }
+
+    #[test]
+    fn topic_mode_gives_up_without_progress_and_ignores_replans_to_that_goal() {
+        let lim = GoalLimits { progress_timeout: 5.0, ..LIM };
+        let mut p = Scripted { next: Some(drive_at(0.9)), ..Default::default() };
+        let mut c = Controller::<u32>::new(lim);
+        c.on_plan_topic(&mut p, path_to(1.0, 0.0));
+        for t in 0..=5 {
+            assert_eq!(c.tick(&mut p, f64::from(t)).cmd_vel, Some([0.3, 0.0]), "still driving at {t} s");
+        }
+        let o = c.tick(&mut p, 5.5);
+        assert_eq!(o.cmd_vel, Some([0.0, 0.0]), "giving up stops the robot in the same tick");
+        let log = o.log.expect("giving up is logged");
+        assert!(log.contains("giving up the path to (1.00, 0.00) in map") && log.contains("no progress"), "{log}");
+        assert!(!c.is_active() && !p.plan, "the plan is cleared");
+        assert_eq!(c.tick(&mut p, 5.6).cmd_vel, None, "then silent");
+        // Nav2's planner republishing the same goal (a few cm off) does not start the robot again; said once.
+        let said = c.on_plan_topic(&mut p, path_to(1.02, 0.0)).expect("the ignored replan is said");
+        assert!(said.contains("given up"), "{said}");
+        assert_eq!(c.on_plan_topic(&mut p, path_to(1.0, 0.0)), None);
+        assert!(!c.is_active());
+        assert_eq!(c.tick(&mut p, 6.0).cmd_vel, None);
+        // Another goal drives again, and so does the same goal asked for on goal_pose.
+        c.on_plan_topic(&mut p, path_to(2.0, 0.0));
+        assert!(c.is_active());
+        assert_eq!(c.tick(&mut p, 7.0).cmd_vel, Some([0.3, 0.0]));
+        assert!(c.tick(&mut p, 12.5).log.unwrap().contains("giving up the path to (2.00, 0.00)"));
+        let mut pose = msgs::PoseStamped::default();
+        pose.header.frame_id = "map".into();
+        pose.pose.position.x = 2.0;
+        c.on_goal_pose(&mut p, pose);
+        assert!(c.is_active());
+        assert_eq!(c.tick(&mut p, 13.0).cmd_vel, Some([0.3, 0.0]), "goal_pose retries a goal given up");
+    }
+
+    #[test]
+    fn topic_mode_goal_timeout_runs_on_through_replans_and_restarts_for_a_new_goal() {
+        let lim = GoalLimits { goal_timeout: 5.0, ..LIM };
+        let mut p = Scripted { next: Some(drive(0.2)), ..Default::default() };
+        let mut c = Controller::<u32>::new(lim);
+        c.on_plan_topic(&mut p, path_to(1.0, 1.0));
+        assert!(c.tick(&mut p, 0.0).log.is_some());
+        c.on_plan_topic(&mut p, path_to(1.0, 1.0));
+        // A stale scan stops the robot; the topic path waits for it (no failure_tolerance), the clock runs on.
+        p.next = Some(Decision::Stop(StopReason::StaleScan(0.5)));
+        assert_eq!(c.tick(&mut p, 3.0).cmd_vel, Some([0.0, 0.0]));
+        assert!(c.is_active(), "a fault in topic mode stops the robot but keeps the path");
+        p.next = Some(drive(0.2));
+        assert_eq!(c.tick(&mut p, 4.9).cmd_vel, Some([0.2, 0.0]));
+        let o = c.tick(&mut p, 5.1);
+        assert_eq!(o.cmd_vel, Some([0.0, 0.0]));
+        assert!(o.log.unwrap().contains("goal_timeout = 5 s"), "the replan at 0 s did not restart the clock");
+        // A new goal: a fresh 5 s, started at its first tick.
+        c.on_plan_topic(&mut p, path_to(-1.0, 0.0));
+        assert_eq!(c.tick(&mut p, 6.0).cmd_vel, Some([0.2, 0.0]));
+        assert_eq!(c.tick(&mut p, 10.9).cmd_vel, Some([0.2, 0.0]));
+        assert_eq!(c.tick(&mut p, 11.1).cmd_vel, Some([0.0, 0.0]));
+        assert!(!c.is_active());
+        // Off (both 0, the defaults): a topic path is followed for as long as it takes.
+        let mut c = Controller::<u32>::new(LIM);
+        c.on_plan_topic(&mut p, path_to(1.0, 1.0));
+        assert_eq!(c.tick(&mut p, 0.0).cmd_vel, Some([0.2, 0.0]));
+        assert_eq!(c.tick(&mut p, 1.0e4).cmd_vel, Some([0.2, 0.0]));
     }
 
     #[test]

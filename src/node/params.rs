@@ -57,11 +57,12 @@ pub struct NodeParams {
     pub enable_stamped_cmd_vel: bool,
     /// A `follow_path` goal that sees no valid control for this long is aborted, s.
     pub failure_tolerance: f64,
-    /// A `follow_path` goal not reached within this time is aborted (0: no limit), s.
+    /// A `follow_path` goal not reached within this time is aborted (0: no limit), s. A path on `plan` or
+    /// `goal_pose` is given up (the robot stops) after as long.
     pub goal_timeout: f64,
     /// A `follow_path` goal whose remaining distance has not shrunk by `progress_distance` for this long is
     /// aborted with FAILED_TO_MAKE_PROGRESS (0: off), s. The job of Nav2's progress checker, which this node
-    /// replaces along with the controller server.
+    /// replaces along with the controller server. A path on `plan` or `goal_pose` is given up likewise.
     pub progress_timeout: f64,
     /// Progress that resets the `progress_timeout` clock: this much less distance to the goal, m.
     pub progress_distance: f64,
@@ -247,13 +248,14 @@ impl NodeParams {
             },
             ParamSpec {
                 name: "goal_timeout",
-                doc: "follow_path aborts if the goal is not reached in this time (0 = no limit), s",
+                doc: "follow_path aborts (a plan/goal_pose path is given up) if the goal is not reached in this \
+                      time (0 = no limit), s",
                 default: f(d.goal_timeout),
             },
             ParamSpec {
                 name: "progress_timeout",
-                doc: "follow_path aborts (FAILED_TO_MAKE_PROGRESS) if the distance to the goal has not shrunk by \
-                      progress_distance in this time (0 = off), s",
+                doc: "follow_path aborts (FAILED_TO_MAKE_PROGRESS; a plan/goal_pose path is given up) if the \
+                      distance to the goal has not shrunk by progress_distance in this time (0 = off), s",
                 default: f(d.progress_timeout),
             },
             ParamSpec {
