@@ -213,13 +213,18 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
     pub fn on_plan_topic(&mut self, planner: &mut impl PlannerCore, path: msgs::Path) -> Option<String> {
         if let Some(gone) = &self.abandoned {
             if !path.poses.is_empty() && TopicGoal::of(&path).same_as(gone, self.limits.progress_distance) {
-                return (!std::mem::replace(&mut self.plan_ignored_logged, true)).then(|| {
+                return self.say_ignored_once(|| {
                     "ignoring `plan` to the goal given up on; send a path to another goal or a goal_pose to try again"
                         .to_string()
                 });
             }
         }
         self.topic_plan(planner, path, "plan", None, true)
+    }
+
+    /// `message()` the first time a topic path is ignored for the current goal, then `None`: Nav2 republishes.
+    fn say_ignored_once(&mut self, message: impl FnOnce() -> String) -> Option<String> {
+        (!std::mem::replace(&mut self.plan_ignored_logged, true)).then(message)
     }
 
     /// A pose on `goal_pose` (with `accept_goal_pose`): drive straight toward it in topic mode, as a one-pose
@@ -243,8 +248,7 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
     ) -> Option<String> {
         if matches!(self.mode, Mode::Action { .. }) {
             // Nav2's planner republishes `plan` on every replan while bt_navigator runs the action: say it once.
-            return (!std::mem::replace(&mut self.plan_ignored_logged, true))
-                .then(|| format!("ignoring `{topic}` while a follow_path goal is active"));
+            return self.say_ignored_once(|| format!("ignoring `{topic}` while a follow_path goal is active"));
         }
         let was_topic = matches!(self.mode, Mode::Topic { .. });
         if path.poses.is_empty() {
@@ -442,9 +446,7 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                     self.plan_ignored_logged = false;
                     self.abandoned = Some(goal);
                     planner.clear_plan();
-                    if out.cmd_vel != Some([0.0, 0.0]) {
-                        out.cmd_vel = Some([0.0, 0.0]);
-                    }
+                    out.cmd_vel = Some([0.0, 0.0]);
                 }
                 Mode::Idle => {}
             }
