@@ -707,6 +707,17 @@ fn run(cli: Cli) -> Result<(), String> {
                 );
                 println!("  SR  {:5.1}%  (95% CI {:.1}–{:.1})", pct(m.sr), pct(m.sr_ci[0]), pct(m.sr_ci[1]));
                 println!("  CR  {:5.1}%  (95% CI {:.1}–{:.1})", pct(m.cr), pct(m.cr_ci[0]), pct(m.cr_ci[1]));
+                let c = &r.collisions;
+                if m.cr > 0.0 {
+                    println!(
+                        "      (wall {:.1}%, disc {:.1}%, trap {:.1}%, moving disc {:.1}% + ran down while not closing {:.1}%)",
+                        pct(c.wall),
+                        pct(c.disc),
+                        pct(c.trap),
+                        pct(c.dynamic),
+                        pct(c.dynamic_run_down)
+                    );
+                }
                 let t = &r.timeouts;
                 println!(
                     "  timeout {:5.1}%  (parked {:.1}%, confined {:.1}%, wandering {:.1}%{})",

@@ -45,6 +45,8 @@ pub mod keys {
     pub const DT: &str = "dt";
     /// Velocity damping per step; files written before it existed lack the key and were trained with 0.
     pub const DRAG: &str = "drag";
+    /// LiDAR frames per observation; files written before it existed lack the key and have 1.
+    pub const SCAN_HISTORY: &str = "scan_history";
     /// Observation length.
     pub const OBS_DIM: &str = "obs_dim";
     /// Comma-separated actor widths, e.g. `184,256,256,128,2`.
@@ -249,6 +251,7 @@ impl PolicyModel {
             (keys::A_MAX, c.a_max.to_string()),
             (keys::DT, c.dt.to_string()),
             (keys::DRAG, c.drag.to_string()),
+            (keys::SCAN_HISTORY, c.scan_history.to_string()),
             (keys::OBS_DIM, c.obs_dim().to_string()),
             (keys::LAYER_SIZES, sizes),
             (keys::ACTIVATION, self.actor.activation.as_str().to_string()),
@@ -313,13 +316,29 @@ impl PolicyModel {
             dt: num(keys::DT, get(keys::DT)?, path)?,
             // Optional: every model exported before the key existed was trained without drag.
             drag: meta.get(keys::DRAG).map(|v| num(keys::DRAG, v, path)).transpose()?.unwrap_or(0.0),
+            // Optional too: files from before it existed see one LiDAR frame.
+            scan_history: meta
+                .get(keys::SCAN_HISTORY)
+                .map(|v| num(keys::SCAN_HISTORY, v, path))
+                .transpose()?
+                .unwrap_or(1),
         };
+        if !(1..=msg_bridge::contract::MAX_SCAN_HISTORY).contains(&contract.scan_history) {
+            return Err(invalid(format!(
+                "metadata `scan_history` = {} must be in 1..={}",
+                contract.scan_history,
+                msg_bridge::contract::MAX_SCAN_HISTORY
+            )));
+        }
         if !msg_bridge::contract::DRAG_RANGE.contains(&contract.drag) {
             return Err(invalid(format!("metadata `drag` = {} must be in [0, 1)", contract.drag)));
         }
         let obs_dim: usize = num(keys::OBS_DIM, get(keys::OBS_DIM)?, path)?;
         if obs_dim != contract.obs_dim() {
-            return Err(invalid(format!("obs_dim {obs_dim} does not match n_beams {} (+4)", contract.n_beams)));
+            return Err(invalid(format!(
+                "obs_dim {obs_dim} does not match n_beams {} × scan_history {} (+4)",
+                contract.n_beams, contract.scan_history
+            )));
         }
         let sizes: Vec<usize> = get(keys::LAYER_SIZES)?
             .split(',')
@@ -493,6 +512,38 @@ mod tests {
         m.save(&p).unwrap();
         let e = PolicyModel::load(&p).unwrap_err().to_string();
         assert!(e.contains("drag"), "{e}");
+    }
+
+    #[test]
+    fn scan_history_travels_in_the_file_and_files_without_it_read_as_one_frame() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m.safetensors");
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(6);
+        let c = ObservationContract { scan_history: 2, ..Default::default() };
+        let mut m = model();
+        m.actor = Mlp::new(&[c.obs_dim(), 16, 2], Activation::Tanh, 1.0, &mut rng);
+        m.obs_mean = vec![0.0; c.obs_dim()];
+        m.obs_var = vec![1.0; c.obs_dim()];
+        m.contract = c;
+        m.save(&p).unwrap();
+        let l = PolicyModel::load(&p).unwrap();
+        assert_eq!((l.contract.scan_history, l.actor.inputs()), (2, 364));
+        // The node's one-frame contract is refused with both contracts named.
+        assert!(matches!(l.check_contract(&ObservationContract::default()), Err(ModelError::ContractMismatch { .. })));
+        // A file without the key is a one-frame model: here its 364 inputs then contradict obs_dim 184.
+        let bytes = std::fs::read(&p).unwrap();
+        let (_, header) = SafeTensors::read_metadata(&bytes).unwrap();
+        let mut meta = header.metadata().clone().unwrap();
+        assert_eq!(meta.remove(keys::SCAN_HISTORY).as_deref(), Some("2"));
+        let st = SafeTensors::deserialize(&bytes).unwrap();
+        std::fs::write(&p, safetensors::serialize(st.tensors(), Some(meta)).unwrap()).unwrap();
+        let e = PolicyModel::load(&p).unwrap_err().to_string();
+        assert!(e.contains("obs_dim 364") && e.contains("scan_history 1"), "{e}");
+        // Out of range.
+        m.contract.scan_history = 0;
+        m.save(&p).unwrap();
+        let e = PolicyModel::load(&p).unwrap_err().to_string();
+        assert!(e.contains("scan_history"), "{e}");
     }
 
     #[test]

@@ -238,3 +238,40 @@ fn stall_escape_samples_the_policy_only_while_the_robot_is_stuck() {
     assert!(k >= 90, "the window restarted at the stop (tick 40): escape at tick {k}");
     assert_eq!(p.escapes(), 1);
 }
+
+#[test]
+fn a_model_that_stacks_scans_sees_the_previous_ticks_scan_behind_this_ones() {
+    // The goal-seeking actor widened to two LiDAR frames (364 inputs); its weights on the LiDAR are zero, so
+    // only the observation is under test.
+    let mut m = goal_seeking_model(2.0, 1.0);
+    m.contract.scan_history = 2;
+    let d = m.contract.obs_dim();
+    assert_eq!(d, 364);
+    let mut l = dfps_nav::nn::Layer::zeros(d, 2);
+    for (i, j) in [(0, 0), (1, 1)] {
+        l.w[[i, j]] = 2.0;
+    }
+    m.actor.layers = vec![l];
+    m.obs_mean = vec![0.0; d];
+    m.obs_var = vec![1.0; d];
+    let mut p = ready_planner(m);
+    // A wall 0.5 m away all round at first, then 0.3 m: the LiDAR block of the second tick is
+    // [0.3 …, 0.5 …].
+    let ring = |now, r: f32| scan(now, "laser", 360, -std::f32::consts::PI, std::f32::consts::TAU / 360.0, move |_| r);
+    let tick = |p: &mut Planner, now: f64, r: f32| {
+        feed(p, t(now), 0.0);
+        p.on_scan(&ring(t(now), r), t(now));
+        assert!(matches!(p.step(t(now)), Decision::Drive(_)), "drives at {now}");
+        p.last_observation().to_vec()
+    };
+    let o1 = tick(&mut p, 10.1, 0.5);
+    assert_eq!(o1[4..184], o1[184..], "the first tick repeats its scan into both frames");
+    let o2 = tick(&mut p, 10.2, 0.3);
+    assert!(o2[4..184].iter().zip(&o1[4..184]).all(|(a, b)| a < b), "newest frame first: the nearer wall");
+    assert_eq!(o2[184..], o1[4..184], "then the tick before");
+    // A stop (here the scan goes stale) forgets the frames: driving again starts from the new scan alone.
+    assert!(matches!(p.step(t(10.6)), Decision::Stop(_)));
+    let o3 = tick(&mut p, 10.7, 0.4);
+    assert_eq!(o3[4..184], o3[184..]);
+    assert!(o3[4..184].iter().zip(&o2[4..184]).all(|(a, b)| a > b));
+}

@@ -118,6 +118,46 @@ fn auto_reset_keeps_the_final_observation_and_records_the_episode() {
     assert!(seen > 0);
 }
 
+#[test]
+fn stacked_scans_hold_the_previous_steps_scans_whether_or_not_each_step_was_observed() {
+    use dfps_nav::sim::lidar::Lidar;
+    let mut cfg = SimConfig::default();
+    cfg.contract.scan_history = 3;
+    let (n, d) = (cfg.contract.n_beams, cfg.contract.obs_dim());
+    assert_eq!(d, 4 + 3 * n);
+    let lidar = Lidar::new(n, cfg.contract.lidar_range);
+    let scan_at = |env: &Env| {
+        let mut s = vec![0.0; n];
+        lidar.scan(env.world(), env.position()[0], env.position()[1], &mut s);
+        s
+    };
+    let mut env = Env::new(&cfg, Scenario::Dynamic, 5, 0).unwrap();
+    let mut obs = vec![0.0; d];
+    // An episode's first observation repeats its first scan into the older frames.
+    env.observe(&mut obs);
+    let s0 = scan_at(&env);
+    for k in 0..3 {
+        assert_eq!(obs[4 + k * n..4 + (k + 1) * n], s0[..]);
+    }
+    // Observed every step: frame k is the scan of k steps ago (discs moved in between).
+    env.step([0.5, 0.2]);
+    let s1 = scan_at(&env);
+    env.observe(&mut obs);
+    assert_eq!((&obs[4..4 + n], &obs[4 + n..4 + 2 * n], &obs[4 + 2 * n..]), (&s1[..], &s0[..], &s0[..]));
+    // Not observed at one step: the frame of that step is still the scan from where the agent stood.
+    env.step([0.5, 0.2]);
+    let s2 = scan_at(&env);
+    env.step([0.5, 0.2]);
+    let s3 = scan_at(&env);
+    env.observe(&mut obs);
+    assert_eq!((&obs[4..4 + n], &obs[4 + n..4 + 2 * n], &obs[4 + 2 * n..]), (&s3[..], &s2[..], &s1[..]));
+    assert_ne!(s3, s1, "the agent and the discs moved");
+    // A new episode starts its frames afresh.
+    env.reset_next().unwrap();
+    env.observe(&mut obs);
+    assert_eq!(obs[4..4 + n], obs[4 + 2 * n..]);
+}
+
 // ---- reward ranking ----------------------------------------------------------------------------------
 
 /// A fixed, open world: start (−0.6, −0.3), goal (0.6, −0.3), one disc up and to the right of the start.

@@ -12,6 +12,10 @@
 //! | `0..2`           | goal position relative to the robot, `[x, y]` in metres        |
 //! | `2..4`           | robot velocity `[v_x, v_y]` in m/s                             |
 //! | `4..4+n_beams`   | LiDAR range of beam `i` at angle `i·2π/n_beams` CCW from +x, clipped to `lidar_range` |
+//! | `4+k·n_beams..`  | with `scan_history` > 1: the scan of `k` control periods ago, `k = 1..scan_history`, same layout |
+//!
+//! The older frames are what lets a policy see which way a moving obstacle is going: one frame shows where a
+//! disc is, two show where it is heading. The paper's contract is one frame (`scan_history = 1`).
 
 use serde::{Deserialize, Serialize};
 
@@ -33,6 +37,8 @@ pub const LIDAR_OFFSET: usize = VEL_OFFSET + VEL_DIM;
 pub const OBS_DIM: usize = LIDAR_OFFSET + N_BEAMS;
 /// Action: a 2-D body-frame acceleration `[a_x, a_y]` in m/s².
 pub const ACT_DIM: usize = 2;
+/// Most LiDAR frames an observation may stack ([`ObservationContract::scan_history`]).
+pub const MAX_SCAN_HISTORY: usize = 8;
 /// Valid [`ObservationContract::drag`]: below 0 the robot would speed up on its own, at 1 it could not move.
 pub const DRAG_RANGE: std::ops::Range<f32> = 0.0..1.0;
 
@@ -56,18 +62,26 @@ pub struct ObservationContract {
     /// step's acceleration is added, so with no action the robot coasts to a stop. VMAS, the paper's
     /// simulator, uses 0.25; 0 is a pure double integrator (every model exported before this field existed).
     pub drag: f32,
+    /// LiDAR frames in one observation, newest first, one control period apart (1..=[`MAX_SCAN_HISTORY`]).
+    /// The paper uses 1; every model exported before this field existed has 1.
+    pub scan_history: usize,
 }
 
 impl Default for ObservationContract {
     fn default() -> Self {
-        Self { n_beams: N_BEAMS, lidar_range: 1.0, v_max: 0.5, a_max: 1.0, dt: 0.1, drag: 0.0 }
+        Self { n_beams: N_BEAMS, lidar_range: 1.0, v_max: 0.5, a_max: 1.0, dt: 0.1, drag: 0.0, scan_history: 1 }
     }
 }
 
 impl ObservationContract {
     /// Length of one observation vector.
     pub fn obs_dim(&self) -> usize {
-        LIDAR_OFFSET + self.n_beams
+        LIDAR_OFFSET + self.scan_len()
+    }
+
+    /// Length of the LiDAR block: `n_beams · scan_history`.
+    pub fn scan_len(&self) -> usize {
+        self.n_beams * self.scan_history
     }
 
     /// Angle of beam `i` in radians, counter-clockwise from the body +x axis, in `[0, 2π)`.
@@ -80,11 +94,12 @@ impl ObservationContract {
         std::f32::consts::TAU / self.n_beams as f32
     }
 
-    /// Assemble an observation in place. `ranges` must hold `n_beams` values; each is clipped to
+    /// Assemble an observation in place. `ranges` must hold [`scan_len`](Self::scan_len) values (the newest
+    /// frame first, then the older ones, each `n_beams` long); each is clipped to
     /// `[0, lidar_range]` (NaN reads as `lidar_range`, the conservative "nothing seen" is *not* used for NaN by
     /// the ROS bridge, which handles invalid readings before calling this).
     pub fn write_observation(&self, goal_rel: [f32; 2], vel: [f32; 2], ranges: &[f32], out: &mut [f32]) {
-        assert_eq!(ranges.len(), self.n_beams, "ranges must have n_beams entries");
+        assert_eq!(ranges.len(), self.scan_len(), "ranges must have n_beams · scan_history entries");
         assert_eq!(out.len(), self.obs_dim(), "out must have obs_dim entries");
         out[GOAL_OFFSET..GOAL_OFFSET + GOAL_DIM].copy_from_slice(&goal_rel);
         out[VEL_OFFSET..VEL_OFFSET + VEL_DIM].copy_from_slice(&vel);
@@ -184,5 +199,25 @@ mod tests {
         assert_eq!(o[4], 0.5);
         assert_eq!(o[5], 1.0);
         assert_eq!(o[6], 1.0);
+    }
+
+    #[test]
+    fn scan_history_stacks_older_frames_after_the_newest() {
+        let c = ObservationContract { scan_history: 3, ..Default::default() };
+        assert_eq!((c.scan_len(), c.obs_dim()), (540, 544));
+        let r: Vec<f32> = (0..540)
+            .map(|i| {
+                if i < 180 {
+                    0.1
+                } else if i < 360 {
+                    0.2
+                } else {
+                    0.3
+                }
+            })
+            .collect();
+        let mut o = vec![0.0; 544];
+        c.write_observation([0.0, 0.0], [0.0, 0.0], &r, &mut o);
+        assert_eq!((o[4], o[183], o[184], o[364], o[543]), (0.1, 0.1, 0.2, 0.3, 0.3));
     }
 }

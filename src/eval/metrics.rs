@@ -1,6 +1,6 @@
 //! The paper's evaluation metrics (Section IV-A): SR, CR, SPL, SCT, with 95% Wilson intervals for the rates.
 
-use crate::sim::{EpisodeRecord, Outcome};
+use crate::sim::{EpisodeRecord, Outcome, World};
 use serde::{Deserialize, Serialize};
 
 /// Aggregate metrics over a set of episodes.
@@ -143,6 +143,93 @@ pub fn timeout_breakdown(timeouts: &[(TimeoutKind, f32)], episodes: usize) -> Ti
     }
 }
 
+/// What a collision was with: the nearest surface to the agent when the episode ended.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum CollisionKind {
+    /// The map's boundary wall.
+    Wall,
+    /// A static disc.
+    Disc,
+    /// A bar of an H-shaped trap.
+    Trap,
+    /// A moving disc the agent was driving towards.
+    Dynamic,
+    /// A moving disc that ran into an agent that was not closing on it (still, or moving away): a collision a
+    /// policy can only avoid by seeing where the disc is going, which one LiDAR frame does not show.
+    DynamicRunDown,
+}
+
+/// Speed (m/s) towards a moving disc below which the agent is taken as not closing on it.
+pub const RUN_DOWN_CLOSING_SPEED: f32 = 0.02;
+
+/// Classify a collision from the world at its end (dynamic discs where they were), the agent's position and
+/// its velocity.
+pub fn classify_collision(world: &World, pos: [f32; 2], vel: [f32; 2]) -> CollisionKind {
+    let [px, py] = pos;
+    let mut best = (crate::sim::geometry::boundary_distance(world.half_size, px, py), CollisionKind::Wall);
+    let mut consider = |d: f32, k: CollisionKind| {
+        if d < best.0 {
+            best = (d, k);
+        }
+    };
+    for disc in &world.discs {
+        consider(disc.surface_distance(px, py), CollisionKind::Disc);
+    }
+    for r in &world.rects {
+        consider(r.surface_distance(px, py), CollisionKind::Trap);
+    }
+    let mut nearest_dynamic = None;
+    for dd in &world.dynamic {
+        let d = dd.disc.surface_distance(px, py);
+        if d < best.0 {
+            best = (d, CollisionKind::Dynamic);
+            nearest_dynamic = Some(dd.disc);
+        }
+    }
+    match (best.1, nearest_dynamic) {
+        (CollisionKind::Dynamic, Some(disc)) => {
+            let (nx, ny) = (disc.x - px, disc.y - py);
+            let n = nx.hypot(ny).max(1e-6);
+            let closing = (vel[0] * nx + vel[1] * ny) / n;
+            if closing < RUN_DOWN_CLOSING_SPEED {
+                CollisionKind::DynamicRunDown
+            } else {
+                CollisionKind::Dynamic
+            }
+        }
+        (k, _) => k,
+    }
+}
+
+/// The collisions of an evaluation split by what was hit, as fractions of all episodes (they sum to
+/// [`Metrics::cr`]).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct CollisionBreakdown {
+    /// Into the boundary wall.
+    pub wall: f64,
+    /// Into a static disc.
+    pub disc: f64,
+    /// Into an H-trap bar.
+    pub trap: f64,
+    /// Into a moving disc the agent was driving towards.
+    pub dynamic: f64,
+    /// Run down by a moving disc while still or moving away from it ([`CollisionKind::DynamicRunDown`]).
+    pub dynamic_run_down: f64,
+}
+
+/// Split `collisions` (each collided episode's kind) over `episodes` episodes.
+pub fn collision_breakdown(collisions: &[CollisionKind], episodes: usize) -> CollisionBreakdown {
+    let nf = episodes.max(1) as f64;
+    let rate = |k: CollisionKind| collisions.iter().filter(|&&c| c == k).count() as f64 / nf;
+    CollisionBreakdown {
+        wall: rate(CollisionKind::Wall),
+        disc: rate(CollisionKind::Disc),
+        trap: rate(CollisionKind::Trap),
+        dynamic: rate(CollisionKind::Dynamic),
+        dynamic_run_down: rate(CollisionKind::DynamicRunDown),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -218,5 +305,33 @@ mod tests {
         let [lo, hi] = wilson_interval(0, 200);
         assert!(lo.abs() < 1e-12, "{lo}");
         assert!(hi > 0.015 && hi < 0.02, "{hi}");
+    }
+
+    #[test]
+    fn collisions_are_told_apart_by_what_was_hit() {
+        use crate::sim::geometry::{Disc, Rect};
+        use crate::sim::world::DynamicDisc;
+        let world = World {
+            half_size: 1.0,
+            discs: vec![Disc { x: 0.5, y: 0.5, r: 0.2 }],
+            rects: vec![Rect::new(-0.5, 0.5, 0.2, 0.04, 0.0)],
+            dynamic: vec![DynamicDisc { disc: Disc { x: 0.0, y: -0.5, r: 0.1 }, vx: 0.0, vy: 0.5 }],
+            start: [0.0; 2],
+            goal: [0.0; 2],
+        };
+        let still = [0.0, 0.0];
+        assert_eq!(classify_collision(&world, [0.97, -0.9], still), CollisionKind::Wall);
+        assert_eq!(classify_collision(&world, [0.5, 0.27], still), CollisionKind::Disc);
+        assert_eq!(classify_collision(&world, [-0.5, 0.45], still), CollisionKind::Trap);
+        // Just below the moving disc: driving up into it, standing, or backing away from it as it comes.
+        let p = [0.0, -0.63];
+        assert_eq!(classify_collision(&world, p, [0.0, 0.3]), CollisionKind::Dynamic);
+        assert_eq!(classify_collision(&world, p, still), CollisionKind::DynamicRunDown);
+        assert_eq!(classify_collision(&world, p, [0.0, -0.3]), CollisionKind::DynamicRunDown);
+        // Sideways past it: not closing.
+        assert_eq!(classify_collision(&world, p, [0.4, 0.0]), CollisionKind::DynamicRunDown);
+
+        let b = collision_breakdown(&[CollisionKind::Trap, CollisionKind::DynamicRunDown, CollisionKind::Trap], 10);
+        assert_eq!((b.trap, b.dynamic_run_down, b.dynamic, b.wall, b.disc), (0.2, 0.1, 0.0, 0.0, 0.0));
     }
 }

@@ -15,7 +15,9 @@ use rayon::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
 
-pub use metrics::{compute, wilson_interval, Metrics, TimeoutBreakdown, TimeoutKind};
+pub use metrics::{
+    compute, wilson_interval, CollisionBreakdown, CollisionKind, Metrics, TimeoutBreakdown, TimeoutKind,
+};
 
 /// Evaluation episodes use this environment index, far above any `VecEnv`'s, so `(seed, env, episode)`
 /// never coincides with a training episode and evaluation worlds are never training worlds.
@@ -96,6 +98,8 @@ pub struct EvalReport {
     pub policy: &'static str,
     /// How the timeouts ended: parked, confined (circling or dithering) or wandering.
     pub timeouts: TimeoutBreakdown,
+    /// What the collisions were with: wall, static disc, trap bar, or a moving disc (driven into, or run down).
+    pub collisions: CollisionBreakdown,
     /// Per-episode records, in episode order.
     #[serde(skip)]
     pub records: Vec<EpisodeRecord>,
@@ -106,6 +110,8 @@ struct Rollout {
     record: EpisodeRecord,
     /// For a timeout: how it ended, and the final distance to the goal.
     timeout: Option<(TimeoutKind, f32)>,
+    /// For a collision: what was hit.
+    collision: Option<CollisionKind>,
     world: World,
     agent: Vec<[f32; 2]>,
     dynamic: Vec<Vec<[f32; 2]>>,
@@ -159,7 +165,9 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
                 let (p, g) = (env.position(), world.goal);
                 (metrics::classify_timeout(&agent), (p[0] - g[0]).hypot(p[1] - g[1]))
             });
-            return Ok(Rollout { record, timeout, world, agent, dynamic });
+            let collision = (record.outcome == Outcome::Collision)
+                .then(|| metrics::classify_collision(env.world(), env.position(), env.velocity()));
+            return Ok(Rollout { record, timeout, collision, world, agent, dynamic });
         }
     }
 }
@@ -186,6 +194,7 @@ pub fn evaluate(model: &PolicyModel, opts: &EvalOptions) -> Result<EvalReport, E
     bar.finish_and_clear();
     let records: Vec<EpisodeRecord> = rollouts.iter().map(|r| r.record).collect();
     let timeouts: Vec<(TimeoutKind, f32)> = rollouts.iter().filter_map(|r| r.timeout).collect();
+    let collisions: Vec<CollisionKind> = rollouts.iter().filter_map(|r| r.collision).collect();
     if let Some(dir) = &opts.render_dir {
         render_rollouts(dir, opts, &rollouts)?;
     }
@@ -199,6 +208,7 @@ pub fn evaluate(model: &PolicyModel, opts: &EvalOptions) -> Result<EvalReport, E
             (false, false) => "mean",
         },
         timeouts: metrics::timeout_breakdown(&timeouts, records.len()),
+        collisions: metrics::collision_breakdown(&collisions, records.len()),
         records,
     })
 }

@@ -204,7 +204,8 @@ fn reserve<T>(n: usize) -> Option<Vec<T>> {
 #[derive(Debug, Clone)]
 pub struct CompactStore {
     capacity: usize,
-    n_beams: usize,
+    /// LiDAR values per sample: `n_beams · scan_history`.
+    lidar_len: usize,
     quant: LidarQuantizer,
     kind: ScalarKind,
     dense: Vec<f16>,
@@ -226,17 +227,17 @@ impl CompactStore {
             return Err(ReplayError::ZeroCapacity);
         }
         let quant = LidarQuantizer::new(contract.lidar_range)?;
-        let n_beams = contract.n_beams;
-        let per_sample = (DENSE_DIM + ACT_DIM) * 2 + n_beams + kind.bytes();
+        let lidar_len = contract.scan_len();
+        let per_sample = (DENSE_DIM + ACT_DIM) * 2 + lidar_len + kind.bytes();
         let alloc_err = || ReplayError::Alloc { capacity, gb: capacity as f64 * per_sample as f64 / 1e9 };
         let column = |n: usize| if kind.bytes() == n { capacity } else { 0 };
         Ok(Self {
             capacity,
-            n_beams,
+            lidar_len,
             quant,
             kind,
             dense: reserve(capacity.checked_mul(DENSE_DIM).ok_or_else(alloc_err)?).ok_or_else(alloc_err)?,
-            lidar: reserve(capacity.checked_mul(n_beams).ok_or_else(alloc_err)?).ok_or_else(alloc_err)?,
+            lidar: reserve(capacity.checked_mul(lidar_len).ok_or_else(alloc_err)?).ok_or_else(alloc_err)?,
             actions: reserve(capacity.checked_mul(ACT_DIM).ok_or_else(alloc_err)?).ok_or_else(alloc_err)?,
             signs: reserve(column(1)).ok_or_else(alloc_err)?,
             scalars: reserve(column(4)).ok_or_else(alloc_err)?,
@@ -273,7 +274,7 @@ impl CompactStore {
 
     /// Observation width.
     pub fn obs_dim(&self) -> usize {
-        LIDAR_OFFSET + self.n_beams
+        LIDAR_OFFSET + self.lidar_len
     }
 
     /// The LiDAR quantiser in use.
@@ -288,7 +289,7 @@ impl CompactStore {
 
     /// Bytes one sample occupies in the columns.
     pub fn bytes_per_sample(&self) -> usize {
-        (DENSE_DIM + ACT_DIM) * std::mem::size_of::<f16>() + self.n_beams + self.kind.bytes()
+        (DENSE_DIM + ACT_DIM) * std::mem::size_of::<f16>() + self.lidar_len + self.kind.bytes()
     }
 
     /// Bytes reserved by the columns at full capacity (resident only once written).
@@ -310,7 +311,8 @@ impl CompactStore {
             ScalarKind::F32 => w.column(&format!("{prefix}.scalars"), &self.scalars),
         }
         w.counter(&format!("{prefix}.capacity"), self.capacity as u64);
-        w.counter(&format!("{prefix}.n_beams"), self.n_beams as u64);
+        // The key predates `scan_history`: it holds the LiDAR values per sample, n_beams · scan_history.
+        w.counter(&format!("{prefix}.n_beams"), self.lidar_len as u64);
         w.counter(&format!("{prefix}.lidar_range"), self.quant.range as f64);
         w.counter(&format!("{prefix}.head"), self.head as u64);
         w.counter(&format!("{prefix}.len"), self.len as u64);
@@ -322,7 +324,7 @@ impl CompactStore {
     pub fn load_state(&mut self, r: &mut StateReader, prefix: &str) -> Result<(), String> {
         let key = |k: &str| format!("{prefix}.{k}");
         r.expect_eq(&key("capacity"), r.usize(&key("capacity"))?, self.capacity)?;
-        r.expect_eq(&key("n_beams"), r.usize(&key("n_beams"))?, self.n_beams)?;
+        r.expect_eq(&key("n_beams"), r.usize(&key("n_beams"))?, self.lidar_len)?;
         r.expect_eq(&key("lidar_range"), r.f64(&key("lidar_range"))?, self.quant.range as f64)?;
         let (head, len) = (r.usize(&key("head"))?, r.usize(&key("len"))?);
         if len > self.capacity || head >= self.capacity || (len < self.capacity && head != len) {
@@ -345,7 +347,7 @@ impl CompactStore {
             ScalarKind::F32 => self.scalars.len() == len,
         };
         if self.dense.len() != len * DENSE_DIM
-            || self.lidar.len() != len * self.n_beams
+            || self.lidar.len() != len * self.lidar_len
             || self.actions.len() != len * ACT_DIM
             || !scalars_fit
         {
@@ -401,7 +403,7 @@ impl CompactStore {
             for (d, &v) in self.dense[slot * DENSE_DIM..(slot + 1) * DENSE_DIM].iter_mut().zip(obs) {
                 *d = half(v);
             }
-            let nb = self.n_beams;
+            let nb = self.lidar_len;
             for (d, &r) in self.lidar[slot * nb..(slot + 1) * nb].iter_mut().zip(&obs[LIDAR_OFFSET..]) {
                 *d = q.encode(r);
             }
@@ -433,7 +435,7 @@ impl CompactStore {
         for (o, h) in out[..DENSE_DIM].iter_mut().zip(&self.dense[slot * DENSE_DIM..(slot + 1) * DENSE_DIM]) {
             *o = h.to_f32();
         }
-        let nb = self.n_beams;
+        let nb = self.lidar_len;
         for (o, &c) in out[LIDAR_OFFSET..].iter_mut().zip(&self.lidar[slot * nb..(slot + 1) * nb]) {
             *o = self.quant.decode(c);
         }

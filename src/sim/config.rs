@@ -279,6 +279,13 @@ impl SimConfig {
         if self.contract.n_beams == 0 {
             return Err("contract.n_beams must be > 0".into());
         }
+        if !(1..=msg_bridge::contract::MAX_SCAN_HISTORY).contains(&self.contract.scan_history) {
+            return Err(format!(
+                "contract.scan_history must be in 1..={} (LiDAR frames per observation; the paper: 1), got {}",
+                msg_bridge::contract::MAX_SCAN_HISTORY,
+                self.contract.scan_history
+            ));
+        }
         if !msg_bridge::contract::DRAG_RANGE.contains(&self.contract.drag) {
             return Err(format!(
                 "contract.drag must be in [0, 1) (the fraction of velocity lost per step; VMAS: 0.25), got {}",

@@ -77,7 +77,14 @@ pub struct Env {
     path_length: f32,
     episode_return: f32,
     state: RewardState,
-    scan: Vec<f32>,
+    /// The observation's LiDAR block, newest frame first (`contract.scan_len()`): `frames[..n_beams]` is the
+    /// last scan taken, the rest the scans of the previous control periods (`contract.scan_history`).
+    frames: Vec<f32>,
+    /// The step count at which `frames[..n_beams]` was scanned, if it still shows the agent's position.
+    scanned_at: Option<u32>,
+    /// Whether the older frames hold this episode's scans yet (an episode's first observation repeats its
+    /// first scan into them, as if the robot had stood there).
+    history_filled: bool,
 }
 
 impl Env {
@@ -96,6 +103,7 @@ impl Env {
         index: usize,
     ) -> Result<Self, SimError> {
         let n = cfg.contract.n_beams;
+        let cfg_scan_history = cfg.contract.scan_history;
         let world = World {
             half_size: cfg.map_half_size,
             discs: vec![],
@@ -119,7 +127,9 @@ impl Env {
             path_length: 0.0,
             episode_return: 0.0,
             state,
-            scan: vec![0.0; n],
+            frames: vec![0.0; n * cfg_scan_history],
+            scanned_at: None,
+            history_filled: false,
         };
         env.reset_to(0)?;
         Ok(env)
@@ -163,17 +173,47 @@ impl Env {
 
     /// Write the current observation (layout: `msg_bridge::contract`) into `out`.
     pub fn observe(&mut self, out: &mut [f32]) {
-        self.lidar.scan(&self.world, self.pos[0], self.pos[1], &mut self.scan);
+        self.scan_now();
         let goal_rel = [self.world.goal[0] - self.pos[0], self.world.goal[1] - self.pos[1]];
-        self.cfg.contract.write_observation(goal_rel, self.vel, &self.scan, out);
+        self.cfg.contract.write_observation(goal_rel, self.vel, &self.frames, out);
+    }
+
+    /// Scan from the current position into the newest frame; an episode's first scan also fills the older
+    /// frames.
+    fn scan_now(&mut self) {
+        let n = self.cfg.contract.n_beams;
+        self.lidar.scan(&self.world, self.pos[0], self.pos[1], &mut self.frames[..n]);
+        self.scanned_at = Some(self.steps);
+        if !self.history_filled {
+            for k in 1..self.cfg.contract.scan_history {
+                self.frames.copy_within(..n, k * n);
+            }
+            self.history_filled = true;
+        }
+    }
+
+    /// Age the LiDAR frames by one control period before the agent moves: the scan from where it stands
+    /// becomes the second-newest frame. Free when the observation holds one frame, and costs no extra scan
+    /// when [`Env::observe`] ran since the last step (as in training and evaluation).
+    fn age_frames(&mut self) {
+        let (n, len) = (self.cfg.contract.n_beams, self.cfg.contract.scan_len());
+        if len == n {
+            return;
+        }
+        if self.scanned_at != Some(self.steps) {
+            self.scan_now();
+        }
+        self.frames.copy_within(..len - n, n);
+        self.scanned_at = None;
     }
 
     /// Apply a 2-D acceleration for one `dt` (clipped to ±a_max per axis, speed clamped to v_max), move the
     /// dynamic obstacles, and score the step. Does not reset: call [`Env::reset_next`] when the step ended the
     /// episode.
     pub fn step(&mut self, action: [f32; 2]) -> StepResult {
-        let c = &self.cfg.contract;
         let a = [sanitize(action[0]), sanitize(action[1])];
+        self.age_frames();
+        let c = &self.cfg.contract;
         self.vel = c.integrate_velocity(self.vel, a, c.v_max);
         let old = self.pos;
         self.pos = [old[0] + self.vel[0] * c.dt, old[1] + self.vel[1] * c.dt];
@@ -252,13 +292,14 @@ impl Env {
 
     /// The last LiDAR scan taken by [`Env::observe`].
     pub fn last_scan(&self) -> &[f32] {
-        &self.scan
+        &self.frames[..self.cfg.contract.n_beams]
     }
 
     /// Put the agent at an exact state (for scripted tests and the sim-robot).
     pub fn set_agent_state(&mut self, pos: [f32; 2], vel: [f32; 2]) {
         self.pos = pos;
         self.vel = vel;
+        self.scanned_at = None;
         self.state = self.measure();
     }
 
@@ -270,6 +311,8 @@ impl Env {
         self.steps = 0;
         self.path_length = 0.0;
         self.episode_return = 0.0;
+        self.scanned_at = None;
+        self.history_filled = false;
         self.state = self.measure();
     }
 }
