@@ -125,6 +125,29 @@ fn init_from_warm_starts_a_new_run_from_a_checkpoint() {
     let t = run(&opts, &|_| Ok(Vec::new())).unwrap();
     assert_eq!(t.agent.actor, ck.agent.actor, "actor copied across a change of drag");
     assert_eq!(PolicyModel::load(&opts.out.join(files::POLICY)).unwrap().contract.drag, 0.25);
+    // And `scan_history` may grow: the older frame enters with zero weights, so the widened policy acts
+    // exactly as the checkpoint's on any older frame; `keep_log_std` keeps the checkpoint's σ.
+    opts.out = dir.path().join("stacked");
+    opts.overrides = vec!["sim.contract.scan_history=2".into(), "keep_log_std=true".into(), "total_steps=0".into()];
+    let t = run(&opts, &|_| Ok(Vec::new())).unwrap();
+    assert_eq!(t.agent.log_std, ck.agent.log_std, "keep_log_std");
+    assert_eq!(t.agent.actor.sizes(), vec![364, 8, 2]);
+    assert_eq!(t.norm.mean.len(), 364);
+    assert_eq!(t.norm.mean[184..], ck.meta.norm.mean[4..], "the older frame's statistics start as the newest's");
+    let stacked = PolicyModel::load(&opts.out.join(files::POLICY)).unwrap();
+    assert_eq!(stacked.contract.scan_history, 2);
+    let (mut wide, mut old_frame) = (vec![0.3; 364], vec![0.0; 180]);
+    old_frame.iter_mut().enumerate().for_each(|(i, r)| *r = (i as f32 * 0.1).sin().abs());
+    wide[184..].copy_from_slice(&old_frame);
+    assert_eq!(
+        stacked.act(&wide, &mut stacked.scratch()).unwrap(),
+        base_policy.act(&obs, &mut base_policy.scratch()).unwrap()
+    );
+    // keep_log_std with a σ schedule that would override it is refused.
+    opts.overrides = vec!["keep_log_std=true".into(), "final_log_std=-2.0".into()];
+    opts.out = dir.path().join("sched");
+    let e = run(&opts, &|_| Ok(Vec::new())).err().expect("keep_log_std with a σ schedule must fail").to_string();
+    assert!(e.contains("keep_log_std"), "{e}");
     // A file that is not a checkpoint is refused too.
     opts.overrides.clear();
     opts.init_from = Some(base.join(files::POLICY));

@@ -175,11 +175,16 @@ pub struct TrainConfig {
     pub curriculum_start: f32,
     /// Warm start (fine-tuning, not in the paper): a new run takes the actor, the critic and the observation
     /// normaliser from this `dfps-nav train` checkpoint (a path relative to the working directory), whose
-    /// network sizes and observation contract must match this config. Everything else starts fresh: log σ
-    /// from `init_log_std`, the optimiser, the counters, the lr schedule and the PSIL/FAL buffers. A resumed
+    /// network sizes and observation contract must match this config, except that `sim.contract.drag` may
+    /// differ and `sim.contract.scan_history` may be larger (the older LiDAR frames enter with zero weights,
+    /// so the policy starts out exactly the checkpoint's). Everything else starts fresh: log σ from
+    /// `init_log_std` (or the checkpoint's with `keep_log_std`), the optimiser, the counters, the lr schedule and the PSIL/FAL buffers. A resumed
     /// run does not apply it again. Unset: networks start from random weights.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub init_from: Option<std::path::PathBuf>,
+    /// With `init_from`: keep the checkpoint's log σ instead of starting from `init_log_std`, so the warm
+    /// start explores as the checkpoint's run did.
+    pub keep_log_std: bool,
     /// Simulator settings (defaults: paper Table I).
     pub sim: SimConfig,
 }
@@ -209,6 +214,7 @@ impl Default for TrainConfig {
             activation: Activation::Tanh,
             init_log_std: 0.0,
             final_log_std: None,
+            keep_log_std: false,
             obs_clip: 10.0,
             stats_window: 500,
             checkpoint_every: 10,
@@ -325,6 +331,11 @@ impl TrainConfig {
         }
         if !self.init_log_std.is_finite() || self.final_log_std.is_some_and(|v| !v.is_finite()) {
             return bad("init_log_std and final_log_std must be finite".into());
+        }
+        if self.keep_log_std && self.final_log_std.is_some() {
+            return bad("keep_log_std keeps the init_from checkpoint's log σ: leave final_log_std unset (a σ \
+                 schedule would override it)"
+                .into());
         }
         if self.hidden.is_empty() || self.hidden.contains(&0) {
             return bad("hidden must list at least one non-zero layer width".into());

@@ -102,6 +102,12 @@ impl Trainer {
         let mut norm = RunningNorm::new(d, cfg.obs_clip);
         if let Some(path) = &cfg.init_from {
             warm_start(path, &cfg, &mut agent, &mut norm)?;
+        } else if cfg.keep_log_std {
+            return Err(TrainError::Other(
+                "keep_log_std keeps an init_from checkpoint's log σ, but init_from is unset: set it or drop \
+                 keep_log_std"
+                    .into(),
+            ));
         }
         Ok(Self {
             norm,
@@ -309,16 +315,22 @@ fn warm_start(path: &Path, cfg: &TrainConfig, agent: &mut Agent, norm: &mut Runn
             path.display()
         )))
     };
-    // `drag` alone may change: every input keeps its meaning, only the dynamics the policy acts on change,
-    // which is what a fine-tune can adapt to (e.g. moving a model to VMAS's damping).
-    let same_inputs = ObservationContract { drag: cfg.sim.contract.drag, ..from.sim.contract };
-    if same_inputs != cfg.sim.contract {
-        return fail(format!(
-            "its observation contract {:?} differs from this config's {:?}",
-            from.sim.contract, cfg.sim.contract
-        ));
+    // `drag` may change: every input keeps its meaning, only the dynamics the policy acts on change, which is
+    // what a fine-tune can adapt to (e.g. moving a model to VMAS's damping). `scan_history` may grow: the
+    // older LiDAR frames are new inputs, which start with zero weights, so the warm-started networks compute
+    // exactly what the checkpoint's did until training finds a use for them.
+    let (c_from, c_to) = (&from.sim.contract, &cfg.sim.contract);
+    let same_inputs = ObservationContract { drag: c_to.drag, scan_history: c_to.scan_history, ..*c_from };
+    if same_inputs != *c_to || c_to.scan_history < c_from.scan_history {
+        return fail(format!("its observation contract {c_from:?} differs from this config's {c_to:?}"));
     }
-    if ck.agent.actor.sizes() != agent.actor.sizes() || ck.agent.critic.sizes() != agent.critic.sizes() {
+    let (d_from, d_to) = (c_from.obs_dim(), c_to.obs_dim());
+    let inner = |sizes: Vec<usize>| sizes[1..].to_vec();
+    if inner(ck.agent.actor.sizes()) != inner(agent.actor.sizes())
+        || inner(ck.agent.critic.sizes()) != inner(agent.critic.sizes())
+        || ck.agent.actor.inputs() != d_from
+        || ck.meta.norm.mean.len() != d_from
+    {
         return fail(format!(
             "its actor {:?} / critic {:?} do not match this config's {:?} / {:?} (`hidden`)",
             ck.agent.actor.sizes(),
@@ -334,15 +346,37 @@ fn warm_start(path: &Path, cfg: &TrainConfig, agent: &mut Agent, norm: &mut Runn
             agent.actor.activation.as_str()
         ));
     }
-    if ck.meta.norm.mean.len() != norm.mean.len() {
-        return fail(format!("its normaliser has {} inputs, this config {}", ck.meta.norm.mean.len(), norm.mean.len()));
+    agent.actor = widen_inputs(ck.agent.actor, d_to);
+    agent.critic = widen_inputs(ck.agent.critic, d_to);
+    if cfg.keep_log_std {
+        agent.log_std = ck.agent.log_std;
     }
-    agent.actor = ck.agent.actor;
-    agent.critic = ck.agent.critic;
     let clip = norm.clip;
     *norm = ck.meta.norm;
     norm.clip = clip;
+    // The new frames' statistics start as the newest frame's: the same beams, one period earlier.
+    let n = c_from.n_beams;
+    let frame0 = msg_bridge::contract::LIDAR_OFFSET..msg_bridge::contract::LIDAR_OFFSET + n;
+    for _ in c_from.scan_history..c_to.scan_history {
+        let (m, v) = (norm.mean[frame0.clone()].to_vec(), norm.var[frame0.clone()].to_vec());
+        norm.mean.extend(m);
+        norm.var.extend(v);
+    }
+    norm.refresh();
     Ok(())
+}
+
+/// `mlp` with its first layer widened to `inputs` inputs; the added inputs get zero weights, so the output
+/// is unchanged for any values on them.
+fn widen_inputs(mut mlp: crate::nn::Mlp, inputs: usize) -> crate::nn::Mlp {
+    let first = &mut mlp.layers[0];
+    let (old, out) = first.w.dim();
+    if inputs > old {
+        let mut w = ndarray::Array2::<f32>::zeros((inputs, out));
+        w.slice_mut(ndarray::s![..old, ..]).assign(&first.w);
+        first.w = w;
+    }
+    mlp
 }
 
 /// `git rev-parse HEAD`, or `unknown` outside a repository.
