@@ -135,6 +135,76 @@ impl ObservationContract {
     }
 }
 
+/// The observation's LiDAR block over time: the last [`ObservationContract::scan_history`] frames, newest
+/// first, one control period apart. The simulator and the robot's planner both keep one, so a stacked
+/// observation means the same thing in training and on the robot.
+///
+/// A fresh (or [`clear`](Self::clear)ed) stack has no history: its first frame is copied into every slot, as
+/// if the robot had stood still there. With `scan_history = 1` it is a plain buffer of one scan.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameStack {
+    n_beams: usize,
+    frames: Vec<f32>,
+    filled: bool,
+}
+
+impl FrameStack {
+    /// An empty stack shaped by `contract` (`n_beams · scan_history` values).
+    pub fn new(contract: &ObservationContract) -> Self {
+        Self { n_beams: contract.n_beams, frames: vec![0.0; contract.scan_len()], filled: false }
+    }
+
+    /// The whole block, newest frame first, as [`ObservationContract::write_observation`] takes it.
+    pub fn frames(&self) -> &[f32] {
+        &self.frames
+    }
+
+    /// The newest frame (`n_beams` values).
+    pub fn newest(&self) -> &[f32] {
+        &self.frames[..self.n_beams]
+    }
+
+    /// Whether the stack holds more than one frame (aging it does anything).
+    pub fn stacks(&self) -> bool {
+        self.frames.len() > self.n_beams
+    }
+
+    /// Overwrite the newest frame with what `write` puts there (a LiDAR scan into a `n_beams` slice); on an
+    /// empty stack the frame also fills the older slots.
+    pub fn set_newest(&mut self, write: impl FnOnce(&mut [f32])) {
+        let n = self.n_beams;
+        write(&mut self.frames[..n]);
+        if !self.filled {
+            for k in 1..self.frames.len() / n {
+                self.frames.copy_within(..n, k * n);
+            }
+            self.filled = true;
+        }
+    }
+
+    /// One control period passes: every frame moves one slot older and the oldest is dropped. The newest slot
+    /// keeps its (now also second-newest) scan until [`set_newest`](Self::set_newest) replaces it.
+    pub fn age(&mut self) {
+        let len = self.frames.len();
+        self.frames.copy_within(..len - self.n_beams, self.n_beams);
+    }
+
+    /// One control period with a new scan: [`age`](Self::age), then `ranges` becomes the newest frame (all of
+    /// them on an empty stack).
+    pub fn push(&mut self, ranges: &[f32]) {
+        assert_eq!(ranges.len(), self.n_beams, "a frame has n_beams ranges");
+        if self.filled {
+            self.age();
+        }
+        self.set_newest(|f| f.copy_from_slice(ranges));
+    }
+
+    /// Forget the history (a new episode, or the robot stopped): the next frame fills every slot.
+    pub fn clear(&mut self) {
+        self.filled = false;
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -219,5 +289,34 @@ mod tests {
         let mut o = vec![0.0; 544];
         c.write_observation([0.0, 0.0], [0.0, 0.0], &r, &mut o);
         assert_eq!((o[4], o[183], o[184], o[364], o[543]), (0.1, 0.1, 0.2, 0.3, 0.3));
+    }
+
+    #[test]
+    fn frame_stack_fills_from_its_first_frame_then_shifts_one_slot_per_period() {
+        let c = ObservationContract { n_beams: 2, scan_history: 3, ..Default::default() };
+        let mut s = FrameStack::new(&c);
+        assert!(s.stacks());
+        s.push(&[1.0, 1.0]);
+        assert_eq!(s.frames(), &[1.0, 1.0, 1.0, 1.0, 1.0, 1.0]);
+        s.push(&[2.0, 2.0]);
+        s.push(&[3.0, 3.0]);
+        assert_eq!(s.frames(), &[3.0, 3.0, 2.0, 2.0, 1.0, 1.0]);
+        // The simulator's way: age before the move, then rescan into the newest slot.
+        s.age();
+        s.set_newest(|f| f.fill(4.0));
+        assert_eq!(s.frames(), &[4.0, 4.0, 3.0, 3.0, 2.0, 2.0]);
+        // Rescanning without a period passing replaces the newest frame only.
+        s.set_newest(|f| f.fill(5.0));
+        assert_eq!(s.frames(), &[5.0, 5.0, 3.0, 3.0, 2.0, 2.0]);
+        s.clear();
+        s.push(&[6.0, 6.0]);
+        assert_eq!(s.frames(), &[6.0; 6]);
+        assert_eq!(s.newest(), &[6.0, 6.0]);
+
+        let mut one = FrameStack::new(&ObservationContract { n_beams: 2, ..Default::default() });
+        assert!(!one.stacks());
+        one.push(&[1.0, 2.0]);
+        one.push(&[3.0, 4.0]);
+        assert_eq!(one.frames(), &[3.0, 4.0]);
     }
 }

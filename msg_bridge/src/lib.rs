@@ -56,4 +56,4 @@ pub mod path;
 pub mod scan;
 pub mod tf;
 
-pub use contract::ObservationContract;
+pub use contract::{FrameStack, ObservationContract};

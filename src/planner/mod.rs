@@ -15,7 +15,7 @@ pub mod escape;
 use crate::model::{ActScratch, ModelError, PolicyModel};
 use escape::{EscapeConfig, StallEscape};
 use msg_bridge::command::{next_velocity, SpeedLimit};
-use msg_bridge::contract::ObservationContract;
+use msg_bridge::contract::{FrameStack, ObservationContract};
 use msg_bridge::msgs::{LaserScan, Odometry, Path, SpeedLimit as SpeedLimitMsg, TFMessage, Time};
 use msg_bridge::odom::velocity_in_base_tf;
 use msg_bridge::path::{local_goal_from_path, LocalGoalConfig, PathError};
@@ -264,12 +264,12 @@ pub struct Planner {
     speed_limit: SpeedLimit,
     v_cmd: Option<[f32; 2]>,
     ranges: Vec<f32>,
-    /// The observation's LiDAR block, newest first (`contract.scan_len()`): this tick's `ranges`, then those
-    /// of the ticks before, for a model that stacks `scan_history` frames.
-    frames: Vec<f32>,
-    /// Whether `frames` holds the previous ticks' scans; false after a stop, so driving again starts from
-    /// frames that all repeat the first scan, as an episode does in the simulator.
-    frames_filled: bool,
+    /// The observation's LiDAR block, newest first: this tick's `ranges`, then those of the ticks before, for
+    /// a model that stacks `scan_history` frames. One tick is one control period, the spacing the
+    /// simulator's frames have; a LiDAR slower than the control loop repeats a frame (`launch_docs/README.md`,
+    /// "Models that stack scans"). Cleared after a stop, so driving again starts from frames that all repeat
+    /// the first scan, as an episode does in the simulator.
+    frames: FrameStack,
     obs: Vec<f32>,
     path_scratch: Vec<[f64; 2]>,
     tf_errors: Vec<String>,
@@ -293,8 +293,7 @@ impl Planner {
         Ok(Self {
             act_scratch: model.scratch(),
             ranges: vec![0.0; contract.n_beams],
-            frames: vec![0.0; contract.scan_len()],
-            frames_filled: false,
+            frames: FrameStack::new(&contract),
             obs: vec![0.0; contract.obs_dim()],
             model,
             scan_cfg,
@@ -360,7 +359,7 @@ impl Planner {
     pub fn clear_plan(&mut self) {
         self.plan = None;
         self.v_cmd = None;
-        self.frames_filled = false;
+        self.frames.clear();
         if let Some(e) = &mut self.escape {
             e.reset();
         }
@@ -425,7 +424,7 @@ impl Planner {
             // still on purpose is not a stall.
             Decision::Stop(_) => {
                 self.v_cmd = None;
-                self.frames_filled = false;
+                self.frames.clear();
                 if let Some(e) = &mut self.escape {
                     e.reset();
                 }
@@ -489,8 +488,8 @@ impl Planner {
             return Decision::Stop(StopReason::InvalidPlan("local goal is not finite".into()));
         }
         let contract = self.model.contract;
-        push_frame(&mut self.frames, &mut self.frames_filled, &self.ranges);
-        contract.write_observation(goal_rel, vel, &self.frames, &mut self.obs);
+        self.frames.push(&self.ranges);
+        contract.write_observation(goal_rel, vel, self.frames.frames(), &mut self.obs);
         let here = odom.pose.pose.position;
         let noise = match &mut self.escape {
             Some(e) if here.x.is_finite() && here.y.is_finite() => e.noise(now.as_secs_f64(), [here.x, here.y]),
@@ -526,21 +525,5 @@ impl Planner {
     /// The last observation fed to the policy (for logging and replay reports).
     pub fn last_observation(&self) -> &[f32] {
         &self.obs
-    }
-}
-
-/// Make this tick's `ranges` the newest of the LiDAR `frames` (newest first), or all of them when the frames
-/// are not `filled` yet. One tick is one control period, the spacing the simulator's frames have; a LiDAR
-/// slower than the control loop repeats a frame (`launch_docs/README.md`, "Models that stack scans").
-fn push_frame(frames: &mut [f32], filled: &mut bool, ranges: &[f32]) {
-    let (n, len) = (ranges.len(), frames.len());
-    if *filled {
-        frames.copy_within(..len - n, n);
-        frames[..n].copy_from_slice(ranges);
-    } else {
-        for f in frames.chunks_exact_mut(n) {
-            f.copy_from_slice(ranges);
-        }
-        *filled = true;
     }
 }

@@ -6,6 +6,7 @@ use super::lidar::Lidar;
 use super::reward::{heading_error, reward_terms, RewardState, RewardTerms, Terminal};
 use super::world::{SimError, World};
 use super::Outcome;
+use msg_bridge::contract::FrameStack;
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
@@ -77,14 +78,12 @@ pub struct Env {
     path_length: f32,
     episode_return: f32,
     state: RewardState,
-    /// The observation's LiDAR block, newest frame first (`contract.scan_len()`): `frames[..n_beams]` is the
-    /// last scan taken, the rest the scans of the previous control periods (`contract.scan_history`).
-    frames: Vec<f32>,
-    /// The step count at which `frames[..n_beams]` was scanned, if it still shows the agent's position.
+    /// The observation's LiDAR block, newest frame first: the last scan taken, then those of the previous
+    /// control periods (`contract.scan_history`). Cleared at each episode's start, so its first observation
+    /// repeats the first scan into the older frames, as if the robot had stood there.
+    frames: FrameStack,
+    /// The step count at which the newest frame was scanned, if it still shows the agent's position.
     scanned_at: Option<u32>,
-    /// Whether the older frames hold this episode's scans yet (an episode's first observation repeats its
-    /// first scan into them, as if the robot had stood there).
-    history_filled: bool,
 }
 
 impl Env {
@@ -102,8 +101,7 @@ impl Env {
         run_seed: u64,
         index: usize,
     ) -> Result<Self, SimError> {
-        let n = cfg.contract.n_beams;
-        let cfg_scan_history = cfg.contract.scan_history;
+        let frames = FrameStack::new(&cfg.contract);
         let world = World {
             half_size: cfg.map_half_size,
             discs: vec![],
@@ -127,9 +125,8 @@ impl Env {
             path_length: 0.0,
             episode_return: 0.0,
             state,
-            frames: vec![0.0; n * cfg_scan_history],
+            frames,
             scanned_at: None,
-            history_filled: false,
         };
         env.reset_to(0)?;
         Ok(env)
@@ -175,35 +172,27 @@ impl Env {
     pub fn observe(&mut self, out: &mut [f32]) {
         self.scan_now();
         let goal_rel = [self.world.goal[0] - self.pos[0], self.world.goal[1] - self.pos[1]];
-        self.cfg.contract.write_observation(goal_rel, self.vel, &self.frames, out);
+        self.cfg.contract.write_observation(goal_rel, self.vel, self.frames.frames(), out);
     }
 
-    /// Scan from the current position into the newest frame; an episode's first scan also fills the older
-    /// frames.
+    /// Scan from the current position into the newest frame (all of them at an episode's start).
     fn scan_now(&mut self) {
-        let n = self.cfg.contract.n_beams;
-        self.lidar.scan(&self.world, self.pos[0], self.pos[1], &mut self.frames[..n]);
+        let (lidar, world, pos) = (&self.lidar, &self.world, self.pos);
+        self.frames.set_newest(|f| lidar.scan(world, pos[0], pos[1], f));
         self.scanned_at = Some(self.steps);
-        if !self.history_filled {
-            for k in 1..self.cfg.contract.scan_history {
-                self.frames.copy_within(..n, k * n);
-            }
-            self.history_filled = true;
-        }
     }
 
     /// Age the LiDAR frames by one control period before the agent moves: the scan from where it stands
     /// becomes the second-newest frame. Free when the observation holds one frame, and costs no extra scan
     /// when [`Env::observe`] ran since the last step (as in training and evaluation).
     fn age_frames(&mut self) {
-        let (n, len) = (self.cfg.contract.n_beams, self.cfg.contract.scan_len());
-        if len == n {
+        if !self.frames.stacks() {
             return;
         }
         if self.scanned_at != Some(self.steps) {
             self.scan_now();
         }
-        self.frames.copy_within(..len - n, n);
+        self.frames.age();
         self.scanned_at = None;
     }
 
@@ -292,7 +281,7 @@ impl Env {
 
     /// The last LiDAR scan taken by [`Env::observe`].
     pub fn last_scan(&self) -> &[f32] {
-        &self.frames[..self.cfg.contract.n_beams]
+        self.frames.newest()
     }
 
     /// Put the agent at an exact state (for scripted tests and the sim-robot).
@@ -312,7 +301,7 @@ impl Env {
         self.path_length = 0.0;
         self.episode_return = 0.0;
         self.scanned_at = None;
-        self.history_filled = false;
+        self.frames.clear();
         self.state = self.measure();
     }
 }
