@@ -614,12 +614,16 @@ fn run(cli: Cli) -> Result<(), String> {
             };
             let modules = |c: &rl::config::TrainConfig| rl::psil::experience_modules(c).map_err(|e| e.to_string());
             let t = rl::train::run(&opts, &modules).map_err(|e| e.to_string())?;
+            let recent = t.collector.stats.recent.len();
+            let sr = if recent == 0 {
+                "no episode has finished yet".to_string()
+            } else {
+                format!("success rate {:.1}% over the last {recent} episodes", 100.0 * t.success_rate())
+            };
             eprintln!(
-                "stopped at {} env steps ({} iterations); success rate {:.1}% over the last {} episodes; wrote {}",
+                "stopped at {} env steps ({} iterations); {sr}; wrote {}",
                 t.env_steps,
                 t.iteration,
-                100.0 * t.success_rate(),
-                t.collector.stats.recent.len(),
                 a.out.display()
             );
             if let Some(b) = t.best_eval {
