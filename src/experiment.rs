@@ -21,9 +21,9 @@ use std::path::{Path, PathBuf};
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Method {
-    /// PPO [8].
+    /// PPO (the paper's reference \[8\]).
     Ppo,
-    /// PPO + SIL [9].
+    /// PPO + SIL (the paper's reference \[9\]).
     PpoSil,
     /// PPO + PSIL: DFPS-Nav without FAL.
     PpoPsil,

@@ -11,7 +11,6 @@ pub mod nn;
 pub mod planner;
 pub mod sim;
 
-/// The ROS 2 local-planner node (DDS plumbing around the planner core).
 #[cfg(feature = "node")]
 pub mod node;
 
@@ -25,7 +24,6 @@ pub mod rl;
 #[cfg(feature = "replay")]
 pub mod replay;
 
-/// Sim-in-the-loop over DDS: the simulator as a ROS 2 robot and `dfps-nav demo`.
 #[cfg(all(feature = "node", feature = "train"))]
 pub mod simrobot;
 

@@ -433,7 +433,7 @@ impl Throttle {
 
 /// Run the node until `shutdown` resolves, then publish a final zero twist and return.
 ///
-/// Must be called inside a `tokio::task::LocalSet` on a current-thread runtime (see [`run_blocking`]).
+/// Must be called inside a `tokio::task::LocalSet` on a current-thread runtime (see [`block_on_local`]).
 pub async fn run<P: PlannerCore>(
     setup: &NodeSetup,
     planner: P,

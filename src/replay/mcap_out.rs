@@ -85,7 +85,7 @@ const DEFS: &[(&str, &str, &[&str])] = &[
     ),
 ];
 
-/// The `ros2msg` schema text for `type_name` with its dependencies, or `None` for a type not in [`DEFS`].
+/// The `ros2msg` schema text for `type_name` with its dependencies, or `None` for a type this module has no schema for.
 pub fn ros2msg_definition(type_name: &str) -> Option<String> {
     let find = |t: &str| DEFS.iter().find(|d| d.0 == t);
     let root = find(type_name)?;

@@ -1,5 +1,6 @@
 //! One navigation environment: a holonomic double-integrator disc in a [`World`], the LiDAR, and the
-//! reward. [`super::VecEnv`] runs many of these in parallel; evaluation and rendering use one directly.
+//! reward. `sim::VecEnv` (feature `train`) runs many of these in parallel; evaluation and rendering use one
+//! directly.
 
 use super::config::{Scenario, SimConfig};
 use super::lidar::Lidar;
