@@ -22,6 +22,8 @@ use crate::nn::{Activation, Layer, Mlp, Scratch};
 
 /// Value of the `format` metadata key.
 pub const FORMAT: &str = "dfps-nav-policy";
+/// `format` of a trainer checkpoint (`rl::checkpoint`): a safetensors file too, but not loadable as a policy.
+pub const CHECKPOINT_FORMAT: &str = "dfps-nav-checkpoint";
 /// Version of this file layout.
 pub const FORMAT_VERSION: u32 = 1;
 
@@ -293,8 +295,18 @@ impl PolicyModel {
                 reason: format!("metadata `{k}` = {v:?} is not a number"),
             })
         }
-        if get(keys::FORMAT)? != FORMAT {
-            return Err(invalid(format!("format is {:?}, expected {FORMAT:?}", get(keys::FORMAT)?)));
+        match get(keys::FORMAT)? {
+            FORMAT => {}
+            CHECKPOINT_FORMAT => {
+                let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
+                return Err(invalid(format!(
+                    "this is a training checkpoint, not a policy; use the run's policy file ({}) or write one \
+                     with `dfps-nav export {} --out policy.safetensors`",
+                    dir.join("policy.safetensors").display(),
+                    dir.display()
+                )));
+            }
+            other => return Err(invalid(format!("format is {other:?}, expected {FORMAT:?}"))),
         }
         let fv: u32 = num(keys::FORMAT_VERSION, get(keys::FORMAT_VERSION)?, path)?;
         if fv != FORMAT_VERSION {
@@ -584,6 +596,13 @@ mod tests {
         std::fs::write(&p, t.serialize(HashMap::new()).unwrap()).unwrap();
         let e = PolicyModel::load(&p).unwrap_err().to_string();
         assert!(e.contains("not a dfps-nav policy"), "{e}");
+        // A trainer checkpoint given where a policy belongs: say which file to use instead.
+        let ck = dir.path().join("checkpoint.safetensors");
+        let meta = HashMap::from([(keys::FORMAT.to_string(), CHECKPOINT_FORMAT.to_string())]);
+        std::fs::write(&ck, t.serialize(meta).unwrap()).unwrap();
+        let e = PolicyModel::load(&ck).unwrap_err().to_string();
+        assert!(e.contains("training checkpoint") && e.contains("policy.safetensors"), "{e}");
+        assert!(e.contains(&format!("dfps-nav export {}", dir.path().display())), "{e}");
         // A policy whose weights disagree with its declared layer sizes.
         let mut m = model();
         m.actor.layers[0] = Layer::zeros(184, 8);

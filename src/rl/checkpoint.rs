@@ -152,7 +152,7 @@ impl Checkpoint {
         let json = serde_json::to_string(&self.meta)
             .map_err(|e| CheckpointError::Invalid { path: path.into(), reason: e.to_string() })?;
         let mut meta = HashMap::new();
-        meta.insert("format".to_string(), "dfps-nav-checkpoint".to_string());
+        meta.insert("format".to_string(), crate::model::CHECKPOINT_FORMAT.to_string());
         meta.insert("state".to_string(), json);
         let bytes = t.serialize(meta).map_err(|reason| CheckpointError::Invalid { path: path.into(), reason })?;
         atomic_write(path, &bytes).map_err(|source| CheckpointError::Io { path: path.into(), source })
@@ -165,7 +165,7 @@ impl Checkpoint {
         let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| invalid(e.to_string()))?;
         let st = SafeTensors::deserialize(&bytes).map_err(|e| invalid(e.to_string()))?;
         let md = header.metadata().clone().unwrap_or_default();
-        if md.get("format").map(String::as_str) != Some("dfps-nav-checkpoint") {
+        if md.get("format").map(String::as_str) != Some(crate::model::CHECKPOINT_FORMAT) {
             return Err(invalid("not a dfps-nav checkpoint".into()));
         }
         let mut meta: CheckpointMeta = serde_json::from_str(md.get("state").ok_or_else(|| invalid("no state".into()))?)
