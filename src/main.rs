@@ -627,14 +627,21 @@ fn run(cli: Cli) -> Result<(), String> {
                 a.out.display()
             );
             if let Some(b) = t.best_eval {
+                let best = a.out.join(rl::train::files::BEST_POLICY);
+                // A run directory copied without it (a committed run, resumed elsewhere) has the record but not
+                // the file; a later evaluation that beats the record writes it again.
+                let file = if best.exists() {
+                    format!("its policy is {}", best.display())
+                } else {
+                    format!("its policy file {} is not in this run directory", best.display())
+                };
                 eprintln!(
                     "best evaluation of the mean policy: SR {:.1}% CR {:.1}% at {} env steps ({} validation episodes); \
-                     its policy is {}",
+                     {file}",
                     100.0 * b.sr,
                     100.0 * b.cr,
                     b.env_steps,
                     t.cfg.eval_episodes,
-                    a.out.join(rl::train::files::BEST_POLICY).display()
                 );
             }
         }
