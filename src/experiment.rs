@@ -359,14 +359,8 @@ pub struct TrainDiag {
 impl TrainDiag {
     /// Parse a `metrics.csv` (header + rows); `None` without at least one row.
     pub fn parse(csv: &str) -> Option<TrainDiag> {
-        let mut lines = csv.lines().filter(|l| !l.trim().is_empty());
-        let header: Vec<&str> = lines.next()?.split(',').collect();
-        let row = |l: &str| -> BTreeMap<String, f64> {
-            header.iter().zip(l.split(',')).filter_map(|(k, v)| Some((k.to_string(), v.trim().parse().ok()?))).collect()
-        };
-        let first = row(lines.next()?);
-        let last = lines.next_back().map_or_else(|| first.clone(), row);
-        Some(TrainDiag { first, last })
+        let t = crate::rl::metrics_csv::MetricsCsv::parse(csv).ok()?;
+        Some(TrainDiag { first: t.row(0)?, last: t.row(t.len().checked_sub(1)?)? })
     }
 }
 

@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 use plotters::prelude::*;
 use thiserror::Error;
 
+use super::metrics_csv::MetricsCsv;
 use super::train::files;
 
 /// Plotting errors.
@@ -61,28 +62,19 @@ pub fn read_run(dir: &Path) -> Result<RunCurves, PlotError> {
     let path = dir.join(files::METRICS);
     let err = |reason: String| PlotError::Metrics { path: path.clone(), reason };
     let text = std::fs::read_to_string(&path).map_err(|e| err(e.to_string()))?;
-    let mut lines = text.lines();
-    let header: Vec<&str> = lines.next().ok_or_else(|| err("empty file".into()))?.split(',').collect();
-    let col = |name: &str| header.iter().position(|h| *h == name).ok_or_else(|| err(format!("no column `{name}`")));
-    let steps_c = col("env_steps")?;
-    let cols = [col(PANELS[0].0)?, col(PANELS[1].0)?, col(PANELS[2].0)?, col(PANELS[3].0)?];
-    // Runs from before the periodic evaluation have no such columns: nothing to draw.
-    let eval_cols = PANEL_EVAL.map(|c| c.and_then(|name| header.iter().position(|h| *h == name)));
+    let table = MetricsCsv::parse(&text).map_err(err)?;
+    let col = |name: &str| table.column(name).ok_or_else(|| err(format!("no column `{name}`")));
+    let steps = col("env_steps")?;
+    let series = [col(PANELS[0].0)?, col(PANELS[1].0)?, col(PANELS[2].0)?, col(PANELS[3].0)?];
+    // Runs from before the periodic evaluation have no such columns, and rows between evaluations leave
+    // them blank: nothing to draw there.
+    let eval = PANEL_EVAL.map(|c| {
+        c.and_then(|name| table.column(name)).map_or_else(Vec::new, |ys| {
+            steps.iter().zip(ys).filter(|(_, y)| y.is_finite()).map(|(&x, y)| (x, y)).collect()
+        })
+    });
     let label = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| dir.display().to_string());
-    let mut rc = RunCurves { label, ..Default::default() };
-    for line in lines {
-        let f: Vec<&str> = line.split(',').collect();
-        let get = |c: usize| f.get(c).and_then(|s| s.parse::<f64>().ok()).unwrap_or(f64::NAN);
-        rc.steps.push(get(steps_c));
-        for (k, &c) in cols.iter().enumerate() {
-            rc.series[k].push(get(c));
-        }
-        for (k, c) in eval_cols.iter().enumerate() {
-            if let Some(y) = c.map(get).filter(|y| y.is_finite()) {
-                rc.eval[k].push((get(steps_c), y));
-            }
-        }
-    }
+    let rc = RunCurves { label, steps, series, eval };
     Ok(rc)
 }
 
