@@ -89,7 +89,7 @@ struct SimRobotArgs {
 #[cfg(feature = "node")]
 #[derive(clap::Args)]
 struct DemoArgs {
-    /// Policy file (safetensors).
+    /// Policy file (safetensors), or a training run's directory for its policy.safetensors.
     #[arg(long, default_value = "models/dfps_nav.safetensors")]
     model: PathBuf,
     /// Scenario families, comma-separated.
@@ -124,8 +124,8 @@ struct DemoArgs {
 struct ReplayArgs {
     /// The bag: a rosbag2 directory (metadata.yaml + splits) or a bare .db3 / .mcap file.
     bag: PathBuf,
-    /// Policy file (safetensors) exported by `dfps-nav train` [default: the node's `model_path` when the ROS
-    /// arguments set it, else models/dfps_nav.safetensors].
+    /// Policy file (safetensors) exported by `dfps-nav train`, or a run directory for its policy.safetensors
+    /// [default: the node's `model_path` when the ROS arguments set it, else models/dfps_nav.safetensors].
     #[arg(long)]
     model: Option<PathBuf>,
     /// Write commands.csv and report.json (and path.svg / replayed.mcap) here.
@@ -282,7 +282,7 @@ struct BenchInferArgs {
 
 #[derive(clap::Args)]
 struct EvalArgs {
-    /// Policy file (safetensors) exported by `dfps-nav train`.
+    /// Policy file (safetensors) exported by `dfps-nav train`, or a run directory for its policy.safetensors.
     #[arg(long, default_value = "models/dfps_nav.safetensors")]
     model: PathBuf,
     /// Scenario family: static, dynamic, static-noh, dynamic-noh.

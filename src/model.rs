@@ -24,6 +24,8 @@ use crate::nn::{Activation, Layer, Mlp, Scratch};
 pub const FORMAT: &str = "dfps-nav-policy";
 /// `format` of a trainer checkpoint (`rl::checkpoint`): a safetensors file too, but not loadable as a policy.
 pub const CHECKPOINT_FORMAT: &str = "dfps-nav-checkpoint";
+/// The policy file a training run directory holds (`dfps-nav train --out DIR` writes `DIR/policy.safetensors`).
+pub const RUN_POLICY_FILE: &str = "policy.safetensors";
 /// Version of this file layout.
 pub const FORMAT_VERSION: u32 = 1;
 
@@ -270,8 +272,26 @@ impl PolicyModel {
         atomic_write(path, &bytes).map_err(|source| ModelError::Io { path: path.into(), source })
     }
 
-    /// Load and validate a model file.
+    /// Load and validate a model file. A training run's directory stands for the policy it exported
+    /// ([`RUN_POLICY_FILE`] inside it), so `eval --model runs/ship` works as users type it.
     pub fn load(path: &Path) -> Result<Self, ModelError> {
+        let run_policy;
+        let path = if path.is_dir() {
+            run_policy = path.join(RUN_POLICY_FILE);
+            if !run_policy.is_file() {
+                return Err(ModelError::Invalid {
+                    path: path.into(),
+                    reason: format!(
+                        "is a directory without a {RUN_POLICY_FILE}; pass a policy file, or write one from a run \
+                         that is still training with `dfps-nav export {} --out {RUN_POLICY_FILE}`",
+                        path.display()
+                    ),
+                });
+            }
+            run_policy.as_path()
+        } else {
+            path
+        };
         let bytes = std::fs::read(path).map_err(|source| ModelError::Io { path: path.into(), source })?;
         Self::from_bytes(&bytes, path)
     }
@@ -301,8 +321,8 @@ impl PolicyModel {
                 let dir = path.parent().filter(|d| !d.as_os_str().is_empty()).unwrap_or(Path::new("."));
                 return Err(invalid(format!(
                     "this is a training checkpoint, not a policy; use the run's policy file ({}) or write one \
-                     with `dfps-nav export {} --out policy.safetensors`",
-                    dir.join("policy.safetensors").display(),
+                     with `dfps-nav export {} --out {RUN_POLICY_FILE}`",
+                    dir.join(RUN_POLICY_FILE).display(),
                     dir.display()
                 )));
             }
@@ -603,6 +623,13 @@ mod tests {
         let e = PolicyModel::load(&ck).unwrap_err().to_string();
         assert!(e.contains("training checkpoint") && e.contains("policy.safetensors"), "{e}");
         assert!(e.contains(&format!("dfps-nav export {}", dir.path().display())), "{e}");
+        // A run directory stands for its policy file; one without it says how to get one.
+        let e = PolicyModel::load(dir.path()).unwrap_err().to_string();
+        assert!(e.contains("directory without a policy.safetensors") && e.contains("dfps-nav export"), "{e}");
+        let run = dir.path().join("run");
+        std::fs::create_dir(&run).unwrap();
+        model().save(&run.join(RUN_POLICY_FILE)).unwrap();
+        assert_eq!(PolicyModel::load(&run).unwrap(), PolicyModel::load(&run.join(RUN_POLICY_FILE)).unwrap());
         // A policy whose weights disagree with its declared layer sizes.
         let mut m = model();
         m.actor.layers[0] = Layer::zeros(184, 8);

@@ -420,7 +420,7 @@ pub mod files {
     /// Resumable state.
     pub const CHECKPOINT: &str = "checkpoint.safetensors";
     /// Exported policy.
-    pub const POLICY: &str = "policy.safetensors";
+    pub const POLICY: &str = crate::model::RUN_POLICY_FILE;
     /// The policy of the best periodic evaluation so far (`eval_every`).
     pub const BEST_POLICY: &str = "best_policy.safetensors";
     /// Config as used.
