@@ -275,9 +275,8 @@ impl PolicyModel {
     /// Load and validate a model file. A training run's directory stands for the policy it exported
     /// ([`RUN_POLICY_FILE`] inside it), so `eval --model runs/ship` works as users type it.
     pub fn load(path: &Path) -> Result<Self, ModelError> {
-        let run_policy;
-        let path = if path.is_dir() {
-            run_policy = path.join(RUN_POLICY_FILE);
+        if path.is_dir() {
+            let run_policy = path.join(RUN_POLICY_FILE);
             if !run_policy.is_file() {
                 return Err(ModelError::Invalid {
                     path: path.into(),
@@ -288,10 +287,8 @@ impl PolicyModel {
                     ),
                 });
             }
-            run_policy.as_path()
-        } else {
-            path
-        };
+            return Self::load(&run_policy);
+        }
         let bytes = std::fs::read(path).map_err(|source| ModelError::Io { path: path.into(), source })?;
         Self::from_bytes(&bytes, path)
     }

@@ -74,8 +74,7 @@ pub fn read_run(dir: &Path) -> Result<RunCurves, PlotError> {
         })
     });
     let label = dir.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_else(|| dir.display().to_string());
-    let rc = RunCurves { label, steps, series, eval };
-    Ok(rc)
+    Ok(RunCurves { label, steps, series, eval })
 }
 
 /// Draw the four panels for `runs` into the SVG file `out`.
