@@ -63,7 +63,7 @@ struct SimRobotArgs {
     #[arg(long, default_value = "dynamic")]
     scenario: Scenario,
     /// Number of episodes.
-    #[arg(long, default_value_t = 10)]
+    #[arg(long, default_value_t = 10, value_parser = at_least_one::<usize>)]
     episodes: usize,
     /// Seed of the episode set (the worlds `dfps-nav eval --seed S` runs).
     #[arg(long, default_value_t = 777)]
@@ -72,14 +72,14 @@ struct SimRobotArgs {
     #[arg(long)]
     sim_config: Option<PathBuf>,
     /// Laser mount yaw in base_link (/tf_static), rad.
-    #[arg(long, default_value_t = std::f64::consts::PI)]
+    #[arg(long, default_value_t = std::f64::consts::PI, value_parser = finite)]
     laser_mount_yaw: f64,
     /// Expect geometry_msgs/Twist on /cmd_vel (node default) instead of TwistStamped (Jazzy's Nav2 default;
     /// matched to each step by its stamp).
     #[arg(long)]
     twist: bool,
     /// Seconds to wait for a step's cmd_vel before publishing the step again.
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, value_parser = positive::<f64>)]
     step_timeout: f64,
     /// Write episodes.svg and episodes.json here.
     #[arg(long)]
@@ -96,7 +96,7 @@ struct DemoArgs {
     #[arg(long, value_delimiter = ',', default_value = "static,dynamic")]
     scenarios: Vec<Scenario>,
     /// Episodes per scenario.
-    #[arg(long, default_value_t = 20)]
+    #[arg(long, default_value_t = 20, value_parser = at_least_one::<usize>)]
     episodes: usize,
     /// Seed of the episode set (the worlds `dfps-nav eval --seed S` runs).
     #[arg(long, default_value_t = 777)]
@@ -105,7 +105,7 @@ struct DemoArgs {
     #[arg(long, default_value = "demo")]
     out: PathBuf,
     /// DDS domain of the node and the sim-robot (always loopback only).
-    #[arg(long, default_value_t = 97)]
+    #[arg(long, default_value_t = 97, value_parser = domain_id)]
     domain: u16,
     /// Simulator config TOML (default: the paper's Table I in the model's own contract, drag included).
     #[arg(long)]
@@ -163,7 +163,7 @@ struct ReplayArgs {
     #[arg(long)]
     goal_pose_topic: Option<String>,
     /// Control rate on bag time, Hz [default: the node's `control_frequency`, 10].
-    #[arg(long)]
+    #[arg(long, value_parser = positive::<f64>)]
     rate: Option<f64>,
     /// After `--`: the node's ROS arguments, e.g. `-- --ros-args --params-file
     /// launch_docs/config/local_planner.yaml -r scan:=/robot/scan -p stall_escape:=true`, so the bag runs
@@ -196,7 +196,7 @@ struct TrainArgs {
     #[arg(long)]
     seed: Option<u64>,
     /// Total environment steps (overrides `total_steps`).
-    #[arg(long)]
+    #[arg(long, value_parser = at_least_one::<u64>)]
     steps: Option<u64>,
     /// Continue from OUT/checkpoint.safetensors exactly where it stopped.
     #[arg(long)]
@@ -257,7 +257,7 @@ struct BenchTrainArgs {
     #[arg(long, default_value = "configs/ppo.toml")]
     config: PathBuf,
     /// Timed iterations after one warm-up.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = 2, value_parser = at_least_one::<usize>)]
     iterations: usize,
     /// Override a config key (repeatable).
     #[arg(long = "set", value_name = "KEY=VALUE")]
@@ -270,10 +270,10 @@ struct BenchTrainArgs {
 #[derive(clap::Args)]
 struct BenchInferArgs {
     /// Calls timed.
-    #[arg(long, default_value_t = 20000)]
+    #[arg(long, default_value_t = 20000, value_parser = at_least_one::<usize>)]
     calls: usize,
     /// Planner steps timed after a 100 ms sleep each (the node's situation: one step per control period).
-    #[arg(long, default_value_t = 50)]
+    #[arg(long, default_value_t = 50, value_parser = at_least_one::<usize>)]
     sleep_calls: usize,
     /// Print one JSON object.
     #[arg(long)]
@@ -289,7 +289,7 @@ struct EvalArgs {
     #[arg(long, default_value = "static")]
     scenario: Scenario,
     /// Number of episodes (the paper uses 200).
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = 200, value_parser = at_least_one::<usize>)]
     episodes: usize,
     /// Seed of the episode set (evaluation worlds never coincide with training worlds).
     #[arg(long, default_value_t = 777)]
@@ -313,7 +313,7 @@ struct EvalArgs {
     stall_escape: bool,
     /// Show the policy the goal at most this far away (m), on the straight line to it: the node's view with
     /// `accept_goal_pose` (no global plan) at its `lookahead_distance`, e.g. 0.8
-    #[arg(long)]
+    #[arg(long, value_parser = positive::<f32>)]
     goal_lookahead: Option<f32>,
 }
 
@@ -334,19 +334,19 @@ enum BenchCommand {
 #[derive(clap::Args)]
 struct BenchNodeArgs {
     /// Scan-triggered control steps timed for the scan→cmd_vel latency (in-process, DDS loopback).
-    #[arg(long, default_value_t = 5000)]
+    #[arg(long, default_value_t = 5000, value_parser = at_least_one::<usize>)]
     ticks: usize,
     /// Rate of the synthetic scans during the latency phase, Hz.
-    #[arg(long, default_value_t = 200.0)]
+    #[arg(long, default_value_t = 200.0, value_parser = positive::<f64>)]
     scan_hz: f64,
     /// Seconds of the 10 Hz phase (period jitter, CPU, RSS of a separate node process).
-    #[arg(long, default_value_t = 60.0)]
+    #[arg(long, default_value_t = 60.0, value_parser = positive::<f64>)]
     jitter_secs: f64,
     /// Policy model; default: a randomly initialised actor written to a temp file.
     #[arg(long)]
     model: Option<PathBuf>,
     /// DDS domain for the benchmark's participants (loopback only).
-    #[arg(long, default_value_t = 90)]
+    #[arg(long, default_value_t = 90, value_parser = domain_id)]
     domain: u16,
     /// Print one JSON object instead of a sentence.
     #[arg(long)]
@@ -359,10 +359,10 @@ struct BenchSimArgs {
     #[arg(long, default_value = "dynamic")]
     scenario: Scenario,
     /// Parallel environments.
-    #[arg(long, default_value_t = 600)]
+    #[arg(long, default_value_t = 600, value_parser = at_least_one::<usize>)]
     envs: usize,
     /// Timed steps per environment.
-    #[arg(long, default_value_t = 200)]
+    #[arg(long, default_value_t = 200, value_parser = at_least_one::<usize>)]
     steps: usize,
     /// Seed of the generated worlds and the random actions.
     #[arg(long, default_value_t = 0)]
@@ -392,6 +392,52 @@ struct RenderArgs {
     /// Output SVG path.
     #[arg(long, default_value = "scene.svg")]
     out: PathBuf,
+}
+
+/// Clap parser for a count that must be at least 1 (`--episodes`, `--ticks`, …): zero would run nothing and
+/// print 0/0 ratios.
+fn at_least_one<T>(s: &str) -> Result<T, String>
+where
+    T: std::str::FromStr + PartialOrd + From<u8>,
+    T::Err: std::fmt::Display,
+{
+    let n: T = s.parse().map_err(|e: T::Err| e.to_string())?;
+    if n < T::from(1) {
+        return Err("must be at least 1".into());
+    }
+    Ok(n)
+}
+
+/// Clap parser for a rate, a duration or a distance: finite and > 0.
+fn positive<T>(s: &str) -> Result<T, String>
+where
+    T: std::str::FromStr + Into<f64> + Copy,
+    T::Err: std::fmt::Display,
+{
+    let x: T = s.parse().map_err(|e: T::Err| e.to_string())?;
+    if !(x.into().is_finite() && x.into() > 0.0) {
+        return Err("must be a finite number > 0".into());
+    }
+    Ok(x)
+}
+
+/// Clap parser for a DDS domain id (`--domain`): 0 to 232, as `ROS_DOMAIN_ID` allows.
+#[cfg(feature = "node")]
+fn domain_id(s: &str) -> Result<u16, String> {
+    let max = dfps_nav::node::dds_env::MAX_DOMAIN_ID;
+    match s.parse::<u16>() {
+        Ok(d) if d <= max => Ok(d),
+        _ => Err(format!("must be a DDS domain id, 0 to {max} (as ROS_DOMAIN_ID)")),
+    }
+}
+
+/// Clap parser for an angle: any finite number.
+fn finite(s: &str) -> Result<f64, String> {
+    let x: f64 = s.parse().map_err(|e: std::num::ParseFloatError| e.to_string())?;
+    if !x.is_finite() {
+        return Err("must be a finite number".into());
+    }
+    Ok(x)
 }
 
 fn load_sim_config(path: Option<&PathBuf>) -> Result<SimConfig, String> {
@@ -486,7 +532,7 @@ fn run(cli: Cli) -> Result<(), String> {
             let dds = dfps_nav::node::dds_env::DdsEnv::from_env().map_err(|e| e.to_string())?;
             let mut opts = DdsOptions::new(dds);
             opts.stamped_cmd_vel = !a.twist;
-            opts.step_timeout = std::time::Duration::from_secs_f64(a.step_timeout.max(0.01));
+            opts.step_timeout = std::time::Duration::from_secs_f64(a.step_timeout.clamp(0.01, 3600.0));
             let o = demo::StandaloneOptions {
                 scenario: a.scenario,
                 episodes: a.episodes,

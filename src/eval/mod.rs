@@ -69,6 +69,21 @@ impl Default for EvalOptions {
     }
 }
 
+impl EvalOptions {
+    /// Reject options whose metrics would be empty ratios (NaN) or whose look-ahead is not a distance.
+    pub fn validate(&self) -> Result<(), EvalError> {
+        if self.episodes == 0 {
+            return Err(EvalError::Options("episodes must be at least 1 (the paper uses 200)".into()));
+        }
+        if let Some(d) = self.goal_lookahead {
+            if !(d.is_finite() && d > 0.0) {
+                return Err(EvalError::Options(format!("goal_lookahead must be a distance > 0 m, got {d}")));
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Why an evaluation could not run.
 #[derive(Debug, thiserror::Error)]
 pub enum EvalError {
@@ -81,6 +96,9 @@ pub enum EvalError {
     /// A drawing could not be written.
     #[error("rendering failed: {0}")]
     Render(String),
+    /// The options ask for nothing measurable (no episodes, a look-ahead that is not a distance).
+    #[error("invalid evaluation options: {0}")]
+    Options(String),
 }
 
 /// The result printed by `dfps-nav eval --json`.
@@ -174,6 +192,7 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
 
 /// Evaluate `model` on `opts.episodes` episodes.
 pub fn evaluate(model: &PolicyModel, opts: &EvalOptions) -> Result<EvalReport, EvalError> {
+    opts.validate()?;
     model.check_contract(&opts.sim.contract)?;
     let bar = if opts.progress { ProgressBar::new(opts.episodes as u64) } else { ProgressBar::hidden() };
     bar.set_style(

@@ -40,6 +40,25 @@ pub struct BenchConfig {
     pub domain: u16,
 }
 
+impl BenchConfig {
+    /// Reject settings that would time nothing or cannot be a timer period.
+    pub fn validate(&self) -> Result<(), BenchError> {
+        if self.ticks == 0 {
+            return Err(BenchError::Failed("ticks must be at least 1 (the target is stated over 5,000)".into()));
+        }
+        if !(self.scan_hz.is_finite() && self.scan_hz > 0.0 && self.scan_hz <= 10_000.0) {
+            return Err(BenchError::Failed(format!("scan_hz must be in (0, 10000] Hz, got {}", self.scan_hz)));
+        }
+        if !(self.jitter_secs.is_finite() && self.jitter_secs >= 1.0 && self.jitter_secs <= 86_400.0) {
+            return Err(BenchError::Failed(format!(
+                "jitter_secs must be 1 s to a day (at 10 Hz fewer than 10 periods say nothing), got {}",
+                self.jitter_secs
+            )));
+        }
+        Ok(())
+    }
+}
+
 /// Benchmark results (all times measured on this machine, see the field docs for what each covers).
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchResult {
@@ -171,6 +190,7 @@ where
     P: PlannerCore + Send + 'static,
     F: FnOnce(&NodeSetup) -> Result<P, String>,
 {
+    cfg.validate()?;
     let model = cfg.model.clone().ok_or_else(|| BenchError::Failed("no model file given".into()))?;
     let model_arg = format!("model_path:={}", model.display());
     let setup = NodeSetup::from_args_and_env(["--ros-args", "-p", model_arg.as_str()], harness::dds(cfg.domain))?;

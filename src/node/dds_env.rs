@@ -21,10 +21,13 @@ pub enum DiscoveryRange {
     Off,
 }
 
+/// The highest domain id the standard DDS port mapping allows (ports 7400 + 250·id + … stay below 65536).
+pub const MAX_DOMAIN_ID: u16 = 232;
+
 /// Resolved DDS settings.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct DdsEnv {
-    /// DDS domain (0..=232 for the default port mapping).
+    /// DDS domain (0..=[`MAX_DOMAIN_ID`] for the default port mapping).
     pub domain_id: u16,
     /// Discovery range.
     pub range: DiscoveryRange,
@@ -76,7 +79,7 @@ impl DdsEnv {
         let domain_id = match domain.as_deref().map(str::trim) {
             None | Some("") => 0,
             Some(s) => match s.parse::<u16>() {
-                Ok(d) if d <= 232 => d,
+                Ok(d) if d <= MAX_DOMAIN_ID => d,
                 _ => return Err(DdsEnvError::BadDomain(s.to_string())),
             },
         };

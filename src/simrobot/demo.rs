@@ -97,6 +97,17 @@ pub enum DemoError {
     /// An output file.
     #[error("{0}")]
     Output(String),
+    /// The options ask for no episodes.
+    #[error("{0}")]
+    Options(String),
+}
+
+/// The episode set must not be empty: every reported rate would be 0/0.
+fn check_jobs(jobs: &[Job]) -> Result<(), DemoError> {
+    if jobs.is_empty() {
+        return Err(DemoError::Options("no episodes to run: give at least one scenario and --episodes ≥ 1".into()));
+    }
+    Ok(())
 }
 
 /// The demo's results.
@@ -234,6 +245,7 @@ pub fn run_demo(opts: &DemoOptions) -> Result<DemoReport, DemoError> {
         PolicyModel::load(&opts.model).map_err(|source| DemoError::Model { path: opts.model.clone(), source })?;
     model.check_contract(&opts.sim.contract).map_err(|source| DemoError::Model { path: opts.model.clone(), source })?;
     let jobs = Job::set(&opts.scenarios, opts.seed, opts.episodes);
+    check_jobs(&jobs)?;
     let bar = if opts.progress { ProgressBar::new(jobs.len() as u64) } else { ProgressBar::hidden() };
     bar.set_style(
         ProgressStyle::with_template("demo [{bar:30}] {pos}/{len} episodes over DDS, {msg} ({elapsed})")
@@ -362,6 +374,7 @@ pub struct StandaloneOptions {
 /// Run the sim-robot against whatever node serves `follow_path` on the domain; returns the summary to print.
 pub fn run_standalone(o: &StandaloneOptions) -> Result<String, DemoError> {
     let jobs = Job::set(&[o.scenario], o.seed, o.episodes);
+    check_jobs(&jobs)?;
     let bar = if o.progress { ProgressBar::new(jobs.len() as u64) } else { ProgressBar::hidden() };
     bar.set_style(
         ProgressStyle::with_template("sim-robot {msg} [{bar:30}] {pos}/{len} episodes ({elapsed})")

@@ -1,0 +1,96 @@
+//! Numbers on the command line that would run nothing, or cannot be a rate or a duration, are refused with the
+//! flag's name before any work starts. Before this, `eval --episodes 0` printed a report of 0/0 ratios and
+//! `bench node --scan-hz 0` panicked.
+
+use dfps_nav::eval::{EvalError, EvalOptions};
+use dfps_nav::rl::config::TrainConfig;
+use std::process::Command;
+
+/// `dfps-nav ARGS` on loopback only (no command here gets as far as DDS; this keeps it so if one ever did).
+fn dfps_nav(args: &[&str]) -> (bool, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_dfps-nav"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env("ROS_LOCALHOST_ONLY", "1")
+        .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        .env("ROS_DOMAIN_ID", "76")
+        .output()
+        .unwrap();
+    (out.status.success(), String::from_utf8_lossy(&out.stderr).into_owned())
+}
+
+#[test]
+fn empty_counts_and_non_rates_are_refused_by_name() {
+    let mut cases: Vec<(&[&str], &str)> = vec![
+        (&["eval", "--episodes", "0"], "--episodes"),
+        (&["eval", "--goal-lookahead=-0.5"], "--goal-lookahead"),
+        (&["eval", "--goal-lookahead", "nan"], "--goal-lookahead"),
+        (&["train", "--out", "target/cli_args_never_written", "--steps", "0"], "--steps"),
+        (&["bench", "sim", "--steps", "0"], "--steps"),
+        (&["bench", "sim", "--envs", "0"], "--envs"),
+        (&["bench", "train", "--iterations", "0"], "--iterations"),
+        (&["bench", "infer", "--calls", "0"], "--calls"),
+        (&["bench", "infer", "--sleep-calls", "0"], "--sleep-calls"),
+    ];
+    if cfg!(feature = "replay") {
+        cases.push((&["replay", "tests/fixtures/bags/corridor_mcap", "--rate", "0"], "--rate"));
+        cases.push((&["replay", "tests/fixtures/bags/corridor_mcap", "--rate", "inf"], "--rate"));
+    }
+    if cfg!(feature = "node") {
+        cases.extend([
+            (&["demo", "--episodes", "0"][..], "--episodes"),
+            (&["demo", "--domain", "233"], "--domain"),
+            (&["sim-robot", "--episodes", "0"], "--episodes"),
+            (&["sim-robot", "--step-timeout", "inf"], "--step-timeout"),
+            (&["sim-robot", "--laser-mount-yaw", "nan"], "--laser-mount-yaw"),
+            (&["bench", "node", "--ticks", "0"], "--ticks"),
+            (&["bench", "node", "--scan-hz", "0"], "--scan-hz"),
+            (&["bench", "node", "--jitter-secs=-1"][..], "--jitter-secs"),
+            (&["bench", "node", "--domain", "300"], "--domain"),
+        ]);
+    }
+    for (args, flag) in cases {
+        let (ok, stderr) = dfps_nav(args);
+        assert!(!ok, "dfps-nav {args:?} succeeded");
+        assert!(!stderr.contains("panicked"), "dfps-nav {args:?} panicked:\n{stderr}");
+        assert!(stderr.contains(flag), "dfps-nav {args:?}: the error does not name {flag}:\n{stderr}");
+    }
+    assert!(!std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/cli_args_never_written").exists());
+}
+
+#[test]
+fn defaults_still_pass_the_checks() {
+    // The default values go through the same parsers: a one-episode evaluation of the shipped model runs.
+    let (ok, stderr) = dfps_nav(&["eval", "--episodes", "1", "--json"]);
+    assert!(ok, "{stderr}");
+}
+
+#[test]
+fn library_callers_get_the_same_refusals() {
+    let opts = EvalOptions { episodes: 0, ..EvalOptions::default() };
+    assert!(matches!(opts.validate(), Err(EvalError::Options(m)) if m.contains("episodes")));
+    let opts = EvalOptions { goal_lookahead: Some(f32::NAN), ..EvalOptions::default() };
+    assert!(matches!(opts.validate(), Err(EvalError::Options(m)) if m.contains("goal_lookahead")));
+    assert!(EvalOptions::default().validate().is_ok());
+
+    let err = TrainConfig::from_toml_str("total_steps = 0\n", &[], "test").unwrap_err();
+    assert!(err.to_string().contains("total_steps"), "{err}");
+}
+
+#[cfg(feature = "node")]
+#[test]
+fn bench_node_settings_are_checked_before_any_dds() {
+    use dfps_nav::node::bench::BenchConfig;
+    let ok = BenchConfig { ticks: 10, scan_hz: 200.0, jitter_secs: 5.0, model: None, domain: 76 };
+    assert!(ok.validate().is_ok());
+    for bad in [
+        BenchConfig { ticks: 0, ..ok.clone() },
+        BenchConfig { scan_hz: 0.0, ..ok.clone() },
+        BenchConfig { scan_hz: f64::INFINITY, ..ok.clone() },
+        BenchConfig { jitter_secs: f64::NAN, ..ok.clone() },
+        BenchConfig { jitter_secs: 0.2, ..ok.clone() },
+    ] {
+        let err = bad.validate().unwrap_err().to_string();
+        assert!(!err.is_empty());
+    }
+}
