@@ -352,16 +352,7 @@ impl PolicyModel {
                 .transpose()?
                 .unwrap_or(1),
         };
-        if !(1..=msg_bridge::contract::MAX_SCAN_HISTORY).contains(&contract.scan_history) {
-            return Err(invalid(format!(
-                "metadata `scan_history` = {} must be in 1..={}",
-                contract.scan_history,
-                msg_bridge::contract::MAX_SCAN_HISTORY
-            )));
-        }
-        if !msg_bridge::contract::DRAG_RANGE.contains(&contract.drag) {
-            return Err(invalid(format!("metadata `drag` = {} must be in [0, 1)", contract.drag)));
-        }
+        contract.validate().map_err(|e| invalid(format!("metadata: {e}")))?;
         let obs_dim: usize = num(keys::OBS_DIM, get(keys::OBS_DIM)?, path)?;
         if obs_dim != contract.obs_dim() {
             return Err(invalid(format!(
@@ -541,6 +532,24 @@ mod tests {
         m.save(&p).unwrap();
         let e = PolicyModel::load(&p).unwrap_err().to_string();
         assert!(e.contains("drag"), "{e}");
+    }
+
+    #[test]
+    fn a_file_whose_limits_are_not_positive_numbers_is_refused() {
+        // a_max = NaN would clip every action to NaN; v_max = 0 would never let the robot move.
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m.safetensors");
+        for (field, c) in [
+            ("a_max", ObservationContract { a_max: f32::NAN, ..Default::default() }),
+            ("v_max", ObservationContract { v_max: 0.0, ..Default::default() }),
+            ("dt", ObservationContract { dt: f32::INFINITY, ..Default::default() }),
+        ] {
+            let mut m = model();
+            m.contract = c;
+            m.save(&p).unwrap();
+            let e = PolicyModel::load(&p).unwrap_err().to_string();
+            assert!(e.contains(&format!("contract.{field}")), "{e}");
+        }
     }
 
     #[test]

@@ -74,6 +74,35 @@ impl Default for ObservationContract {
 }
 
 impl ObservationContract {
+    /// Check that every field can mean what it says: the simulator's config and a model file's metadata both
+    /// pass through here, so a contract that would give NaN observations or actions is refused at the door.
+    pub fn validate(&self) -> Result<(), String> {
+        if self.n_beams == 0 {
+            return Err("contract.n_beams must be > 0".into());
+        }
+        for (name, v) in
+            [("lidar_range", self.lidar_range), ("v_max", self.v_max), ("a_max", self.a_max), ("dt", self.dt)]
+        {
+            if !(v > 0.0 && v.is_finite()) {
+                return Err(format!("contract.{name} must be > 0 and finite, got {v}"));
+            }
+        }
+        if !(1..=MAX_SCAN_HISTORY).contains(&self.scan_history) {
+            return Err(format!(
+                "contract.scan_history must be in 1..={MAX_SCAN_HISTORY} (LiDAR frames per observation; the paper: 1), \
+                 got {}",
+                self.scan_history
+            ));
+        }
+        if !DRAG_RANGE.contains(&self.drag) {
+            return Err(format!(
+                "contract.drag must be in [0, 1) (the fraction of velocity lost per step; VMAS: 0.25), got {}",
+                self.drag
+            ));
+        }
+        Ok(())
+    }
+
     /// Length of one observation vector.
     pub fn obs_dim(&self) -> usize {
         LIDAR_OFFSET + self.scan_len()
@@ -208,6 +237,24 @@ impl FrameStack {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn validate_accepts_the_paper_and_refuses_what_cannot_be_a_limit() {
+        assert!(ObservationContract::default().validate().is_ok());
+        let d = ObservationContract::default();
+        for (bad, field) in [
+            (ObservationContract { n_beams: 0, ..d }, "n_beams"),
+            (ObservationContract { lidar_range: -1.0, ..d }, "lidar_range"),
+            (ObservationContract { a_max: 0.0, ..d }, "a_max"),
+            (ObservationContract { v_max: f32::NAN, ..d }, "v_max"),
+            (ObservationContract { dt: f32::INFINITY, ..d }, "dt"),
+            (ObservationContract { scan_history: MAX_SCAN_HISTORY + 1, ..d }, "scan_history"),
+            (ObservationContract { drag: 1.0, ..d }, "drag"),
+        ] {
+            let e = bad.validate().unwrap_err();
+            assert!(e.contains(field), "{field}: {e}");
+        }
+    }
 
     #[test]
     fn layout_is_184() {

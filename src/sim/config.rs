@@ -235,16 +235,44 @@ impl SimConfig {
                 Err(format!("{name} must be > 0, got {v}"))
             }
         };
+        self.contract.validate()?;
         pos("map_half_size", h)?;
         pos("agent_radius", self.agent_radius)?;
         pos("trap_thickness", self.trap_thickness)?;
         pos("dynamic_radius", self.dynamic_radius)?;
         pos("grid_resolution", self.grid_resolution)?;
-        pos("contract.dt", self.contract.dt)?;
-        pos("contract.v_max", self.contract.v_max)?;
-        pos("contract.lidar_range", self.contract.lidar_range)?;
         pos("reward.delta_max", self.reward.delta_max)?;
         pos("reward.r_safe", self.reward.r_safe)?;
+        pos("reward.n_r", self.reward.n_r)?;
+        let finite_at_least_zero = |name: &str, v: f32| {
+            if v >= 0.0 && v.is_finite() {
+                Ok(())
+            } else {
+                Err(format!("{name} must be ≥ 0 and finite, got {v}"))
+            }
+        };
+        finite_at_least_zero("dynamic_speed", self.dynamic_speed)?;
+        finite_at_least_zero("min_start_goal_distance", self.min_start_goal_distance)?;
+        finite_at_least_zero("spawn_clearance", self.spawn_clearance)?;
+        finite_at_least_zero("dynamic_spawn_clearance", self.dynamic_spawn_clearance)?;
+        // A NaN or infinite constant makes every return NaN: training would run and learn nothing.
+        let r = &self.reward;
+        for (name, v) in [
+            ("k1", r.k1),
+            ("k2", r.k2),
+            ("k3", r.k3),
+            ("k4", r.k4),
+            ("k5", r.k5),
+            ("k6", r.k6),
+            ("rho0", r.rho0),
+            ("r_step", r.r_step),
+            ("r_succ", r.r_succ),
+            ("r_coll", r.r_coll),
+        ] {
+            if !v.is_finite() {
+                return Err(format!("reward.{name} must be a finite number, got {v}"));
+            }
+        }
         if self.reward.rho0 <= self.reward.r_safe {
             return Err(format!(
                 "reward.rho0 ({}) must exceed reward.r_safe ({})",
@@ -257,8 +285,10 @@ impl SimConfig {
         if self.static_radius.lo > self.static_radius.hi || self.trap_length.lo > self.trap_length.hi {
             return Err("radius/length ranges need lo <= hi".into());
         }
-        if self.static_radius.lo <= 0.0 || self.trap_length.lo <= 0.0 {
-            return Err("static_radius and trap_length must be > 0".into());
+        if !(self.static_radius.lo > 0.0 && self.trap_length.lo > 0.0)
+            || !(self.static_radius.hi.is_finite() && self.trap_length.hi.is_finite())
+        {
+            return Err("static_radius and trap_length must be > 0 and finite".into());
         }
         if self.min_start_goal_distance >= 2.0 * std::f32::consts::SQRT_2 * h {
             return Err(format!(
@@ -274,22 +304,6 @@ impl SimConfig {
                 self.grid_resolution,
                 2.0 * h,
                 super::grid::MAX_SIDE
-            ));
-        }
-        if self.contract.n_beams == 0 {
-            return Err("contract.n_beams must be > 0".into());
-        }
-        if !(1..=msg_bridge::contract::MAX_SCAN_HISTORY).contains(&self.contract.scan_history) {
-            return Err(format!(
-                "contract.scan_history must be in 1..={} (LiDAR frames per observation; the paper: 1), got {}",
-                msg_bridge::contract::MAX_SCAN_HISTORY,
-                self.contract.scan_history
-            ));
-        }
-        if !msg_bridge::contract::DRAG_RANGE.contains(&self.contract.drag) {
-            return Err(format!(
-                "contract.drag must be in [0, 1) (the fraction of velocity lost per step; VMAS: 0.25), got {}",
-                self.contract.drag
             ));
         }
         if self.horizon == 0 || self.max_world_attempts == 0 || self.max_spawn_samples == 0 {
@@ -336,5 +350,30 @@ mod tests {
         assert_eq!(c.contract.n_beams, 180);
         assert_eq!(c.reward.k1, 5.0);
         assert_eq!(c.reward.n_r, 1.8);
+    }
+
+    #[test]
+    fn values_that_would_make_nan_returns_or_a_frozen_agent_are_refused() {
+        let d = SimConfig::default();
+        let mut cases: Vec<(SimConfig, &str)> = Vec::new();
+        let mut c = d.clone();
+        c.contract.a_max = 0.0;
+        cases.push((c, "contract.a_max"));
+        let mut c = d.clone();
+        c.reward.r_coll = f32::NAN;
+        cases.push((c, "reward.r_coll"));
+        let mut c = d.clone();
+        c.reward.k1 = f32::INFINITY;
+        cases.push((c, "reward.k1"));
+        let mut c = d.clone();
+        c.dynamic_speed = -0.1;
+        cases.push((c, "dynamic_speed"));
+        let mut c = d.clone();
+        c.static_radius.hi = f32::INFINITY;
+        cases.push((c, "static_radius"));
+        for (c, name) in cases {
+            let e = c.validate().unwrap_err();
+            assert!(e.contains(name), "{name}: {e}");
+        }
     }
 }
