@@ -285,9 +285,8 @@ impl SimConfig {
         if self.static_radius.lo > self.static_radius.hi || self.trap_length.lo > self.trap_length.hi {
             return Err("radius/length ranges need lo <= hi".into());
         }
-        if !(self.static_radius.lo > 0.0 && self.trap_length.lo > 0.0)
-            || !(self.static_radius.hi.is_finite() && self.trap_length.hi.is_finite())
-        {
+        let (r, l) = (&self.static_radius, &self.trap_length);
+        if !(r.lo > 0.0 && l.lo > 0.0 && r.hi.is_finite() && l.hi.is_finite()) {
             return Err("static_radius and trap_length must be > 0 and finite".into());
         }
         if self.min_start_goal_distance >= 2.0 * std::f32::consts::SQRT_2 * h {
