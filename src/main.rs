@@ -81,6 +81,11 @@ struct SimRobotArgs {
     /// Seconds to wait for a step's cmd_vel before publishing the step again.
     #[arg(long, default_value_t = 0.5, value_parser = positive::<f64>)]
     step_timeout: f64,
+    /// How to give each episode's goal: `follow-path` (the action, as Nav2's bt_navigator), `plan` (the path
+    /// on /plan only) or `goal-pose` (the goal alone on /goal_pose, as RViz; the node needs
+    /// `-p accept_goal_pose:=true`).
+    #[arg(long, default_value = "follow-path")]
+    goal: dfps_nav::simrobot::GoalSource,
     /// Write episodes.svg and episodes.json here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -110,6 +115,11 @@ struct DemoArgs {
     /// Simulator config TOML (default: the paper's Table I in the model's own contract, drag included).
     #[arg(long)]
     sim_config: Option<PathBuf>,
+    /// How the sim-robot gives each goal: `follow-path` (the action), `plan` (the /plan topic) or
+    /// `goal-pose` (/goal_pose, with the node's `accept_goal_pose`; `eval` then sees the goal at the
+    /// node's look-ahead, `--goal-lookahead`).
+    #[arg(long, default_value = "follow-path")]
+    goal: dfps_nav::simrobot::GoalSource,
     /// An extra node parameter `name:=value` for both loops, e.g. `--node-param stall_escape:=true`
     /// (repeatable).
     #[arg(long = "node-param", value_name = "NAME:=VALUE")]
@@ -532,6 +542,7 @@ fn run(cli: Cli) -> Result<(), String> {
             let dds = dfps_nav::node::dds_env::DdsEnv::from_env().map_err(|e| e.to_string())?;
             let mut opts = DdsOptions::new(dds);
             opts.stamped_cmd_vel = !a.twist;
+            opts.goal = a.goal;
             opts.step_timeout = std::time::Duration::from_secs_f64(a.step_timeout.clamp(0.01, 3600.0));
             let o = demo::StandaloneOptions {
                 scenario: a.scenario,
@@ -565,6 +576,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 domain: a.domain,
                 sim,
                 node_params: a.node_params,
+                goal: a.goal,
                 progress: !a.json,
                 ..Default::default()
             };

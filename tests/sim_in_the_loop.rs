@@ -16,7 +16,7 @@ mod node_support;
 use dfps_nav::sim::{Outcome, Scenario, SimConfig};
 use dfps_nav::simrobot::demo::{run_loops, LoopSpec};
 use dfps_nav::simrobot::report::metrics;
-use dfps_nav::simrobot::{Job, SimRobotConfig};
+use dfps_nav::simrobot::{GoalSource, Job, SimRobotConfig};
 use node_support::enter_netns;
 use std::time::Instant;
 
@@ -47,6 +47,7 @@ fn closed_loop_over_dds_matches_in_process_runs() {
         jobs: &jobs,
         node_params: &params,
         tick_on_clock: true,
+        goal: GoalSource::FollowPath,
     };
     let loops = run_loops(&spec, |_| seen += 1).unwrap();
     let dds = &loops.dds.runs;
@@ -175,6 +176,7 @@ fn sim_robot_drives_a_wall_clock_node_in_real_time() {
         jobs: &jobs,
         node_params: &params,
         tick_on_clock: false,
+        goal: GoalSource::FollowPath,
     };
     let t0 = Instant::now();
     let loops = run_loops(&spec, |_| {}).unwrap();
@@ -194,4 +196,62 @@ fn sim_robot_drives_a_wall_clock_node_in_real_time() {
     let rate = steps as f64 / wall;
     assert!((5.0..=12.0).contains(&rate), "{rate:.1} steps/s");
     assert!(t0.elapsed().as_secs() < 40);
+}
+
+/// The node's two topic modes, driven like the action: the plan on `/plan` alone, and the goal alone on
+/// `/goal_pose` (as RViz sends it, with `accept_goal_pose`; the node steers straight at it). Each is
+/// reproduced step for step by the in-process reference, every step gets exactly one command, and no
+/// episode starts under the previous episode's goal (its first command is one acceleration step from rest).
+#[test]
+fn topic_goals_over_dds_match_in_process_runs() {
+    const DOMAIN_TOPIC: u16 = 68;
+    if !enter_netns("topic_goals_over_dds_match_in_process_runs", DOMAIN_TOPIC) {
+        return;
+    }
+    let t0 = Instant::now();
+    let (_dir, model_path) = common::goal_seeking_model_file(2.0, 1.5);
+    let sim = SimConfig { horizon: 400, ..Default::default() };
+    let jobs = Job::set(&[Scenario::Static, Scenario::Dynamic], 2026, 4);
+    let params = ["lookahead_distance:=0.3".to_string()];
+    let a_dt = (sim.contract.a_max * sim.contract.dt) as f64 + 1e-6;
+    let mut outcomes = Vec::new();
+    for goal in [GoalSource::PlanTopic, GoalSource::GoalPose] {
+        let spec = LoopSpec {
+            model: &model_path,
+            domain: DOMAIN_TOPIC,
+            sim: &sim,
+            robot: &SimRobotConfig::default(),
+            jobs: &jobs,
+            node_params: &params,
+            tick_on_clock: true,
+            goal,
+        };
+        let loops = run_loops(&spec, |_| {}).unwrap();
+        let (dds, in_process) = (&loops.dds.runs, &loops.in_process);
+        eprintln!(
+            "{goal}: {:?} in {:.1} s, {} republished",
+            dds.iter().map(|r| r.record.outcome).collect::<Vec<_>>(),
+            loops.dds_wall_s,
+            loops.dds.republished_steps
+        );
+        assert_eq!((dds.len(), in_process.len()), (jobs.len(), jobs.len()), "{goal}");
+        for (job, (a, b)) in jobs.iter().zip(dds.iter().zip(in_process)) {
+            assert_eq!(a.commands, a.record.steps, "{goal} {job:?}: one command applied per simulated step");
+            let first = a.first_command.unwrap();
+            assert!(first[0].abs() <= a_dt && first[1].abs() <= a_dt, "{goal} {job:?}: first command {first:?}");
+            assert_eq!(
+                (a.record.outcome, a.record.steps),
+                (b.record.outcome, b.record.steps),
+                "{goal} {job:?}: DDS vs in-process"
+            );
+            assert_eq!(a.trajectory, b.trajectory, "{goal} {job:?}: the DDS trajectory left the in-process one");
+        }
+        assert!(loops.dds.max_cmd_speed <= 0.5 + 1e-6 && loops.dds.max_cmd_speed > 0.3, "{goal}");
+        assert_eq!(loops.node.lockstep_incomplete, 0, "{goal}: a step ran without its own sensors");
+        outcomes.push(dds.iter().map(|r| r.record.outcome).collect::<Vec<_>>());
+    }
+    // The comparison means something: the runs both reach goals and fail.
+    let all: Vec<Outcome> = outcomes.concat();
+    assert!(all.contains(&Outcome::Success) && all.iter().any(|o| *o != Outcome::Success), "{all:?}");
+    assert!(t0.elapsed().as_secs() < 60, "took {:.1} s", t0.elapsed().as_secs_f64());
 }

@@ -394,14 +394,14 @@ impl NodeParams {
             if v.is_finite() && v > 0.0 && v <= max {
                 Ok(())
             } else {
-                Err(bad(name, v.to_string(), &format!("must be > 0 and <= {max} {unit}")))
+                Err(bad(name, format!("{v:?}"), &format!("must be > 0 and <= {max} {unit}")))
             }
         };
         let nonneg = |name: &str, v: f64, max: f64, unit: &str| {
             if v.is_finite() && (0.0..=max).contains(&v) {
                 Ok(())
             } else {
-                Err(bad(name, v.to_string(), &format!("must be >= 0 and <= {max} {unit}")))
+                Err(bad(name, format!("{v:?}"), &format!("must be >= 0 and <= {max} {unit}")))
             }
         };
         pos("control_frequency", self.control_frequency, 50.0, "Hz")?;

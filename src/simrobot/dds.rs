@@ -1,5 +1,6 @@
 //! The sim-robot on DDS: publishes what a robot's drivers publish, sends each episode's global plan as a
-//! `follow_path` goal (as Nav2's bt_navigator does) and applies the `cmd_vel` it gets back.
+//! `follow_path` goal (as Nav2's bt_navigator does) and applies the `cmd_vel` it gets back. It can give the
+//! goal on a topic instead ([`GoalSource`]): the plan on `/plan`, or the goal alone on `/goal_pose`.
 //!
 //! **Lock-step on sim time.** Step `k` publishes `/tf`, `/odom`, `/scan` stamped `t_k`, then `/clock = t_k`,
 //! and waits for the `cmd_vel` computed for it before simulating 0.1 s. With `TwistStamped` commands the
@@ -12,9 +13,15 @@
 //!
 //! Nothing here can hang: every wait has a timeout. A step without an answer is republished; when the goal
 //! has ended on the node's side (it stopped commanding), the robot stands still until the episode ends.
+//!
+//! **Topic goals** have no status to ask and no cancel. An episode's goal is published while the node is
+//! idle and silent, so until it arrives the first step goes unanswered and is republished: no step is
+//! commanded under the previous goal. After the first command, silence means the node has stopped (goal
+//! reached or given up). The episode ends with an empty `/plan`; then its last sensors are published at one
+//! more sim-time step until the node has sent its stop and gone quiet.
 
 use super::robot::{EpisodeRun, RobotError, SimRobot, SimRobotConfig};
-use super::{Job, SimClock};
+use super::{GoalSource, Job, SimClock};
 use crate::node::dds_env::DdsEnv;
 use crate::node::harness::{publisher, qos, subscription};
 use crate::node::run::{Clock, NodeError};
@@ -44,6 +51,8 @@ pub struct DdsOptions {
     pub discovery_timeout: Duration,
     /// Name of this ROS node.
     pub node_name: String,
+    /// How each episode's goal is given.
+    pub goal: GoalSource,
 }
 
 impl DdsOptions {
@@ -57,6 +66,7 @@ impl DdsOptions {
             max_retries: 10,
             discovery_timeout: Duration::from_secs(30),
             node_name: "dfps_nav_sim_robot".into(),
+            goal: GoalSource::FollowPath,
         }
     }
 }
@@ -170,6 +180,11 @@ pub async fn run_episodes(
     let tf_static_pub = publisher::<msgs::TFMessage>(&mut node, "/tf_static", qos(true, true, 1))?;
     let clock_pub = publisher::<Clock>(&mut node, "/clock", qos(true, false, 1))?;
     let plan_pub = publisher::<msgs::Path>(&mut node, "/plan", qos(true, false, 1))?;
+    // RViz's "2D Goal Pose" publisher: reliable, volatile.
+    let goal_pose_pub = match opts.goal {
+        GoalSource::GoalPose => Some(publisher::<msgs::PoseStamped>(&mut node, "/goal_pose", qos(true, false, 5))?),
+        _ => None,
+    };
 
     // Commands: a base controller's reliable reader; every sample goes to the step loop.
     let (cmd_tx, mut cmd_rx) = mpsc::unbounded_channel::<Received>();
@@ -227,14 +242,14 @@ pub async fn run_episodes(
         // ros2-client's wait_for_service learns of matches through a small event queue that drops events in
         // a discovery burst; each new call also checks the match table, so poll it with short waits.
         let short = Duration::from_millis(100);
-        loop {
-            let found = tokio::time::timeout(short, client.goal_client().wait_for_service(&node)).await.is_ok()
+        let topic = opts.goal.is_topic();
+        // Topic goals need no action server.
+        let mut found = topic;
+        while !found {
+            found = tokio::time::timeout(short, client.goal_client().wait_for_service(&node)).await.is_ok()
                 && tokio::time::timeout(short, client.result_client().wait_for_service(&node)).await.is_ok()
                 && tokio::time::timeout(short, client.cancel_client().wait_for_service(&node)).await.is_ok();
-            if found {
-                break;
-            }
-            if t0.elapsed() > opts.discovery_timeout {
+            if !found && t0.elapsed() > opts.discovery_timeout {
                 return Err(no_node("no follow_path action server"));
             }
         }
@@ -245,6 +260,11 @@ pub async fn run_episodes(
                 ("a /tf reader", tf_pub.get_subscription_count(&node)),
                 ("a /clock reader (use_sim_time)", clock_pub.get_subscription_count(&node)),
                 ("a /cmd_vel writer of the expected type", cmd_counts(&node)),
+                ("a /plan reader", if topic { plan_pub.get_subscription_count(&node) } else { 1 }),
+                (
+                    "a /goal_pose reader (start the node with -p accept_goal_pose:=true)",
+                    goal_pose_pub.as_ref().map_or(1, |p| p.get_subscription_count(&node)),
+                ),
             ]
             .into_iter()
             .filter(|(_, n)| *n == 0)
@@ -254,7 +274,7 @@ pub async fn run_episodes(
                 break;
             }
             if t0.elapsed() > opts.discovery_timeout {
-                return Err(no_node(&format!("found no {}", missing.join(", "))));
+                return Err(no_node(&format!("missing {}", missing.join(", "))));
             }
             tokio::time::sleep(Duration::from_millis(20)).await;
         }
@@ -274,25 +294,42 @@ pub async fn run_episodes(
             }
             let goal_err = |why: String| SimRobotError::Goal { scenario: job.scenario, episode: job.episode, why };
             let path = robot.plan(clock.now());
-            let _ = plan_pub.publish(Wire(path.clone()));
-            let goal = Wire(msgs::FollowPathGoal { path, ..Default::default() });
-            let (goal_id, resp) = tokio::time::timeout(Duration::from_secs(10), client.async_send_goal(goal))
-                .await
-                .map_err(|_| goal_err("no answer to the goal request within 10 s".into()))?
-                .map_err(|e| goal_err(format!("{e:?}")))?;
-            if !resp.accepted {
-                return Err(goal_err("rejected by the local planner".into()));
-            }
-            // The node hands an accepted goal to its control loop before it reports it executing; waiting for
-            // that status makes sure the first step is controlled under this goal.
-            let t_exec = Instant::now();
-            while status_of(goal_id).is_none_or(|s| matches!(s, GoalStatusEnum::Unknown | GoalStatusEnum::Accepted))
-                && t_exec.elapsed() < Duration::from_secs(2)
-            {
-                tokio::time::sleep(Duration::from_millis(1)).await;
-            }
+            let goal_id = match opts.goal {
+                GoalSource::FollowPath => {
+                    let _ = plan_pub.publish(Wire(path.clone()));
+                    let goal = Wire(msgs::FollowPathGoal { path, ..Default::default() });
+                    let (goal_id, resp) = tokio::time::timeout(Duration::from_secs(10), client.async_send_goal(goal))
+                        .await
+                        .map_err(|_| goal_err("no answer to the goal request within 10 s".into()))?
+                        .map_err(|e| goal_err(format!("{e:?}")))?;
+                    if !resp.accepted {
+                        return Err(goal_err("rejected by the local planner".into()));
+                    }
+                    // The node hands an accepted goal to its control loop before it reports it executing;
+                    // waiting for that status makes sure the first step is controlled under this goal.
+                    let t_exec = Instant::now();
+                    while status_of(goal_id)
+                        .is_none_or(|s| matches!(s, GoalStatusEnum::Unknown | GoalStatusEnum::Accepted))
+                        && t_exec.elapsed() < Duration::from_secs(2)
+                    {
+                        tokio::time::sleep(Duration::from_millis(1)).await;
+                    }
+                    Some(goal_id)
+                }
+                GoalSource::PlanTopic => {
+                    let _ = plan_pub.publish(Wire(path));
+                    None
+                }
+                GoalSource::GoalPose => {
+                    if let Some(p) = &goal_pose_pub {
+                        let _ = p.publish(Wire(robot.goal_pose(clock.now())));
+                    }
+                    None
+                }
+            };
 
             let mut goal_over = false;
+            let mut commanded = false;
             let mut retries = 0u32;
             while !robot.done() {
                 let stamp = clock.now();
@@ -312,11 +349,19 @@ pub async fn run_episodes(
                         robot.apply(v);
                         clock.advance();
                         retries = 0;
+                        commanded = true;
                     }
                     None => {
-                        let active = status_of(goal_id).is_none_or(|s| {
-                            matches!(s, GoalStatusEnum::Accepted | GoalStatusEnum::Executing | GoalStatusEnum::Unknown)
-                        });
+                        let active = match goal_id {
+                            Some(id) => status_of(id).is_none_or(|s| {
+                                matches!(
+                                    s,
+                                    GoalStatusEnum::Accepted | GoalStatusEnum::Executing | GoalStatusEnum::Unknown
+                                )
+                            }),
+                            // A topic goal: silence before the first command is the goal still on its way.
+                            None => !commanded,
+                        };
                         if !active {
                             // The node ended the goal and went quiet: a robot without commands stands still.
                             goal_over = true;
@@ -337,16 +382,47 @@ pub async fn run_episodes(
                     }
                 }
             }
-            // End the goal as bt_navigator would, and collect its result (the node delivers results one at a
-            // time and waits for the request).
-            if !goal_over {
-                let _ = tokio::time::timeout(
-                    Duration::from_secs(5),
-                    client.async_cancel_goal(goal_id, ros2_client::builtin_interfaces::Time::ZERO),
-                )
-                .await;
+            match goal_id {
+                // End the goal as bt_navigator would, and collect its result (the node delivers results one
+                // at a time and waits for the request).
+                Some(id) => {
+                    if !goal_over {
+                        let _ = tokio::time::timeout(
+                            Duration::from_secs(5),
+                            client.async_cancel_goal(id, ros2_client::builtin_interfaces::Time::ZERO),
+                        )
+                        .await;
+                    }
+                    let _ = tokio::time::timeout(Duration::from_secs(5), client.async_request_result(id)).await;
+                }
+                // A topic goal: clear it, and step on the last sensors until the node is quiet (it has sent
+                // its stop), so that the next goal finds it idle.
+                None => {
+                    let _ = plan_pub.publish(Wire(super::empty_plan(clock.now())));
+                    let quiet = opts.step_timeout.min(Duration::from_millis(200));
+                    let stamp = clock.now();
+                    let mut tries = 0u32;
+                    loop {
+                        while cmd_rx.try_recv().is_ok() {}
+                        let _ = tf_pub.publish(Wire(robot.tf(stamp)));
+                        let _ = odom_pub.publish(Wire(robot.odom(stamp)));
+                        let _ = scan_pub.publish(Wire(robot.scan(stamp)));
+                        let _ = clock_pub.publish(Wire(Clock { clock: stamp }));
+                        if wait_command(&mut cmd_rx, stamp, false, quiet).await.is_none() {
+                            break;
+                        }
+                        tries += 1;
+                        if tries > opts.max_retries {
+                            return Err(goal_err(format!(
+                                "the node still commands {} s after an empty /plan; a node in topic mode \
+                                 must stop on an empty path",
+                                (quiet.as_secs_f64() * tries as f64).round()
+                            )));
+                        }
+                    }
+                    clock.advance();
+                }
             }
-            let _ = tokio::time::timeout(Duration::from_secs(5), client.async_request_result(goal_id)).await;
             let run = robot.finish().expect("the episode ended");
             on_episode(&run);
             runs.push(run);

@@ -9,7 +9,7 @@
 use super::dds::{self, DdsOptions, DdsRun, SimRobotError};
 use super::report::{self, ScenarioComparison};
 use super::robot::{EpisodeRun, RobotError, SimRobotConfig};
-use super::{inprocess, Job};
+use super::{inprocess, GoalSource, Job};
 use crate::eval::{self, EvalError, EvalOptions};
 use crate::model::{ModelError, PolicyModel};
 use crate::node::control::GoalLimits;
@@ -44,6 +44,8 @@ pub struct DemoOptions {
     pub robot: SimRobotConfig,
     /// Extra `-p name:=value` parameters for the node.
     pub node_params: Vec<String>,
+    /// How the sim-robot gives each goal (`goal-pose` also starts the node with `accept_goal_pose`).
+    pub goal: GoalSource,
     /// Show a progress bar on stderr.
     pub progress: bool,
 }
@@ -60,6 +62,7 @@ impl Default for DemoOptions {
             sim: SimConfig::default(),
             robot: SimRobotConfig::default(),
             node_params: Vec::new(),
+            goal: GoalSource::FollowPath,
             progress: true,
         }
     }
@@ -200,14 +203,21 @@ pub struct LoopSpec<'a> {
     /// The node steps on `/clock` (as fast as DDS answers); `false`: on its ordinary 10 Hz wall-clock timer,
     /// as a separately started `local_planner` does (the loop then runs in real time).
     pub tick_on_clock: bool,
+    /// How the goals are given; [`GoalSource::GoalPose`] adds `accept_goal_pose:=true` to the node's
+    /// parameters.
+    pub goal: GoalSource,
 }
 
 /// Start the node on a thread, run the jobs over DDS, stop the node, and run the same jobs in-process.
 /// `on_episode` sees each DDS episode as it ends.
 pub fn run_loops(spec: &LoopSpec<'_>, on_episode: impl FnMut(&EpisodeRun)) -> Result<LoopRuns, DemoError> {
-    let LoopSpec { model, domain, sim, robot, jobs, node_params, tick_on_clock } = *spec;
+    let LoopSpec { model, domain, sim, robot, jobs, node_params, tick_on_clock, goal } = *spec;
     let dds_env = loopback(domain);
-    let setup = NodeSetup::from_args_and_env(node_args(model, sim, node_params), dds_env.clone())?;
+    let mut params = node_params.to_vec();
+    if goal == GoalSource::GoalPose {
+        params.push("accept_goal_pose:=true".into());
+    }
+    let setup = NodeSetup::from_args_and_env(node_args(model, sim, &params), dds_env.clone())?;
     let planner = load_planner(&setup).map_err(DemoError::Planner)?;
     let limits = GoalLimits::from_params(&setup.params);
     let mut reference =
@@ -225,7 +235,7 @@ pub fn run_loops(spec: &LoopSpec<'_>, on_episode: impl FnMut(&EpisodeRun)) -> Re
             }))
         })
         .map_err(NodeError::Runtime)?;
-    let opts = DdsOptions::new(dds_env);
+    let opts = DdsOptions { goal, ..DdsOptions::new(dds_env) };
     let result = block_on_local(dds::run_episodes(&opts, sim, robot, jobs, on_episode));
     let _ = stop_tx.send(());
     let stats = match node.join() {
@@ -234,7 +244,7 @@ pub fn run_loops(spec: &LoopSpec<'_>, on_episode: impl FnMut(&EpisodeRun)) -> Re
     };
     let dds = result??;
     let dds_wall_s = t0.elapsed().as_secs_f64();
-    let in_process = inprocess::run_episodes(&mut reference, limits, sim, robot, jobs, |_| {})?;
+    let in_process = inprocess::run_episodes(&mut reference, limits, goal, sim, robot, jobs, |_| {})?;
     Ok(LoopRuns { dds, in_process, dds_wall_s, node: stats, planner: planner_config(&setup.params) })
 }
 
@@ -262,6 +272,7 @@ pub fn run_demo(opts: &DemoOptions) -> Result<DemoReport, DemoError> {
         jobs: &jobs,
         node_params: &opts.node_params,
         tick_on_clock: true,
+        goal: opts.goal,
     };
     let loops = run_loops(&spec, |r| {
         done.push((r.scenario, r.record.outcome == crate::sim::Outcome::Success));
@@ -281,8 +292,10 @@ pub fn run_demo(opts: &DemoOptions) -> Result<DemoReport, DemoError> {
             episodes: opts.episodes,
             seed: opts.seed,
             sim: opts.sim.clone(),
-            // Like for like: with the node's stall escape on, `eval` runs the same escape.
+            // Like for like: with the node's stall escape on, `eval` runs the same escape; given only the
+            // goal pose, the node steers at a point `lookahead_distance` along the straight line to it.
             stall_escape: loops.planner.stall_escape.then(|| loops.planner.escape_config()),
+            goal_lookahead: (opts.goal == GoalSource::GoalPose).then_some(loops.planner.lookahead_distance as f32),
             ..Default::default()
         };
         let ev = eval::evaluate(&model, &eval_opts)?;

@@ -21,6 +21,61 @@ pub use robot::{EpisodeRun, SimRobot, SimRobotConfig};
 use crate::sim::Scenario;
 use msg_bridge::msgs::Time;
 
+/// How the sim-robot gives the node each episode's goal: the three ways the node takes one.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum GoalSource {
+    /// The A* plan as a `follow_path` action goal, as Nav2's bt_navigator sends it (also published on
+    /// `/plan` for RViz); cancelled when the episode ends.
+    #[default]
+    FollowPath,
+    /// The A* plan on the `/plan` topic only (the node's topic mode, e.g. Nav2's planner without a BT).
+    PlanTopic,
+    /// The goal alone as a `geometry_msgs/PoseStamped` on `/goal_pose`, as RViz's "2D Goal Pose" sends it;
+    /// the node must run with `accept_goal_pose: true` and drives straight toward it.
+    GoalPose,
+}
+
+impl GoalSource {
+    /// Every source, in the order `--help` lists them.
+    pub const ALL: [GoalSource; 3] = [GoalSource::FollowPath, GoalSource::PlanTopic, GoalSource::GoalPose];
+
+    /// The command-line spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            GoalSource::FollowPath => "follow-path",
+            GoalSource::PlanTopic => "plan",
+            GoalSource::GoalPose => "goal-pose",
+        }
+    }
+
+    /// A topic, not the action: the episode ends with an empty path on `/plan`, and a silent node means it
+    /// has stopped (there is no goal status to ask).
+    pub fn is_topic(self) -> bool {
+        self != GoalSource::FollowPath
+    }
+}
+
+impl std::fmt::Display for GoalSource {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+impl std::str::FromStr for GoalSource {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        GoalSource::ALL.into_iter().find(|g| g.name() == s).ok_or_else(|| {
+            let names: Vec<&str> = GoalSource::ALL.iter().map(|g| g.name()).collect();
+            format!("unknown goal source '{s}': expected one of {}", names.join(", "))
+        })
+    }
+}
+
+/// The empty `nav_msgs/Path` in `map` that ends a topic-mode goal (the node stops and goes idle).
+pub fn empty_plan(stamp: Time) -> msg_bridge::msgs::Path {
+    msg_bridge::msgs::Path { header: msg_bridge::msgs::Header::new(stamp, "map"), poses: Vec::new() }
+}
+
 /// One episode to run: episode `episode` of the evaluation set seeded `seed` (the world `dfps-nav eval
 /// --seed SEED` runs as that episode).
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]

@@ -221,6 +221,19 @@ impl SimRobot {
         Path { header: Header::new(stamp, "map"), poses }
     }
 
+    /// The episode's goal as `geometry_msgs/PoseStamped` in `map`, as RViz's "2D Goal Pose" sends it (facing
+    /// along the straight line from the start; the holonomic robot ignores the heading).
+    pub fn goal_pose(&self, stamp: Time) -> PoseStamped {
+        let (s, g) = (self.world0.start, self.world0.goal);
+        PoseStamped {
+            header: Header::new(stamp, "map"),
+            pose: Pose {
+                position: Point { x: g[0] as f64, y: g[1] as f64, z: 0.0 },
+                orientation: Quaternion::from_yaw(((g[1] - s[1]) as f64).atan2((g[0] - s[0]) as f64)),
+            },
+        }
+    }
+
     /// Pose of `base_link` in `odom`: `T_odom_base = T_map_odom⁻¹ · T_map_base`, the robot axis-aligned with
     /// `map`.
     fn base_in_odom(&self) -> ([f64; 2], f64) {
