@@ -206,7 +206,7 @@ struct TrainArgs {
     #[arg(long)]
     seed: Option<u64>,
     /// Total environment steps (overrides `total_steps`).
-    #[arg(long, value_parser = at_least_one::<u64>)]
+    #[arg(long)]
     steps: Option<u64>,
     /// Continue from OUT/checkpoint.safetensors exactly where it stopped.
     #[arg(long)]

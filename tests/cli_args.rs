@@ -1,9 +1,9 @@
 //! Numbers on the command line that would run nothing, or cannot be a rate or a duration, are refused with the
 //! flag's name before any work starts. Before this, `eval --episodes 0` printed a report of 0/0 ratios and
-//! `bench node --scan-hz 0` panicked.
+//! `bench node --scan-hz 0` panicked. (`train --steps 0` stays allowed: with `--init-from` it writes the
+//! warm-started policy without training.)
 
 use dfps_nav::eval::{EvalError, EvalOptions};
-use dfps_nav::rl::config::TrainConfig;
 use std::process::Command;
 
 /// `dfps-nav ARGS` on loopback only (no command here gets as far as DDS; this keeps it so if one ever did).
@@ -25,7 +25,6 @@ fn empty_counts_and_non_rates_are_refused_by_name() {
         (&["eval", "--episodes", "0"], "--episodes"),
         (&["eval", "--goal-lookahead=-0.5"], "--goal-lookahead"),
         (&["eval", "--goal-lookahead", "nan"], "--goal-lookahead"),
-        (&["train", "--out", "target/cli_args_never_written", "--steps", "0"], "--steps"),
         (&["bench", "sim", "--steps", "0"], "--steps"),
         (&["bench", "sim", "--envs", "0"], "--envs"),
         (&["bench", "train", "--iterations", "0"], "--iterations"),
@@ -55,7 +54,6 @@ fn empty_counts_and_non_rates_are_refused_by_name() {
         assert!(!stderr.contains("panicked"), "dfps-nav {args:?} panicked:\n{stderr}");
         assert!(stderr.contains(flag), "dfps-nav {args:?}: the error does not name {flag}:\n{stderr}");
     }
-    assert!(!std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("target/cli_args_never_written").exists());
 }
 
 #[test]
@@ -72,9 +70,6 @@ fn library_callers_get_the_same_refusals() {
     let opts = EvalOptions { goal_lookahead: Some(f32::NAN), ..EvalOptions::default() };
     assert!(matches!(opts.validate(), Err(EvalError::Options(m)) if m.contains("goal_lookahead")));
     assert!(EvalOptions::default().validate().is_ok());
-
-    let err = TrainConfig::from_toml_str("total_steps = 0\n", &[], "test").unwrap_err();
-    assert!(err.to_string().contains("total_steps"), "{err}");
 }
 
 #[cfg(feature = "node")]

@@ -312,9 +312,6 @@ impl TrainConfig {
         if self.num_envs == 0 || self.rollout_len == 0 {
             return bad("num_envs and rollout_len must be ≥ 1".into());
         }
-        if self.total_steps == 0 {
-            return bad("total_steps (--steps) must be ≥ 1".into());
-        }
         if self.minibatch_size == 0 || self.epochs == 0 {
             return bad("minibatch_size and epochs must be ≥ 1".into());
         }
