@@ -22,11 +22,22 @@ use std::time::Instant;
 
 const DOMAIN: u16 = 65;
 
+/// One closed loop at a time: each compares timing-sensitive DDS runs step for step, and on two cores a
+/// second loop beside it (plus its node and the re-executed test process) delays DDS enough to matter.
+static ONE_LOOP_AT_A_TIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Run the test `name` inside its own network namespace, one at a time; `Some(guard)` when the body should
+/// run here.
+fn enter_alone(name: &str, domain: u16) -> Option<std::sync::MutexGuard<'static, ()>> {
+    let guard = ONE_LOOP_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    enter_netns(name, domain).then_some(guard)
+}
+
 #[test]
 fn closed_loop_over_dds_matches_in_process_runs() {
-    if !enter_netns("closed_loop_over_dds_matches_in_process_runs", DOMAIN) {
+    let Some(_alone) = enter_alone("closed_loop_over_dds_matches_in_process_runs", DOMAIN) else {
         return;
-    }
+    };
     let t0 = Instant::now();
     let (_dir, model_path) = common::goal_seeking_model_file(2.0, 1.5);
     let sim = SimConfig::default();
@@ -158,9 +169,9 @@ fn closed_loop_over_dds_matches_in_process_runs() {
 #[test]
 fn sim_robot_drives_a_wall_clock_node_in_real_time() {
     const DOMAIN_RT: u16 = 66;
-    if !enter_netns("sim_robot_drives_a_wall_clock_node_in_real_time", DOMAIN_RT) {
+    let Some(_alone) = enter_alone("sim_robot_drives_a_wall_clock_node_in_real_time", DOMAIN_RT) else {
         return;
-    }
+    };
     let (_dir, model_path) = common::goal_seeking_model_file(2.0, 1.5);
     let sim = SimConfig { horizon: 120, ..Default::default() };
     let jobs = [
@@ -205,9 +216,9 @@ fn sim_robot_drives_a_wall_clock_node_in_real_time() {
 #[test]
 fn topic_goals_over_dds_match_in_process_runs() {
     const DOMAIN_TOPIC: u16 = 68;
-    if !enter_netns("topic_goals_over_dds_match_in_process_runs", DOMAIN_TOPIC) {
+    let Some(_alone) = enter_alone("topic_goals_over_dds_match_in_process_runs", DOMAIN_TOPIC) else {
         return;
-    }
+    };
     let t0 = Instant::now();
     let (_dir, model_path) = common::goal_seeking_model_file(2.0, 1.5);
     let sim = SimConfig { horizon: 400, ..Default::default() };
@@ -254,4 +265,31 @@ fn topic_goals_over_dds_match_in_process_runs() {
     let all: Vec<Outcome> = outcomes.concat();
     assert!(all.contains(&Outcome::Success) && all.iter().any(|o| *o != Outcome::Success), "{all:?}");
     assert!(t0.elapsed().as_secs() < 60, "took {:.1} s", t0.elapsed().as_secs_f64());
+}
+
+/// `dfps-nav demo --goal goal-pose --json` from the command line: the binary starts the node with
+/// `accept_goal_pose`, the sim-robot sends goal poses, and the report says which goal source it ran.
+#[test]
+fn demo_cli_runs_goal_poses_and_reports_the_source() {
+    const DOMAIN_CLI: u16 = 69;
+    let Some(_alone) = enter_alone("demo_cli_runs_goal_poses_and_reports_the_source", DOMAIN_CLI) else {
+        return;
+    };
+    let out_dir = tempfile::tempdir().unwrap();
+    let domain = DOMAIN_CLI.to_string();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_dfps-nav"))
+        .args(["demo", "--goal", "goal-pose", "--scenarios", "static", "--episodes", "2", "--json"])
+        .args(["--domain", domain.as_str(), "--out"])
+        .arg(out_dir.path())
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "demo failed:\n{stderr}");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let rep: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    assert_eq!(rep["goal"], "goal-pose");
+    let s = &rep["scenarios"][0];
+    assert_eq!((s["episodes"].as_u64(), s["identical_to_in_process"].as_u64()), (Some(2), Some(2)), "{s}");
+    assert!(out_dir.path().join("report.json").exists() && out_dir.path().join("episodes.svg").exists());
 }

@@ -116,6 +116,8 @@ fn check_jobs(jobs: &[Job]) -> Result<(), DemoError> {
 /// The demo's results.
 #[derive(Debug, Clone, Serialize)]
 pub struct DemoReport {
+    /// How the goals were given (`follow-path`, `plan` or `goal-pose`), so reports of different runs compare.
+    pub goal: String,
     /// Per scenario: DDS, in-process and eval metrics and how often they agree.
     pub scenarios: Vec<ScenarioComparison>,
     /// Wall time of the DDS episodes (discovery included), s.
@@ -310,6 +312,7 @@ pub fn run_demo(opts: &DemoOptions) -> Result<DemoReport, DemoError> {
     let svg = opts.out.join("episodes.svg");
     report::draw_episodes(&svg, &loops.dds.runs, opts.episodes).map_err(DemoError::Output)?;
     let rep = DemoReport {
+        goal: opts.goal.to_string(),
         scenarios,
         dds_wall_s: loops.dds_wall_s,
         total_wall_s: t0.elapsed().as_secs_f64(),
@@ -402,11 +405,12 @@ pub fn run_standalone(o: &StandaloneOptions) -> Result<String, DemoError> {
     let m = report::metrics(&run.runs, o.sim.contract.v_max);
     let pct = |x: f64| 100.0 * x;
     let mut s = format!(
-        "{} over DDS ({} episodes, seed {}, {:.1} s)\n  SR  {:5.1}%  (95% CI {:.1}–{:.1})\n  CR  {:5.1}%  timeout {:5.1}%\n  \
+        "{} over DDS ({} episodes, seed {}, goals by {}, {:.1} s)\n  SR  {:5.1}%  (95% CI {:.1}–{:.1})\n  CR  {:5.1}%  timeout {:5.1}%\n  \
          SPL {:.3}   SCT {:.3}\n  {} cmd_vel received, fastest {:.3} m/s; {} steps republished\n",
         o.scenario,
         m.episodes,
         o.seed,
+        o.dds.goal,
         wall,
         pct(m.sr),
         pct(m.sr_ci[0]),
