@@ -434,11 +434,8 @@ where
 /// Clap parser for a DDS domain id (`--domain`): 0 to 232, as `ROS_DOMAIN_ID` allows.
 #[cfg(feature = "node")]
 fn domain_id(s: &str) -> Result<u16, String> {
-    let max = dfps_nav::node::dds_env::MAX_DOMAIN_ID;
-    match s.parse::<u16>() {
-        Ok(d) if d <= max => Ok(d),
-        _ => Err(format!("must be a DDS domain id, 0 to {max} (as ROS_DOMAIN_ID)")),
-    }
+    use dfps_nav::node::dds_env::{parse_domain_id, MAX_DOMAIN_ID};
+    parse_domain_id(s).ok_or_else(|| format!("must be a DDS domain id, 0 to {MAX_DOMAIN_ID} (as ROS_DOMAIN_ID)"))
 }
 
 /// Clap parser for an angle: any finite number.

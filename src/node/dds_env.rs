@@ -24,6 +24,11 @@ pub enum DiscoveryRange {
 /// The highest domain id the standard DDS port mapping allows (ports 7400 + 250·id + … stay below 65536).
 pub const MAX_DOMAIN_ID: u16 = 232;
 
+/// A domain id as `ROS_DOMAIN_ID` spells it: an integer 0..=[`MAX_DOMAIN_ID`].
+pub fn parse_domain_id(s: &str) -> Option<u16> {
+    s.parse::<u16>().ok().filter(|d| *d <= MAX_DOMAIN_ID)
+}
+
 /// Resolved DDS settings.
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct DdsEnv {
@@ -78,10 +83,7 @@ impl DdsEnv {
         let mut warnings = Vec::new();
         let domain_id = match domain.as_deref().map(str::trim) {
             None | Some("") => 0,
-            Some(s) => match s.parse::<u16>() {
-                Ok(d) if d <= MAX_DOMAIN_ID => d,
-                _ => return Err(DdsEnvError::BadDomain(s.to_string())),
-            },
+            Some(s) => parse_domain_id(s).ok_or_else(|| DdsEnvError::BadDomain(s.to_string()))?,
         };
         // Iron+: ROS_AUTOMATIC_DISCOVERY_RANGE wins; ROS_LOCALHOST_ONLY=1 is the Humble spelling of LOCALHOST.
         let range = match range.as_deref().map(|s| s.trim().to_ascii_uppercase()) {

@@ -280,6 +280,13 @@ pub async fn run_episodes(
         }
 
         let mut clock = SimClock::new(sim.contract.dt);
+        // One step on the wire: the robot's sensors stamped `stamp`, then the clock that lets the node act.
+        let publish_step = |robot: &SimRobot, stamp: Time| {
+            let _ = tf_pub.publish(Wire(robot.tf(stamp)));
+            let _ = odom_pub.publish(Wire(robot.odom(stamp)));
+            let _ = scan_pub.publish(Wire(robot.scan(stamp)));
+            let _ = clock_pub.publish(Wire(Clock { clock: stamp }));
+        };
         let stamped_hint = if opts.stamped_cmd_vel { " and enable_stamped_cmd_vel:=true" } else { "" };
         let mut runs = Vec::with_capacity(jobs.len());
         let mut republished = 0u64;
@@ -335,10 +342,7 @@ pub async fn run_episodes(
                 let stamp = clock.now();
                 // Commands left over from before this step (the stop after a cancel, a duplicate) never apply.
                 while cmd_rx.try_recv().is_ok() {}
-                let _ = tf_pub.publish(Wire(robot.tf(stamp)));
-                let _ = odom_pub.publish(Wire(robot.odom(stamp)));
-                let _ = scan_pub.publish(Wire(robot.scan(stamp)));
-                let _ = clock_pub.publish(Wire(Clock { clock: stamp }));
+                publish_step(&robot, stamp);
                 let cmd = if goal_over {
                     Some([0.0, 0.0])
                 } else {
@@ -404,10 +408,7 @@ pub async fn run_episodes(
                     let mut tries = 0u32;
                     loop {
                         while cmd_rx.try_recv().is_ok() {}
-                        let _ = tf_pub.publish(Wire(robot.tf(stamp)));
-                        let _ = odom_pub.publish(Wire(robot.odom(stamp)));
-                        let _ = scan_pub.publish(Wire(robot.scan(stamp)));
-                        let _ = clock_pub.publish(Wire(Clock { clock: stamp }));
+                        publish_step(&robot, stamp);
                         if wait_command(&mut cmd_rx, stamp, false, quiet).await.is_none() {
                             break;
                         }

@@ -405,8 +405,8 @@ pub fn run_standalone(o: &StandaloneOptions) -> Result<String, DemoError> {
     let m = report::metrics(&run.runs, o.sim.contract.v_max);
     let pct = |x: f64| 100.0 * x;
     let mut s = format!(
-        "{} over DDS ({} episodes, seed {}, goals by {}, {:.1} s)\n  SR  {:5.1}%  (95% CI {:.1}–{:.1})\n  CR  {:5.1}%  timeout {:5.1}%\n  \
-         SPL {:.3}   SCT {:.3}\n  {} cmd_vel received, fastest {:.3} m/s; {} steps republished\n",
+        "{} over DDS ({} episodes, seed {}, goals by {}, {:.1} s)\n  SR  {:5.1}%  (95% CI {:.1}–{:.1})\n  \
+         CR  {:5.1}%  timeout {:5.1}%\n  SPL {:.3}   SCT {:.3}\n  {} cmd_vel received, fastest {:.3} m/s; {} steps republished\n",
         o.scenario,
         m.episodes,
         o.seed,

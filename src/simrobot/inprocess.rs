@@ -5,9 +5,10 @@
 //! per episode (a `follow_path` goal, a path on `/plan` or a pose on `/goal_pose`, as [`GoalSource`] says),
 //! then per step `/tf`, `/odom`, `/scan` and one control tick at the step's sim time, and at the end a cancel
 //! (action) or an empty `/plan` followed by one more tick on the last sensors (topics). One planner and one
-//! controller serve all jobs in order, as one node does. So any difference between this and the DDS run is the transport's doing, and a difference
-//! between this and `dfps-nav eval` is the deployment stack's (global plan and look-ahead goal instead of the
-//! true goal, the 360-beam scan binned to 180 beams, the base controller).
+//! controller serve all jobs in order, as one node does. So any difference between this and the DDS run is
+//! the transport's doing, and a difference between this and `dfps-nav eval` is the deployment stack's
+//! (global plan and look-ahead goal instead of the true goal, the 360-beam scan binned to 180 beams, the base
+//! controller).
 
 use super::robot::{EpisodeRun, RobotError, SimRobot, SimRobotConfig};
 use super::{GoalSource, Job, SimClock};
@@ -46,11 +47,7 @@ pub fn run_episodes<P: PlannerCore>(
             }
         }
         while !robot.done() {
-            let stamp = clock.now();
-            let now = clock.seconds();
-            planner.on_tf(&robot.tf(stamp), false);
-            planner.on_odom(&robot.odom(stamp), now);
-            planner.on_scan(&robot.scan(stamp), now);
+            let now = feed_step(planner, &robot, &clock);
             // No command (the goal ended and the node went quiet): the robot stands still.
             let cmd = ctl.tick(planner, now).cmd_vel.unwrap_or([0.0, 0.0]);
             robot.apply([cmd[0] as f64, cmd[1] as f64]);
@@ -59,12 +56,9 @@ pub fn run_episodes<P: PlannerCore>(
         if goal.is_topic() {
             // The DDS loop's end of a topic goal: an empty path, then the sensors once more and a tick (the
             // node's stop), on a step of its own so no later command can carry this stamp.
-            let stamp = clock.now();
-            ctl.on_plan_topic(planner, super::empty_plan(stamp));
-            planner.on_tf(&robot.tf(stamp), false);
-            planner.on_odom(&robot.odom(stamp), clock.seconds());
-            planner.on_scan(&robot.scan(stamp), clock.seconds());
-            ctl.tick(planner, clock.seconds());
+            ctl.on_plan_topic(planner, super::empty_plan(clock.now()));
+            let now = feed_step(planner, &robot, &clock);
+            ctl.tick(planner, now);
             clock.advance();
         } else if ctl.on_cancel(planner, key).is_some() {
             ctl.tick(planner, clock.last_seconds());
@@ -74,4 +68,14 @@ pub fn run_episodes<P: PlannerCore>(
         runs.push(run);
     }
     Ok(runs)
+}
+
+/// The current step's `/tf`, `/odom` and `/scan` into the planner, as the DDS loop publishes them; returns
+/// the step's sim time in seconds, the time of its control tick.
+fn feed_step<P: PlannerCore>(planner: &mut P, robot: &SimRobot, clock: &SimClock) -> f64 {
+    let (stamp, now) = (clock.now(), clock.seconds());
+    planner.on_tf(&robot.tf(stamp), false);
+    planner.on_odom(&robot.odom(stamp), now);
+    planner.on_scan(&robot.scan(stamp), now);
+    now
 }
