@@ -3,7 +3,8 @@
 //! `launch_docs/interop/cyclone_peer.py`, which publishes a 360-beam scan, odometry, `/tf`, a latched
 //! `/tf_static` and a plan through Cyclone DDS's C library exactly as rmw_cyclonedds lays them out
 //! (`rt/` topics, `pkg::msg::dds_::Type_` names, XCDR1) and demands `cmd_vel` at 10 ± 1 Hz, ≤ 0.5 m/s,
-//! toward the goal. A second run drives the `follow_path` action and the parameter services the same way,
+//! toward the goal, and a `/diagnostics` report that Cyclone decodes as ROS's DiagnosticArray and that says
+//! the node is driving. A second run drives the `follow_path` action and the parameter services the same way,
 //! with rmw_cyclonedds's service layout, and reads the action's status topic with rcl_action's QoS
 //! (reliable, transient local, keep last 1), which rclcpp's action client must match before Nav2 sends a goal.
 //! A third reads `ros_discovery_info`, the ROS graph that `ros2 node list` shows.

@@ -122,6 +122,7 @@ fn node_topic_mode_rate_speed_direction_and_stale_scan_stop() {
         // The robot (with its latched /tf_static) is up before the planner starts.
         spawn_robot(&mut h, Rc::clone(&world)).unwrap();
         let cmd = record_cmd_vel(&mut h, "/robot/cmd_vel").unwrap();
+        let diag = record::<msgs::DiagnosticArray>(&mut h, "/diagnostics").unwrap();
         let plan_pub = publisher::<msgs::Path>(&mut h, "/plan", qos(true, false, 1)).unwrap();
         let limit_pub = publisher::<msgs::SpeedLimit>(&mut h, "/speed_limit", qos(true, false, 10)).unwrap();
         tokio::time::sleep(Duration::from_millis(300)).await;
@@ -159,6 +160,17 @@ fn node_topic_mode_rate_speed_direction_and_stale_scan_stop() {
             assert_eq!(s.scan_beams, 360);
             assert_eq!(s.speed_limit, Some(42.0));
         }
+        // /diagnostics while driving: OK, topic mode, the commanded speed, once a second (and nothing
+        // between: the state did not change).
+        let driving = statuses(&diag, t0, Instant::now());
+        assert!((2..=4).contains(&driving.len()), "{} reports in 3 s of driving, expected ~1 Hz", driving.len());
+        for s in &driving {
+            assert_eq!(s.name, "dfps_nav_local_planner: local planner");
+            assert_eq!((s.level, s.value("mode"), s.value("state")), (0, Some("topic"), Some("driving")), "{s:?}");
+            assert_eq!(s.value("speed"), Some("0.300"), "{s:?}");
+        }
+        let rate: f64 = driving.last().unwrap().value("control_rate_hz").unwrap().parse().unwrap();
+        assert!((9.0..=11.0).contains(&rate), "reported control rate {rate}");
 
         // Scan stops: a zero command within 0.3 s, and nothing but zeros afterwards.
         world.borrow_mut().scans_on = false;
@@ -170,6 +182,19 @@ fn node_topic_mode_rate_speed_direction_and_stale_scan_stop() {
         let zero_at = t_stop + first_zero.unwrap();
         assert!(between(&cmd, zero_at, Instant::now()).iter().all(|(_, v)| norm(*v) == 0.0));
         assert!(after.len() >= 5, "stopped robot must keep receiving zeros at the loop rate while a plan is active");
+        // ... and /diagnostics says why, as an error, within the same 0.3 s.
+        let stopped = statuses(&diag, t_stop, Instant::now());
+        let first = stopped.iter().position(|s| s.value("state") == Some("stale_scan"));
+        let first = first.unwrap_or_else(|| panic!("no stale_scan report after the scan stopped: {stopped:?}"));
+        assert_eq!(stopped[first].level, msgs::DiagnosticStatus::ERROR);
+        assert!(stopped[first].message.contains("scan"), "{:?}", stopped[first]);
+        let reported_at = diag
+            .borrow()
+            .iter()
+            .find(|(t, a)| *t >= t_stop && a.status[0].value("state") == Some("stale_scan"))
+            .unwrap()
+            .0;
+        assert!(reported_at - t_stop <= Duration::from_millis(300), "stop reported after {:?}", reported_at - t_stop);
 
         // Scans resume at the goal: one zero within 0.3 s, then the node goes quiet (plan finished).
         {
@@ -183,6 +208,11 @@ fn node_topic_mode_rate_speed_direction_and_stale_scan_stop() {
         assert!(after.iter().all(|(_, v)| norm(*v) == 0.0), "no motion at the goal: {after:?}");
         let last = cmd.borrow().last().cloned().unwrap();
         assert_eq!(last.1, [0.0, 0.0]);
+        let at_goal = statuses(&diag, t_goal, Instant::now());
+        assert!(
+            at_goal.iter().any(|s| s.value("state") == Some("goal_reached")) && at_goal.last().unwrap().level == 0,
+            "{at_goal:?}"
+        );
 
         // Clean shutdown publishes a final zero twist.
         let n_before = cmd.borrow().len();
@@ -191,8 +221,26 @@ fn node_topic_mode_rate_speed_direction_and_stale_scan_stop() {
         assert!(wait_until(Duration::from_secs(2), || cmd.borrow().len() > n_before).await, "no final twist");
         assert_eq!(cmd.borrow().last().unwrap().1, [0.0, 0.0]);
         assert!(stats.scans > 20, "{stats:?}");
+        assert!(
+            wait_until(Duration::from_secs(2), || diag
+                .borrow()
+                .last()
+                .is_some_and(|(_, a)| a.status[0].value("state") == Some("shutdown")))
+            .await,
+            "the last /diagnostics report must say the node shut down"
+        );
     })
     .unwrap();
+}
+
+/// The node's `/diagnostics` statuses that arrived between `from` and `to`.
+fn statuses(
+    log: &RefCell<Vec<(Instant, msgs::DiagnosticArray)>>,
+    from: Instant,
+    to: Instant,
+) -> Vec<msgs::DiagnosticStatus> {
+    let log = log.borrow();
+    log.iter().filter(|(t, _)| (from..to).contains(t)).flat_map(|(_, a)| a.status.iter().cloned()).collect()
 }
 
 type Goal = Wire<msgs::FollowPathGoal>;

@@ -68,3 +68,8 @@ dfps_nav_local_planner:
     # goal is lookahead_distance along the line from the robot to the pose, so the policy steers round
     # what it sees but knows no map. Leave off under Nav2: its bt_navigator takes goal_pose and plans.
     accept_goal_pose: false
+    # Seconds between reports on /diagnostics (diagnostic_msgs/DiagnosticArray, one status named
+    # "dfps_nav_local_planner: local planner": mode, state, the stop reason as its message, speed,
+    # clearance, measured control rate). A change of state (a stop and why) is reported at once, as an
+    # ERROR for a stale input, TF or an unusable plan. 0 = no /diagnostics.
+    diagnostic_period: 1.0

@@ -189,6 +189,30 @@ class LaserScan(IdlStruct, typename=ros("sensor_msgs", "LaserScan")):
 
 
 
+@dataclass
+@annotate.final
+class KeyValue(IdlStruct, typename=ros("diagnostic_msgs", "KeyValue")):
+    key: str = ""
+    value: str = ""
+
+
+@dataclass
+@annotate.final
+class DiagnosticStatus(IdlStruct, typename=ros("diagnostic_msgs", "DiagnosticStatus")):
+    level: uint8 = 0  # `byte` in the .msg: an octet, as rosidl maps it
+    name: str = ""
+    message: str = ""
+    hardware_id: str = ""
+    values: sequence[KeyValue] = field(default_factory=list)
+
+
+@dataclass
+@annotate.final
+class DiagnosticArray(IdlStruct, typename=ros("diagnostic_msgs", "DiagnosticArray")):
+    header: Header = field(default_factory=Header)
+    status: sequence[DiagnosticStatus] = field(default_factory=list)
+
+
 def ros_if(pkg, kind, name):
     """The DDS type name of an action or service part, e.g. `nav2_msgs::action::dds_::FollowPath_Goal_`."""
     return f"{pkg}::{kind}::dds_::{name}_"
@@ -610,6 +634,10 @@ class ServiceClient:
 
 def drive(dp, domain, secs):
     world = World(dp, moving=False)
+    diag_q = qos(True)
+    diag_r = DataReader(dp, Topic(dp, "rt/diagnostics", DiagnosticArray, qos=diag_q), qos=diag_q)
+    reports = []  # (arrival time, DiagnosticArray)
+    world.watched.append((diag_r, reports))
     plan = straight_plan(0.0, 2.0)
     # the plan, once a second (a late-matching node still gets one)
     world.run(secs, on_tick=lambda k: world.plan_w.write(plan) if k % 10 == 0 else None)
@@ -626,6 +654,17 @@ def drive(dp, domain, secs):
         f"max speed {vmax:.3f} m/s, {100 * toward:.0f}% toward the goal (+x)"
     )
     ok = 9.0 <= rate <= 11.0 and vmax <= 0.5 + 1e-6 and toward >= 0.9
+    # /diagnostics, decoded by Cyclone with ROS's type: the node says it is driving, at level OK.
+    states = [
+        (st.level, dict((kv.key, kv.value) for kv in st.values).get("state"))
+        for _, arr in reports
+        for st in arr.status
+        if st.name.endswith(": local planner")
+    ]
+    print(f"cyclone peer: {len(reports)} /diagnostics reports, (level, state): {sorted(set(states))}")
+    if (0, "driving") not in states:
+        print("FAIL: no /diagnostics report of level OK with state driving")
+        ok = False
     print("PASS" if ok else "FAIL")
     return 0 if ok else 1
 

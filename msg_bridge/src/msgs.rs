@@ -614,6 +614,64 @@ ros_type!(FollowPathSendGoalRequest<FollowPathGoalHumble>, "nav2_msgs/action/Fol
 ros_type!(FollowPathGetResultResponse<FollowPathResult>, "nav2_msgs/action/FollowPath_GetResult_Response");
 ros_type!(FollowPathGetResultResponse<FollowPathResultHumble>, "nav2_msgs/action/FollowPath_GetResult_Response");
 
+// ---------------------------------------------------------------------------------------------------------
+// diagnostic_msgs
+// ---------------------------------------------------------------------------------------------------------
+
+/// `diagnostic_msgs/msg/KeyValue`: one named value of a [`DiagnosticStatus`].
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct KeyValue {
+    /// What the value is.
+    pub key: String,
+    /// The value, as text.
+    pub value: String,
+}
+ros_type!(KeyValue, "diagnostic_msgs/msg/KeyValue");
+
+/// `diagnostic_msgs/msg/DiagnosticStatus`: the state of one component, as `rqt_robot_monitor` and
+/// `diagnostic_aggregator` read it.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct DiagnosticStatus {
+    /// One of [`DiagnosticStatus::OK`], [`DiagnosticStatus::WARN`], [`DiagnosticStatus::ERROR`],
+    /// [`DiagnosticStatus::STALE`] (a `byte` on the wire).
+    pub level: u8,
+    /// Component name, by convention `"<node name>: <component>"`.
+    pub name: String,
+    /// One line for a person.
+    pub message: String,
+    /// Which hardware (or software unit) the status is about.
+    pub hardware_id: String,
+    /// Named values.
+    pub values: Vec<KeyValue>,
+}
+ros_type!(DiagnosticStatus, "diagnostic_msgs/msg/DiagnosticStatus");
+
+impl DiagnosticStatus {
+    /// Working as intended.
+    pub const OK: u8 = 0;
+    /// Working, but something needs attention.
+    pub const WARN: u8 = 1;
+    /// Not doing its job.
+    pub const ERROR: u8 = 2;
+    /// No recent report (set by monitors, not by the component).
+    pub const STALE: u8 = 3;
+
+    /// The value under `key`, if any.
+    pub fn value(&self, key: &str) -> Option<&str> {
+        self.values.iter().find(|kv| kv.key == key).map(|kv| kv.value.as_str())
+    }
+}
+
+/// `diagnostic_msgs/msg/DiagnosticArray`, the type of `/diagnostics`.
+#[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct DiagnosticArray {
+    /// Stamp of the report.
+    pub header: Header,
+    /// One entry per component.
+    pub status: Vec<DiagnosticStatus>,
+}
+ros_type!(DiagnosticArray, "diagnostic_msgs/msg/DiagnosticArray");
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -643,6 +701,35 @@ mod tests {
         let h = Header::new(Time { sec: 1, nanosec: 2 }, "base");
         let b = encode(&h);
         assert_eq!(b, [0, 1, 0, 0, 1, 0, 0, 0, 2, 0, 0, 0, 5, 0, 0, 0, b'b', b'a', b's', b'e', 0]);
+    }
+
+    #[test]
+    fn diagnostic_array_bytes_match_hand_layout() {
+        let a = DiagnosticArray {
+            header: Header::new(Time { sec: 3, nanosec: 0 }, ""),
+            status: vec![DiagnosticStatus {
+                level: DiagnosticStatus::ERROR,
+                name: "n".into(),
+                message: "m".into(),
+                hardware_id: String::new(),
+                values: vec![KeyValue { key: "k".into(), value: "v".into() }],
+            }],
+        };
+        let b = encode(&a);
+        #[rustfmt::skip]
+        let want: [u8; 70] = [
+            0, 1, 0, 0,                                 // CDR_LE
+            3, 0, 0, 0, 0, 0, 0, 0,  1, 0, 0, 0, 0,     // stamp, frame_id "" (length 1: the NUL)
+            0, 0, 0,  1, 0, 0, 0,                       // pad to 4, one status
+            2,  0, 0, 0,  2, 0, 0, 0, b'n', 0,          // level byte, pad, name "n"
+            0, 0,  2, 0, 0, 0, b'm', 0,                 // pad, message "m"
+            0, 0,  1, 0, 0, 0, 0,                       // pad, hardware_id ""
+            0, 0, 0,  1, 0, 0, 0,                       // pad, one value
+            2, 0, 0, 0, b'k', 0,  0, 0,  2, 0, 0, 0, b'v', 0, // key "k", pad, value "v"
+        ];
+        assert_eq!(b, want);
+        assert_eq!(decode::<DiagnosticArray>(&b).unwrap(), a);
+        assert_eq!(a.status[0].value("k"), Some("v"));
     }
 
     #[test]

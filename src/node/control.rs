@@ -49,6 +49,31 @@ pub struct TickOutput<H> {
     pub log: Option<String>,
 }
 
+/// The controller's state for `/diagnostics` (see [`Controller::health`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Health<'a> {
+    /// `idle`, `topic` (a path on `plan` or `goal_pose`) or `follow_path` (an action goal).
+    pub mode: &'static str,
+    /// `starting` (no tick yet), `idle`, `driving`, `escaping`, `gave_up` (a topic path abandoned at a
+    /// limit) or a stop reason's [`StopReason::label`] (`stale_scan`, `tf_error`, …).
+    pub state: &'a str,
+    /// The line logged when the state last changed.
+    pub message: &'a str,
+    /// The last tick's command, when it drove.
+    pub drive: Option<DriveSummary>,
+}
+
+/// What a driving tick commanded.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriveSummary {
+    /// Commanded speed, m/s.
+    pub speed: f32,
+    /// Remaining path length, m.
+    pub distance_to_goal: f64,
+    /// Smallest range in the downsampled scan, m.
+    pub min_clearance: f32,
+}
+
 #[derive(Debug, Clone)]
 enum Mode<H> {
     /// No goal, or the last one ended.
@@ -174,6 +199,10 @@ pub struct Controller<H> {
     /// A zero twist must still be published (after a stop, cancel or goal end) before going silent.
     owe_stop: bool,
     last_status: String,
+    /// The line logged when `last_status` last changed (the `/diagnostics` message).
+    last_message: String,
+    /// The last tick's command, when it drove.
+    last_drive: Option<DriveSummary>,
     /// The "ignoring `plan`" message was logged for the current goal.
     plan_ignored_logged: bool,
     /// The topic-mode goal last given up (`goal_timeout` / `progress_timeout`): paths to it on `plan` are
@@ -189,6 +218,8 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
             limits,
             owe_stop: false,
             last_status: String::new(),
+            last_message: String::new(),
+            last_drive: None,
             plan_ignored_logged: false,
             abandoned: None,
         }
@@ -199,6 +230,20 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
         match self.mode {
             Mode::Action { goal, .. } => Some(goal),
             _ => None,
+        }
+    }
+
+    /// What the controller is doing since its last tick, for `/diagnostics`.
+    pub fn health(&self) -> Health<'_> {
+        Health {
+            mode: match self.mode {
+                Mode::Idle => "idle",
+                Mode::Topic { .. } => "topic",
+                Mode::Action { .. } => "follow_path",
+            },
+            state: if self.last_status.is_empty() { "starting" } else { &self.last_status },
+            message: &self.last_message,
+            drive: self.last_drive,
         }
     }
 
@@ -348,6 +393,7 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
     /// One control tick at ROS time `now`.
     pub fn tick(&mut self, planner: &mut impl PlannerCore, now: f64) -> TickOutput<H> {
         let mut out = TickOutput { cmd_vel: None, local_goal: None, feedback: None, finished: None, log: None };
+        self.last_drive = None;
         if matches!(self.mode, Mode::Idle) {
             if std::mem::take(&mut self.owe_stop) {
                 out.cmd_vel = Some([0.0, 0.0]);
@@ -366,6 +412,11 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                 // Defence in depth: the planner clamps already; a non-finite command must never reach a motor.
                 out.cmd_vel = Some(if v[0].is_finite() && v[1].is_finite() { v } else { [0.0, 0.0] });
                 out.local_goal = Some(cmd.local_goal);
+                self.last_drive = Some(DriveSummary {
+                    speed: cmd.speed,
+                    distance_to_goal: cmd.distance_to_goal,
+                    min_clearance: cmd.min_clearance,
+                });
                 if cmd.escaping {
                     self.status(&mut out, "escaping", || {
                         "stall escape: the robot has stayed within stall_radius for stall_time; driving the policy's \
@@ -437,12 +488,15 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                     out.finished.get_or_insert(Finished { goal, end: GoalEnd::Aborted { code, message } });
                 }
                 Mode::Topic { goal, .. } => {
-                    out.log = Some(format!(
+                    let line = format!(
                         "giving up the path to ({:.2}, {:.2}) in {}: {message}; stopped. Send a path to another \
                          goal, or a goal_pose, to try again",
                         goal.xy[0], goal.xy[1], goal.frame
-                    ));
-                    self.last_status = "gave up".into();
+                    );
+                    self.last_message.clone_from(&line);
+                    out.log = Some(line);
+                    self.last_status = "gave_up".into();
+                    self.last_drive = None;
                     self.plan_ignored_logged = false;
                     self.abandoned = Some(goal);
                     planner.clear_plan();
@@ -467,7 +521,9 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
 
     fn status(&mut self, out: &mut TickOutput<H>, key: &str, message: impl FnOnce() -> String) {
         if key != self.last_status {
-            out.log = Some(message());
+            let line = message();
+            self.last_message.clone_from(&line);
+            out.log = Some(line);
             self.last_status = key.to_string();
         }
     }
@@ -542,6 +598,25 @@ mod tests {
         assert!(o.log.unwrap().contains("stopped"));
         assert!(!c.is_active());
         assert_eq!(c.tick(&mut p, 0.3).cmd_vel, None, "after the stop the node goes silent");
+    }
+
+    #[test]
+    fn health_names_the_mode_the_state_and_the_last_command() {
+        let mut p = Scripted { next: Some(drive(0.3)), ..Default::default() };
+        let mut c = Controller::<u32>::new(LIM);
+        assert_eq!((c.health().mode, c.health().state), ("idle", "starting"));
+        c.tick(&mut p, 0.0);
+        assert_eq!((c.health().mode, c.health().state, c.health().drive), ("idle", "idle", None));
+        c.on_new_goal(&mut p, 3, path(), 0.0);
+        c.tick(&mut p, 0.1);
+        let h = c.health();
+        assert_eq!((h.mode, h.state, h.message), ("follow_path", "driving", "driving"));
+        assert_eq!(h.drive.map(|d| (d.speed, d.distance_to_goal)), Some((0.3, 2.0)));
+        p.next = Some(Decision::Stop(StopReason::StaleOdom(0.4)));
+        c.tick(&mut p, 0.2);
+        let h = c.health();
+        assert_eq!((h.state, h.drive), ("stale_odom", None));
+        assert!(h.message.contains("odometry is 0.40 s old"), "{}", h.message);
     }
 
     #[test]

@@ -199,6 +199,26 @@ pub fn record_cmd_vel(node: &mut Node, topic: &str) -> Result<CmdLog, NodeError>
     Ok(log)
 }
 
+/// Messages with their arrival times, in arrival order.
+pub type Recording<T> = Rc<RefCell<Vec<(Instant, T)>>>;
+
+/// Every `T` that arrives on `topic` (reliable volatile reader, keep last 10), with its arrival time.
+pub fn record<T: RosMessage + 'static>(node: &mut Node, topic: &str) -> Result<Recording<T>, NodeError> {
+    let sub = subscription::<T>(node, topic, qos(true, false, 10))?;
+    let log = Rc::new(RefCell::new(Vec::new()));
+    let l = Rc::clone(&log);
+    tokio::task::spawn_local(async move {
+        let s = sub.async_stream();
+        futures::pin_mut!(s);
+        while let Some(r) = s.next().await {
+            if let Ok((Wire(m), _)) = r {
+                l.borrow_mut().push((Instant::now(), m));
+            }
+        }
+    });
+    Ok(log)
+}
+
 /// Wait up to `total` for `ready()` to resolve — e.g. `|| client.goal_client().wait_for_service(&node)` —
 /// calling it afresh with 100 ms timeouts. ros2-client 0.12's `wait_for_service` learns of matches through a
 /// small event queue that can drop events in a discovery burst, so one long wait can miss a server that is

@@ -9,6 +9,7 @@
 //! - [`dds_env`]: `ROS_DOMAIN_ID`, `ROS_LOCALHOST_ONLY`, `ROS_AUTOMATIC_DISCOVERY_RANGE`.
 //! - [`qos`]: the QoS of every topic, chosen to match Nav2's and the usual drivers' endpoints.
 //! - [`control`]: goal handling and the per-tick safety rules, free of I/O.
+//! - [`diagnostics`]: the `/diagnostics` report (state, stop reason, loop rate), free of I/O.
 //! - [`run`]: the async node itself (subscriptions, 10 Hz loop, `follow_path` action server, signals).
 
 #[cfg(not(any(feature = "jazzy", feature = "humble")))]
@@ -31,6 +32,7 @@ pub mod args;
 pub mod bench;
 pub mod control;
 pub mod dds_env;
+pub mod diagnostics;
 pub mod harness;
 pub mod param_services;
 pub mod params;

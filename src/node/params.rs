@@ -83,6 +83,8 @@ pub struct NodeParams {
     /// Drive straight toward each `geometry_msgs/PoseStamped` on `goal_pose` (RViz's "2D Goal Pose") while no
     /// `follow_path` goal is active. Off by default: under Nav2, bt_navigator takes `goal_pose` and plans.
     pub accept_goal_pose: bool,
+    /// Seconds between `/diagnostics` reports (a change of state is reported at once); 0 turns them off.
+    pub diagnostic_period: f64,
 }
 
 impl Default for NodeParams {
@@ -118,6 +120,7 @@ impl Default for NodeParams {
             escape_time: pc.escape_time,
             escape_seed: pc.escape_seed,
             accept_goal_pose: false,
+            diagnostic_period: 1.0,
         }
     }
 }
@@ -300,6 +303,12 @@ impl NodeParams {
                       goal is active; leave off under Nav2, whose bt_navigator takes goal_pose",
                 default: ParamValue::Bool(d.accept_goal_pose),
             },
+            ParamSpec {
+                name: "diagnostic_period",
+                doc: "seconds between /diagnostics reports; a change of state (a stop and its reason) is reported \
+                      at once (0 = no /diagnostics), s",
+                default: f(d.diagnostic_period),
+            },
         ]
     }
 
@@ -360,6 +369,7 @@ impl NodeParams {
                 "stall_time" => p.stall_time = as_f64()?,
                 "stall_radius" => p.stall_radius = as_f64()?,
                 "escape_time" => p.escape_time = as_f64()?,
+                "diagnostic_period" => p.diagnostic_period = as_f64()?,
                 "escape_seed" => {
                     p.escape_seed = match v {
                         ParamValue::Int(i) if *i >= 0 => *i as u64,
@@ -417,6 +427,7 @@ impl NodeParams {
         nonneg("goal_timeout", self.goal_timeout, 86_400.0, "s")?;
         nonneg("progress_timeout", self.progress_timeout, 3_600.0, "s")?;
         pos("progress_distance", self.progress_distance, 10.0, "m")?;
+        nonneg("diagnostic_period", self.diagnostic_period, 3_600.0, "s")?;
         // The escape's bounds are the planner's own (`EscapeConfig::validate`); here they gain the value's source.
         if let Err((name, value, rule)) = crate::node::planner_api::planner_config(self).escape_config().validate() {
             return Err(bad(name, value.to_string(), &rule));

@@ -14,6 +14,7 @@
 //! | `/clock` (reader, use_sim_time) | best effort | volatile | last 1 | rclcpp ClockQoS; Gazebo/ros_gz bridges |
 //! | `cmd_vel` (writer)  | reliable    | volatile        | last 1  | base controllers (default reliable readers) and best-effort readers |
 //! | `local_goal` (writer)| reliable   | volatile        | last 1  | RViz (either reliability)                 |
+//! | `/diagnostics` (writer)| reliable | volatile        | last 10 | diagnostic_aggregator, rqt_robot_monitor (as diagnostic_updater publishes) |
 //! | services (parameters, `follow_path`) | reliable | volatile | last 10 | rclcpp's service clients (`ServicesQoS`) |
 
 use ros2_client::qos::{Durability, History, QosProfile, Reliability, WhenFull};
@@ -55,6 +56,10 @@ pub const CLOCK: QosProfile = reader(false, Durability::Volatile, 1);
 /// `cmd_vel` and `local_goal`: reliable (base controllers subscribe reliable, which a best-effort writer
 /// would not match), volatile, keep last 1.
 pub const COMMAND: QosProfile = reader(true, Durability::Volatile, 1);
+
+/// `/diagnostics`: reliable volatile, as `diagnostic_updater` publishes; keep last 10 so a reader that
+/// lags one report behind still gets the stop report that came right after it.
+pub const DIAGNOSTICS: QosProfile = reader(true, Durability::Volatile, 10);
 
 /// Services (the parameter services): rclcpp's `ServicesQoS` (reliable, volatile, keep last 10).
 pub const SERVICE: QosProfile = reader(true, Durability::Volatile, 10);

@@ -8,8 +8,9 @@
 //! delivering results (a result is sent only after the client asks for it).
 
 use super::args::{self, RosArgs, RosArgsError};
-use super::control::{Controller, Finished, GoalEnd, GoalLimits, TickOutput};
+use super::control::{Controller, Finished, GoalEnd, GoalLimits, Health, TickOutput};
 use super::dds_env::{DdsEnv, DdsEnvError};
+use super::diagnostics::{Diagnostics, LoopCounters};
 use super::param_services::{ParamServices, ParamTable};
 use super::params::{NodeParams, ParamError};
 use super::planner_api::PlannerCore;
@@ -86,6 +87,8 @@ pub struct Topics {
     pub cmd_vel: String,
     /// `local_goal`.
     pub local_goal: String,
+    /// `/diagnostics`.
+    pub diagnostics: String,
     /// The `follow_path` action.
     pub follow_path: String,
 }
@@ -145,6 +148,7 @@ impl NodeSetup {
             goal_pose: t("goal_pose"),
             cmd_vel: t("cmd_vel"),
             local_goal: t("local_goal"),
+            diagnostics: t("/diagnostics"),
             follow_path: t("follow_path"),
         };
         let mut warnings = ra.warnings.clone();
@@ -392,6 +396,7 @@ fn current_values(p: &NodeParams) -> BTreeMap<String, ParameterValue> {
         ("escape_time", D(p.escape_time)),
         ("escape_seed", ParameterValue::Integer(p.escape_seed as i64)),
         ("accept_goal_pose", B(p.accept_goal_pose)),
+        ("diagnostic_period", D(p.diagnostic_period)),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
@@ -491,6 +496,17 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         CmdVelPub::Plain(publisher::<msgs::Twist>(&mut node, &tp.cmd_vel, qos::COMMAND)?)
     };
     let goal_pub = publisher::<msgs::PoseStamped>(&mut node, &tp.local_goal, qos::COMMAND)?;
+    let diag = match p.diagnostic_period > 0.0 {
+        true => Some((
+            publisher::<msgs::DiagnosticArray>(&mut node, &tp.diagnostics, qos::DIAGNOSTICS)?,
+            RefCell::new(Diagnostics::new(
+                &setup.name,
+                &args::fully_qualified(&setup.name, &setup.namespace),
+                p.diagnostic_period,
+            )),
+        )),
+        false => None,
+    };
     let server = create(
         &format!("action server {}", tp.follow_path),
         node.create_action_server::<L::Goal, L::Result, Feedback>(
@@ -690,6 +706,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         base_frame: p.base_frame.clone(),
         goal_matched: std::cell::Cell::new(false),
         goal_unheard: std::cell::Cell::new(0),
+        diag,
     };
     // Until a `local_goal` subscriber has matched once, ros2-client does not know the writer and logs an
     // error for every subscriber count asked; so ask only after this resolves.
@@ -716,6 +733,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
 
     // Apply one tick's output: publish, forward feedback and results.
     let apply = |out: TickOutput<u64>,
+                 health: Health<'_>,
                  goals: &mut Vec<(u64, ExecutingGoalHandle<L::Goal>)>,
                  stats: &mut RunStats,
                  now: f64|
@@ -731,6 +749,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         if let Some(g) = out.local_goal {
             publish.local_goal(g, now, &node);
         }
+        publish.diagnostics(&health, stats, start.elapsed().as_secs_f64(), now);
         let fb =
             out.feedback.and_then(|(k, d, s)| goals.iter().find(|(gk, _)| *gk == k).map(|(_, h)| (h.clone(), d, s)));
         if let Some(f) = out.finished {
@@ -792,7 +811,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
                         // Stop now rather than at the next tick.
                         let now = now_s(&node);
                         let out = ctl.tick(&mut planner, now);
-                        apply(out, &mut goals, &mut stats, now);
+                        apply(out, ctl.health(), &mut goals, &mut stats, now);
                     }
                 }
             },
@@ -831,8 +850,8 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
             }
             stats.ticks += 1;
             let out = ctl.tick(&mut planner, now);
-            if let Some((h, d, s)) =
-                apply(out, &mut goals, &mut stats, now).filter(|(h, ..)| !canceling.borrow().contains(&h.goal_id()))
+            if let Some((h, d, s)) = apply(out, ctl.health(), &mut goals, &mut stats, now)
+                .filter(|(h, ..)| !canceling.borrow().contains(&h.goal_id()))
             {
                 let fb = Wire(msgs::FollowPathFeedback { distance_to_goal: d, speed: s });
                 if let Err(e) = server.publish_feedback(h, fb).await {
@@ -845,7 +864,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
             inputs.drain(&mut planner, &mut ctl, now, &mut throttle, &mut stats);
             stats.ticks += 1;
             let out = ctl.tick(&mut planner, now);
-            apply(out, &mut goals, &mut stats, now);
+            apply(out, ctl.health(), &mut goals, &mut stats, now);
             if opts.record_timing {
                 stats.scan_to_cmd_us.push(taken.elapsed().as_secs_f64() * 1e6);
             }
@@ -861,6 +880,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         stats.cmd_vel_published += 1;
     }
     info!("shutting down: published a final zero twist on {}", tp.cmd_vel);
+    publish.diagnostics_shutdown(&stats, now);
     drop(res_tx);
     // Give a pending result (for the aborted goal) a moment to reach its client.
     let _ = tokio::time::timeout(Duration::from_millis(500), &mut results_done).await;
@@ -1087,6 +1107,8 @@ struct Publisher {
     goal_matched: std::cell::Cell<bool>,
     /// `local_goal`s skipped since the last one written while no subscriber was matched.
     goal_unheard: std::cell::Cell<u32>,
+    /// The `/diagnostics` writer and its reporter (none with `diagnostic_period = 0`).
+    diag: Option<(ros2_client::Publisher<Wire<msgs::DiagnosticArray>>, RefCell<Diagnostics>)>,
 }
 
 /// With no matched `local_goal` subscriber, write one in this many (a DDS write wakes RustDDS's event loop
@@ -1137,9 +1159,34 @@ impl Publisher {
         }
     }
 
-    fn header(&self, now: f64) -> msgs::Header {
-        msgs::Header::new(msgs::Time::from_nanos((now * 1e9) as i64), self.base_frame.clone())
+    /// After a tick: the `/diagnostics` report, when it is due or the controller's state changed.
+    fn diagnostics(&self, health: &Health<'_>, stats: &RunStats, mono: f64, now: f64) {
+        let Some((writer, reporter)) = &self.diag else { return };
+        let counters = LoopCounters { ticks: stats.ticks, ticks_missed: stats.ticks_missed };
+        if let Some(report) = reporter.borrow_mut().after_tick(health, counters, mono, ros_time(now)) {
+            if let Err(e) = writer.publish(Wire(report)) {
+                debug!("/diagnostics: write failed: {e:?}");
+            }
+        }
     }
+
+    /// The last `/diagnostics` report: the node is shutting down.
+    fn diagnostics_shutdown(&self, stats: &RunStats, now: f64) {
+        let Some((writer, reporter)) = &self.diag else { return };
+        let counters = LoopCounters { ticks: stats.ticks, ticks_missed: stats.ticks_missed };
+        if let Err(e) = writer.publish(Wire(reporter.borrow_mut().shutdown(counters, ros_time(now)))) {
+            debug!("/diagnostics: write failed: {e:?}");
+        }
+    }
+
+    fn header(&self, now: f64) -> msgs::Header {
+        msgs::Header::new(ros_time(now), self.base_frame.clone())
+    }
+}
+
+/// ROS time in seconds as a message stamp.
+fn ros_time(now: f64) -> msgs::Time {
+    msgs::Time::from_nanos((now * 1e9) as i64)
 }
 
 /// A future that resolves on Ctrl-C (SIGINT) or SIGTERM (what `ros2 launch` and systemd send).
@@ -1210,7 +1257,8 @@ pub fn usage() -> String {
          Topics (relative names follow the namespace; remap any with -r NAME:=NEW):\n  \
          in:  scan (sensor_msgs/LaserScan), odom (nav_msgs/Odometry), plan (nav_msgs/Path), /tf, /tf_static,\n       \
          speed_limit (nav2_msgs/SpeedLimit), goal_pose (geometry_msgs/PoseStamped, with accept_goal_pose)\n  \
-         out: cmd_vel (geometry_msgs/Twist, or TwistStamped), local_goal (geometry_msgs/PoseStamped)\n  \
+         out: cmd_vel (geometry_msgs/Twist, or TwistStamped), local_goal (geometry_msgs/PoseStamped),\n       \
+         /diagnostics (diagnostic_msgs/DiagnosticArray)\n  \
          action server: follow_path (nav2_msgs/action/FollowPath)\n\n\
          Parameters (-p NAME:=VALUE or a params file; launch_docs/config/local_planner.yaml lists them all):\n",
     );
@@ -1261,7 +1309,7 @@ mod tests {
         for s in NodeParams::specs() {
             assert!(u.contains(&format!("  {} (", s.name)), "`{}` missing from --help", s.name);
         }
-        for t in ["scan", "odom", "plan", "/tf_static", "goal_pose", "cmd_vel", "follow_path"] {
+        for t in ["scan", "odom", "plan", "/tf_static", "goal_pose", "cmd_vel", "/diagnostics", "follow_path"] {
             assert!(u.contains(t), "{t}");
         }
         assert!(u.contains("max_speed (double, default 0.5)"), "{u}");

@@ -258,6 +258,9 @@ pub async fn run_episodes(
                 ("a /scan reader", scan_pub.get_subscription_count(&node)),
                 ("an /odom reader", odom_pub.get_subscription_count(&node)),
                 ("a /tf reader", tf_pub.get_subscription_count(&node)),
+                // Without it the node could see step 0 before the laser's mount, stop for a missing frame
+                // and fall one step behind the in-process run (transient local would deliver it, but late).
+                ("a /tf_static reader", tf_static_pub.get_subscription_count(&node)),
                 ("a /clock reader (use_sim_time)", clock_pub.get_subscription_count(&node)),
                 ("a /cmd_vel writer of the expected type", cmd_counts(&node)),
                 ("a /plan reader", if topic { plan_pub.get_subscription_count(&node) } else { 1 }),
