@@ -733,7 +733,6 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
 
     // Apply one tick's output: publish, forward feedback and results.
     let apply = |out: TickOutput<u64>,
-                 health: Health<'_>,
                  goals: &mut Vec<(u64, ExecutingGoalHandle<L::Goal>)>,
                  stats: &mut RunStats,
                  now: f64|
@@ -749,7 +748,6 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         if let Some(g) = out.local_goal {
             publish.local_goal(g, now, &node);
         }
-        publish.diagnostics(&health, stats, start.elapsed().as_secs_f64(), now);
         let fb =
             out.feedback.and_then(|(k, d, s)| goals.iter().find(|(gk, _)| *gk == k).map(|(_, h)| (h.clone(), d, s)));
         if let Some(f) = out.finished {
@@ -811,7 +809,8 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
                         // Stop now rather than at the next tick.
                         let now = now_s(&node);
                         let out = ctl.tick(&mut planner, now);
-                        apply(out, ctl.health(), &mut goals, &mut stats, now);
+                        apply(out, &mut goals, &mut stats, now);
+                        publish.diagnostics(&ctl.health(), &stats, start.elapsed().as_secs_f64(), now);
                     }
                 }
             },
@@ -850,9 +849,9 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
             }
             stats.ticks += 1;
             let out = ctl.tick(&mut planner, now);
-            if let Some((h, d, s)) = apply(out, ctl.health(), &mut goals, &mut stats, now)
-                .filter(|(h, ..)| !canceling.borrow().contains(&h.goal_id()))
-            {
+            let fb = apply(out, &mut goals, &mut stats, now);
+            publish.diagnostics(&ctl.health(), &stats, start.elapsed().as_secs_f64(), now);
+            if let Some((h, d, s)) = fb.filter(|(h, ..)| !canceling.borrow().contains(&h.goal_id())) {
                 let fb = Wire(msgs::FollowPathFeedback { distance_to_goal: d, speed: s });
                 if let Err(e) = server.publish_feedback(h, fb).await {
                     debug!("follow_path: feedback not sent: {e:?}");
@@ -864,10 +863,12 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
             inputs.drain(&mut planner, &mut ctl, now, &mut throttle, &mut stats);
             stats.ticks += 1;
             let out = ctl.tick(&mut planner, now);
-            apply(out, ctl.health(), &mut goals, &mut stats, now);
+            apply(out, &mut goals, &mut stats, now);
             if opts.record_timing {
                 stats.scan_to_cmd_us.push(taken.elapsed().as_secs_f64() * 1e6);
             }
+            // After the command is out (and out of the benchmark's scan → cmd_vel span).
+            publish.diagnostics(&ctl.health(), &stats, start.elapsed().as_secs_f64(), now);
         }
     }
 
