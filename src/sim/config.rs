@@ -289,6 +289,20 @@ impl SimConfig {
         if !(r.lo > 0.0 && l.lo > 0.0 && r.hi.is_finite() && l.hi.is_finite()) {
             return Err("static_radius and trap_length must be > 0 and finite".into());
         }
+        // The least area the obstacles could take: a count no world can hold fails here at once, not after
+        // `max_world_attempts` of rejection sampling (100,000 discs took 90 s to be refused).
+        let pi = std::f32::consts::PI;
+        let least = self.static_count.lo as f64 * (pi * r.lo * r.lo) as f64
+            + self.dynamic_count.lo as f64 * (pi * self.dynamic_radius * self.dynamic_radius) as f64
+            + self.trap_count as f64 * 3.0 * (l.lo * self.trap_thickness) as f64;
+        let map_area = (2.0 * h as f64).powi(2);
+        if least > map_area {
+            return Err(format!(
+                "the obstacles cannot fit: static_count.lo = {} discs of radius ≥ {} m, dynamic_count.lo = {} of radius \
+                 {} m and {} traps cover at least {least:.1} m², more than the {map_area:.1} m² map; lower the counts or sizes",
+                self.static_count.lo, r.lo, self.dynamic_count.lo, self.dynamic_radius, self.trap_count
+            ));
+        }
         if self.min_start_goal_distance >= 2.0 * std::f32::consts::SQRT_2 * h {
             return Err(format!(
                 "min_start_goal_distance {} cannot fit in a {}-m map",
@@ -315,6 +329,18 @@ impl SimConfig {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn obstacle_counts_no_map_can_hold_are_refused_at_once() {
+        let mut c = SimConfig::default();
+        c.static_count = Range::new(100_000, 100_000);
+        let e = c.validate().unwrap_err();
+        assert!(e.contains("static_count.lo = 100000") && e.contains("4.0 m² map"), "{e}");
+        // Every density the curriculum uses still fits.
+        for level in [0.0, 0.25, 0.5, 1.0] {
+            SimConfig::default().at_density(level).validate().unwrap();
+        }
+    }
 
     #[test]
     fn density_scales_obstacle_counts_only() {
