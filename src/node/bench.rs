@@ -475,22 +475,9 @@ fn sleep_loop_times(secs: f64) -> Vec<f64> {
 
 /// Record the DDS source timestamp (s) of every `Twist` on `topic`, in arrival order.
 fn record_source_stamps(node: &mut ros2_client::Node, topic: &str) -> Result<Rc<RefCell<Vec<f64>>>, NodeError> {
-    use futures::StreamExt;
-    let sub = harness::subscription::<msgs::Twist>(node, topic, harness::qos(true, false, 10))?;
-    let log = Rc::new(RefCell::new(Vec::new()));
-    let l = Rc::clone(&log);
-    tokio::task::spawn_local(async move {
-        let s = sub.async_stream();
-        futures::pin_mut!(s);
-        while let Some(r) = s.next().await {
-            if let Ok((_, info)) = r {
-                if let Some(t) = info.source_timestamp() {
-                    l.borrow_mut().push(t.to_nanos() as f64 * 1e-9);
-                }
-            }
-        }
-    });
-    Ok(log)
+    harness::record_with::<msgs::Twist, _>(node, topic, |_, info| {
+        info.source_timestamp().map(|t| t.to_nanos() as f64 * 1e-9)
+    })
 }
 
 /// `dfps-nav bench node`: both phases with the real planner; phase 2 runs this executable as `… node`.

@@ -184,19 +184,7 @@ pub type CmdLog = Rc<RefCell<Vec<(Instant, [f64; 2])>>>;
 
 /// Record `cmd_vel` (Twist, reliable reader as base controllers use) on `topic`.
 pub fn record_cmd_vel(node: &mut Node, topic: &str) -> Result<CmdLog, NodeError> {
-    let sub = subscription::<msgs::Twist>(node, topic, qos(true, false, 10))?;
-    let log: CmdLog = Rc::new(RefCell::new(Vec::new()));
-    let l = Rc::clone(&log);
-    tokio::task::spawn_local(async move {
-        let s = sub.async_stream();
-        futures::pin_mut!(s);
-        while let Some(r) = s.next().await {
-            if let Ok((Wire(t), _)) = r {
-                l.borrow_mut().push((Instant::now(), [t.linear.x, t.linear.y]));
-            }
-        }
-    });
-    Ok(log)
+    record_with::<msgs::Twist, _>(node, topic, |t, _| Some((Instant::now(), [t.linear.x, t.linear.y])))
 }
 
 /// Messages with their arrival times, in arrival order.
@@ -204,6 +192,16 @@ pub type Recording<T> = Rc<RefCell<Vec<(Instant, T)>>>;
 
 /// Every `T` that arrives on `topic` (reliable volatile reader, keep last 10), with its arrival time.
 pub fn record<T: RosMessage + 'static>(node: &mut Node, topic: &str) -> Result<Recording<T>, NodeError> {
+    record_with::<T, _>(node, topic, |m, _| Some((Instant::now(), m)))
+}
+
+/// What `keep` makes of each `T` that arrives on `topic` (reliable volatile reader, keep last 10), in
+/// arrival order; `None` keeps nothing. The one reader task behind the recorders here and in the benchmark.
+pub fn record_with<T: RosMessage + 'static, V: 'static>(
+    node: &mut Node,
+    topic: &str,
+    keep: impl Fn(T, &ros2_client::MessageInfo) -> Option<V> + 'static,
+) -> Result<Rc<RefCell<Vec<V>>>, NodeError> {
     let sub = subscription::<T>(node, topic, qos(true, false, 10))?;
     let log = Rc::new(RefCell::new(Vec::new()));
     let l = Rc::clone(&log);
@@ -211,8 +209,8 @@ pub fn record<T: RosMessage + 'static>(node: &mut Node, topic: &str) -> Result<R
         let s = sub.async_stream();
         futures::pin_mut!(s);
         while let Some(r) = s.next().await {
-            if let Ok((Wire(m), _)) = r {
-                l.borrow_mut().push((Instant::now(), m));
+            if let Some(v) = r.ok().and_then(|(Wire(m), info)| keep(m, &info)) {
+                l.borrow_mut().push(v);
             }
         }
     });

@@ -332,8 +332,7 @@ mod tests {
 
     #[test]
     fn obstacle_counts_no_map_can_hold_are_refused_at_once() {
-        let mut c = SimConfig::default();
-        c.static_count = Range::new(100_000, 100_000);
+        let c = SimConfig { static_count: Range::new(100_000, 100_000), ..Default::default() };
         let e = c.validate().unwrap_err();
         assert!(e.contains("static_count.lo = 100000") && e.contains("4.0 m² map"), "{e}");
         // Every density the curriculum uses still fits.
