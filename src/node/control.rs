@@ -59,9 +59,14 @@ pub struct Health<'a> {
     pub state: &'a str,
     /// The line logged when the state last changed.
     pub message: &'a str,
+    /// The last tick stopped for a fault ([`StopReason::is_fault`]).
+    pub fault: bool,
     /// The last tick's command, when it drove.
     pub drive: Option<DriveSummary>,
 }
+
+/// [`Health::state`] of a topic-mode path given up at `goal_timeout` or `progress_timeout`.
+pub const GAVE_UP: &str = "gave_up";
 
 /// What a driving tick commanded.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -203,6 +208,8 @@ pub struct Controller<H> {
     last_message: String,
     /// The last tick's command, when it drove.
     last_drive: Option<DriveSummary>,
+    /// The last tick stopped for a fault.
+    last_fault: bool,
     /// The "ignoring `plan`" message was logged for the current goal.
     plan_ignored_logged: bool,
     /// The topic-mode goal last given up (`goal_timeout` / `progress_timeout`): paths to it on `plan` are
@@ -220,6 +227,7 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
             last_status: String::new(),
             last_message: String::new(),
             last_drive: None,
+            last_fault: false,
             plan_ignored_logged: false,
             abandoned: None,
         }
@@ -243,6 +251,7 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
             },
             state: if self.last_status.is_empty() { "starting" } else { &self.last_status },
             message: &self.last_message,
+            fault: self.last_fault,
             drive: self.last_drive,
         }
     }
@@ -394,6 +403,7 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
     pub fn tick(&mut self, planner: &mut impl PlannerCore, now: f64) -> TickOutput<H> {
         let mut out = TickOutput { cmd_vel: None, local_goal: None, feedback: None, finished: None, log: None };
         self.last_drive = None;
+        self.last_fault = false;
         if matches!(self.mode, Mode::Idle) {
             if std::mem::take(&mut self.owe_stop) {
                 out.cmd_vel = Some([0.0, 0.0]);
@@ -441,6 +451,7 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
             }
             Decision::Stop(reason) => {
                 out.cmd_vel = Some([0.0, 0.0]);
+                self.last_fault = reason.is_fault();
                 // Keyed by the reason's kind, so a stale scan whose age grows every tick is logged once.
                 self.status(&mut out, reason.label(), || format!("stopped: {reason}"));
                 match (&mut self.mode, &reason) {
@@ -495,8 +506,9 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                     );
                     self.last_message.clone_from(&line);
                     out.log = Some(line);
-                    self.last_status = "gave_up".into();
+                    self.last_status = GAVE_UP.into();
                     self.last_drive = None;
+                    self.last_fault = false;
                     self.plan_ignored_logged = false;
                     self.abandoned = Some(goal);
                     planner.clear_plan();
@@ -615,7 +627,7 @@ mod tests {
         p.next = Some(Decision::Stop(StopReason::StaleOdom(0.4)));
         c.tick(&mut p, 0.2);
         let h = c.health();
-        assert_eq!((h.state, h.drive), ("stale_odom", None));
+        assert_eq!((h.state, h.fault, h.drive), ("stale_odom", true, None));
         assert!(h.message.contains("odometry is 0.40 s old"), "{}", h.message);
     }
 

@@ -7,16 +7,18 @@
 //! seen within one control tick. Pure: the runtime hands it the controller's [`Health`] after each tick
 //! and publishes what it returns.
 
-use super::control::Health;
+use super::control::{Health, GAVE_UP};
 use msg_bridge::msgs::{DiagnosticArray, DiagnosticStatus, Header, KeyValue, Time};
 
 /// The level a controller state reports: stops for a fault are errors (the robot cannot do its job until
 /// the input comes back), a path given up at a limit is a warning, everything else is OK.
-pub fn level_of(state: &str) -> u8 {
-    match state {
-        "stale_scan" | "stale_odom" | "tf_error" | "invalid_plan" | "invalid_input" => DiagnosticStatus::ERROR,
-        "gave_up" => DiagnosticStatus::WARN,
-        _ => DiagnosticStatus::OK,
+pub fn level_of(health: &Health<'_>) -> u8 {
+    if health.fault {
+        DiagnosticStatus::ERROR
+    } else if health.state == GAVE_UP {
+        DiagnosticStatus::WARN
+    } else {
+        DiagnosticStatus::OK
     }
 }
 
@@ -85,7 +87,7 @@ impl Diagnostics {
             self.missed_at_window = counters.ticks_missed;
         }
         let late = self.last_window.is_some_and(|(_, missed)| missed > 0);
-        let level = level_of(health.state).max(if late { DiagnosticStatus::WARN } else { DiagnosticStatus::OK });
+        let level = level_of(health).max(if late { DiagnosticStatus::WARN } else { DiagnosticStatus::OK });
         let changed = self.reported.as_ref().is_none_or(|(l, s)| *l != level || s != health.state);
         if !periodic && !changed {
             return None;
@@ -96,11 +98,12 @@ impl Diagnostics {
 
     /// The report for a node that is going away: level OK, state `shutdown`, so a monitor does not keep
     /// showing the last state until it goes stale.
-    pub fn shutdown(&mut self, counters: LoopCounters, stamp: Time) -> DiagnosticArray {
+    pub fn shutdown(&self, counters: LoopCounters, stamp: Time) -> DiagnosticArray {
         let health = Health {
             mode: "idle",
             state: "shutdown",
             message: "shutting down: published a final zero twist",
+            fault: false,
             drive: None,
         };
         self.report(&health, counters, DiagnosticStatus::OK, stamp)
@@ -148,8 +151,14 @@ mod tests {
             mode: "topic",
             state,
             message,
+            fault: false,
             drive: drive.then_some(DriveSummary { speed: 0.3, distance_to_goal: 1.25, min_clearance: 0.5 }),
         }
+    }
+
+    /// A stop for a fault, as the controller reports it.
+    fn fault<'a>(state: &'a str, message: &'a str) -> Health<'a> {
+        Health { fault: true, ..health(state, message, false) }
     }
 
     fn counters(ticks: u64, missed: u64) -> LoopCounters {
@@ -169,7 +178,7 @@ mod tests {
         );
         // The same state within the period: nothing; a stop: at once, as an error with the stop's line.
         assert!(d.after_tick(&driving, counters(5, 0), 0.5, Time::default()).is_none());
-        let stop = health("stale_scan", "stopped: last scan is 0.25 s old: is the LiDAR driver running?", false);
+        let stop = fault("stale_scan", "stopped: last scan is 0.25 s old: is the LiDAR driver running?");
         let r = d.after_tick(&stop, counters(6, 0), 0.6, Time::default()).expect("a change reports");
         assert_eq!(r.status[0].level, DiagnosticStatus::ERROR);
         assert!(r.status[0].message.contains("LiDAR"), "{r:?}");
@@ -194,21 +203,18 @@ mod tests {
         assert_eq!(r.status[0].level, DiagnosticStatus::OK);
         // A fault outranks the warning.
         d.after_tick(&driving, counters(24, 6), 3.0, Time::default());
-        let r = d.after_tick(
-            &health("tf_error", "stopped: TF: no base_link", false),
-            counters(25, 6),
-            3.1,
-            Time::default(),
-        );
+        let r = d.after_tick(&fault("tf_error", "stopped: TF: no base_link"), counters(25, 6), 3.1, Time::default());
         assert_eq!(r.unwrap().status[0].level, DiagnosticStatus::ERROR);
     }
 
     #[test]
     fn levels_follow_what_the_robot_can_do() {
         for s in ["idle", "driving", "escaping", "starting"] {
-            assert_eq!(level_of(s), DiagnosticStatus::OK, "{s}");
+            assert_eq!(level_of(&health(s, "", false)), DiagnosticStatus::OK, "{s}");
         }
         use crate::node::planner_api::StopReason as R;
+        // A stop's level as the controller reports it: its label as the state, whether it is a fault.
+        let level = |r: &R| level_of(&Health { fault: r.is_fault(), ..health(r.label(), "", false) });
         let faults = [
             R::StaleScan(1.0),
             R::StaleOdom(1.0),
@@ -217,12 +223,12 @@ mod tests {
             R::InvalidInput("NaN".into()),
         ];
         for r in faults {
-            assert_eq!(level_of(r.label()), DiagnosticStatus::ERROR, "{r:?}");
+            assert_eq!(level(&r), DiagnosticStatus::ERROR, "{r:?}");
         }
         for r in [R::NoPlan, R::GoalReached] {
-            assert_eq!(level_of(r.label()), DiagnosticStatus::OK, "{r:?}");
+            assert_eq!(level(&r), DiagnosticStatus::OK, "{r:?}");
         }
-        assert_eq!(level_of("gave_up"), DiagnosticStatus::WARN);
+        assert_eq!(level_of(&health(GAVE_UP, "", false)), DiagnosticStatus::WARN);
         let r = Diagnostics::new("p", "/p", 1.0).shutdown(counters(3, 0), Time::default());
         assert_eq!((r.status[0].level, r.status[0].value("state")), (DiagnosticStatus::OK, Some("shutdown")));
     }

@@ -1175,7 +1175,7 @@ impl Publisher {
     fn diagnostics_shutdown(&self, stats: &RunStats, now: f64) {
         let Some((writer, reporter)) = &self.diag else { return };
         let counters = LoopCounters { ticks: stats.ticks, ticks_missed: stats.ticks_missed };
-        if let Err(e) = writer.publish(Wire(reporter.borrow_mut().shutdown(counters, ros_time(now)))) {
+        if let Err(e) = writer.publish(Wire(reporter.borrow().shutdown(counters, ros_time(now)))) {
             debug!("/diagnostics: write failed: {e:?}");
         }
     }

@@ -193,6 +193,19 @@ impl StopReason {
             StopReason::InvalidInput(_) => "invalid_input",
         }
     }
+
+    /// Whether the robot stopped because something is wrong (an input, a transform, the plan), not because
+    /// it has nothing to do: what `/diagnostics` reports as an error.
+    pub fn is_fault(&self) -> bool {
+        match self {
+            StopReason::NoPlan | StopReason::GoalReached => false,
+            StopReason::StaleScan(_)
+            | StopReason::StaleOdom(_)
+            | StopReason::Tf(_)
+            | StopReason::InvalidPlan(_)
+            | StopReason::InvalidInput(_) => true,
+        }
+    }
 }
 
 impl fmt::Display for StopReason {
