@@ -246,6 +246,84 @@ fn node_binary_remaps_drives_stops_serves_follow_path_and_exits_on_sigint() {
     });
 }
 
+/// Ctrl-Z then `fg` (here SIGSTOP then SIGCONT) interrupts RustDDS's `epoll_wait`, which ends its event loop
+/// and discovery threads for good: the node used to go on ticking, deaf and mute. Now it notices, rebuilds
+/// its participant, stops the robot once `cmd_vel` is matched again and drives on the next plan; SIGINT
+/// still ends it with a final zero twist and exit 0.
+#[test]
+fn node_binary_rebuilds_its_participant_after_a_stop_and_continue() {
+    const DOMAIN: u16 = 77;
+    if !enter_netns("node_binary_rebuilds_its_participant_after_a_stop_and_continue", DOMAIN) {
+        return;
+    }
+    let (_dir, model) = common::goal_seeking_model_file(2.0, 1.0);
+    block_on_local_ok(async {
+        let mut h = harness_node(DOMAIN, "harness").unwrap();
+        let world = Rc::new(RefCell::new(World::default()));
+        spawn_robot(&mut h, Rc::clone(&world)).unwrap();
+        let cmd = record_cmd_vel(&mut h, "/cmd_vel").unwrap();
+        let plan_pub = publisher::<msgs::Path>(&mut h, "/plan", qos(true, false, 1)).unwrap();
+        let child = Command::new(env!("CARGO_BIN_EXE_local_planner"))
+            .args(["--ros-args", "-p", &format!("model_path:={}", model.display())])
+            .env("RUST_LOG", "info")
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start local_planner");
+        let pid = child.id().to_string();
+        let mut guard = KillOnDrop(Some(child));
+        let mut stderr = guard.0.as_mut().unwrap().stderr.take().unwrap();
+        let log = std::thread::spawn(move || {
+            let mut s = String::new();
+            let _ = stderr.read_to_string(&mut s);
+            s
+        });
+        // Republish the (volatile) plan until the node drives, from `since` on.
+        let drive = |since: Instant| {
+            let (plan_pub, cmd) = (&plan_pub, &cmd);
+            async move {
+                let end = Instant::now() + Duration::from_secs(20);
+                while Instant::now() < end {
+                    let _ = plan_pub.publish(Wire(straight_path([2.0, 0.0])));
+                    let moving = || between(cmd, since, Instant::now()).iter().any(|(_, v)| v[0] > 0.05);
+                    if wait_until(Duration::from_millis(500), moving).await {
+                        return true;
+                    }
+                }
+                false
+            }
+        };
+        assert!(drive(Instant::now()).await, "no motion toward the goal within 20 s");
+
+        let signal = |sig: &str| assert!(Command::new("kill").args([sig, &pid]).status().unwrap().success());
+        signal("-STOP");
+        tokio::time::sleep(Duration::from_millis(300)).await;
+        signal("-CONT");
+        let t_cont = Instant::now();
+        // The path is dropped with the dead participant: a zero twist once the new writer is matched.
+        let zero = wait_until(Duration::from_secs(10), || {
+            between(&cmd, t_cont, Instant::now()).first().is_some_and(|(_, v)| *v == [0.0, 0.0])
+        })
+        .await;
+        assert!(
+            zero,
+            "no zero twist from the rebuilt participant within 10 s: {:?}",
+            between(&cmd, t_cont, Instant::now())
+        );
+        assert!(drive(t_cont).await, "the node did not drive on a new plan after the rebuild");
+
+        let n = cmd.borrow().len();
+        let mut child = guard.0.take().unwrap();
+        signal("-INT");
+        let status = tokio::task::spawn_blocking(move || child.wait()).await.unwrap().unwrap();
+        let log = log.join().unwrap();
+        assert!(status.success(), "local_planner exited with {status}; log:\n{log}");
+        assert!(wait_until(Duration::from_secs(1), || cmd.borrow().len() > n).await, "no final twist; log:\n{log}");
+        assert_eq!(cmd.borrow().last().unwrap().1, [0.0, 0.0]);
+        assert!(log.contains("DDS transport lost") && log.contains("(rebuild 1)"), "log:\n{log}");
+        assert!(log.contains("matched again after the rebuild"), "log:\n{log}");
+    });
+}
+
 struct KillOnDrop(Option<std::process::Child>);
 impl Drop for KillOnDrop {
     fn drop(&mut self) {

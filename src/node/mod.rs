@@ -7,6 +7,7 @@
 //! - [`params`]: typed, validated, documented parameters.
 //! - [`param_services`]: the ROS parameter services (`ros2 param`), with the RMW's service mapping.
 //! - [`dds_env`]: `ROS_DOMAIN_ID`, `ROS_LOCALHOST_ONLY`, `ROS_AUTOMATIC_DISCOVERY_RANGE`.
+//! - [`dds_watch`]: notices RustDDS's threads ending (after a stop and continue), so the participant is rebuilt.
 //! - [`qos`]: the QoS of every topic, chosen to match Nav2's and the usual drivers' endpoints.
 //! - [`control`]: goal handling and the per-tick safety rules, free of I/O.
 //! - [`diagnostics`]: the `/diagnostics` report (state, stop reason, loop rate), free of I/O.
@@ -32,6 +33,7 @@ pub mod args;
 pub mod bench;
 pub mod control;
 pub mod dds_env;
+pub mod dds_watch;
 pub mod diagnostics;
 pub mod harness;
 pub mod param_services;

@@ -10,6 +10,7 @@
 use super::args::{self, RosArgs, RosArgsError};
 use super::control::{Controller, Finished, GoalEnd, GoalLimits, Health, TickOutput};
 use super::dds_env::{DdsEnv, DdsEnvError};
+use super::dds_watch::DdsWatch;
 use super::diagnostics::{Diagnostics, LoopCounters};
 use super::param_services::{ParamServices, ParamTable};
 use super::params::{NodeParams, ParamError};
@@ -205,6 +206,8 @@ pub struct RunStats {
     pub lockstep_waits: u64,
     /// With `tick_on_clock`: steps that ran without one of their inputs after [`LOCKSTEP_WAIT`].
     pub lockstep_incomplete: u64,
+    /// Times the DDS participant was rebuilt because RustDDS's threads had ended (see [`run`]).
+    pub transport_restarts: u64,
 }
 
 /// With `tick_on_clock`, how long a step waits for the scan, odometry and TF stamped at its `/clock` time
@@ -327,6 +330,16 @@ enum CmdVelPub {
     Stamped(ros2_client::Publisher<Wire<msgs::TwistStamped>>),
 }
 
+impl CmdVelPub {
+    /// Resolves once a reader has matched the writer.
+    fn wait_for_subscription<'a>(&'a self, node: &'a Node) -> futures::future::LocalBoxFuture<'a, ()> {
+        match self {
+            CmdVelPub::Plain(p) => p.wait_for_subscription(node).boxed_local(),
+            CmdVelPub::Stamped(p) => p.wait_for_subscription(node).boxed_local(),
+        }
+    }
+}
+
 fn type_name<T: RosMessage>() -> MessageTypeName {
     // "pkg/msg/Type" → ("pkg", "Type")
     let pkg = T::TYPE_NAME.split('/').next().unwrap_or_default();
@@ -439,41 +452,114 @@ impl Throttle {
 /// Run the node until `shutdown` resolves, then publish a final zero twist and return.
 ///
 /// Must be called inside a `tokio::task::LocalSet` on a current-thread runtime (see [`block_on_local`]).
+///
+/// Should RustDDS's threads end under the node (they do after a stop and continue, see
+/// [`super::dds_watch`]), the node drops the dead participant and everything on it, clears the path it
+/// was following (a `follow_path` goal is lost with its client's connection), builds a new participant
+/// and carries on; once a `cmd_vel` reader matches again it publishes a zero twist, so a base that kept
+/// the last command stops.
 pub async fn run<P: PlannerCore>(
-    setup: &NodeSetup,
-    planner: P,
-    opts: RunOptions,
-    shutdown: impl Future<Output = ()>,
-) -> Result<RunStats, NodeError> {
-    let ctx = setup.dds.context()?;
-    let log = PollLog::default();
-    let mut stats = if setup.params.humble_action() {
-        Watched {
-            name: "control loop",
-            inner: Box::pin(run_with::<P, Humble>(&ctx, setup, planner, opts, shutdown, &log)),
-            log: Rc::clone(&log),
-        }
-        .await
-    } else {
-        Watched {
-            name: "control loop",
-            inner: Box::pin(run_with::<P, Jazzy>(&ctx, setup, planner, opts, shutdown, &log)),
-            log: Rc::clone(&log),
-        }
-        .await
-    }?;
-    stats.slow_polls = log.take();
-    Ok(stats)
-}
-
-async fn run_with<P: PlannerCore, L: FollowPathLayout>(
-    ctx: &ros2_client::Context,
     setup: &NodeSetup,
     mut planner: P,
     opts: RunOptions,
     shutdown: impl Future<Output = ()>,
-    log: &PollLog,
 ) -> Result<RunStats, NodeError> {
+    let log = PollLog::default();
+    let mut stats = RunStats::default();
+    let shutdown = shutdown.fuse();
+    futures::pin_mut!(shutdown);
+    let start = Instant::now();
+    let mut last_build: Option<Instant> = None;
+    loop {
+        // Rebuilding at most once a second: a participant that dies at once again must not spin.
+        if let Some(t) = last_build.filter(|t| t.elapsed() < REBUILD_INTERVAL) {
+            tokio::select! {
+                _ = shutdown.as_mut() => break,
+                _ = tokio::time::sleep(REBUILD_INTERVAL - t.elapsed()) => {}
+            }
+        }
+        last_build = Some(Instant::now());
+        let (ctx, watch) = DdsWatch::around(|| setup.dds.context());
+        let ctx = ctx?;
+        if watch.is_none() && stats.transport_restarts == 0 {
+            debug!("RustDDS's threads are not watched here (no /proc, or another participant started meanwhile)");
+        }
+        let attempt = Attempt { start, restart: stats.transport_restarts, watch };
+        let ending = if setup.params.humble_action() {
+            Watched {
+                name: "control loop",
+                inner: Box::pin(run_with::<P, Humble, _>(
+                    &ctx,
+                    setup,
+                    &mut planner,
+                    &opts,
+                    shutdown.as_mut(),
+                    &log,
+                    &mut stats,
+                    attempt,
+                )),
+                log: Rc::clone(&log),
+            }
+            .await
+        } else {
+            Watched {
+                name: "control loop",
+                inner: Box::pin(run_with::<P, Jazzy, _>(
+                    &ctx,
+                    setup,
+                    &mut planner,
+                    &opts,
+                    shutdown.as_mut(),
+                    &log,
+                    &mut stats,
+                    attempt,
+                )),
+                log: Rc::clone(&log),
+            }
+            .await
+        }?;
+        match ending {
+            Ending::Shutdown => break,
+            Ending::TransportLost => stats.transport_restarts += 1,
+        }
+    }
+    stats.slow_polls = log.take();
+    Ok(stats)
+}
+
+/// Least time between two participant builds (see [`run`]).
+const REBUILD_INTERVAL: Duration = Duration::from_secs(1);
+
+/// What one participant's run needs from the ones before it.
+struct Attempt {
+    /// When the node started (the clock of [`RunStats::tick_times_s`] and the diagnostics' rate).
+    start: Instant,
+    /// Participants rebuilt before this one.
+    restart: u64,
+    /// The participant's threads, when they can be watched.
+    watch: Option<DdsWatch>,
+}
+
+/// Why one participant's run ended.
+enum Ending {
+    /// Shutdown was asked for; the final zero twist is out.
+    Shutdown,
+    /// RustDDS's threads ended: build a new participant.
+    TransportLost,
+}
+
+#[allow(clippy::too_many_arguments)]
+async fn run_with<P: PlannerCore, L: FollowPathLayout, S: Future<Output = ()>>(
+    ctx: &ros2_client::Context,
+    setup: &NodeSetup,
+    planner: &mut P,
+    opts: &RunOptions,
+    mut shutdown: std::pin::Pin<&mut futures::future::Fuse<S>>,
+    log: &PollLog,
+    stats: &mut RunStats,
+    attempt: Attempt,
+) -> Result<Ending, NodeError> {
+    let Attempt { start, restart, mut watch } = attempt;
     let p = &setup.params;
     let tp = &setup.topics;
     let node_name = NodeName::new(&setup.namespace, &setup.name)
@@ -620,8 +706,10 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         })
     };
 
-    for w in &setup.warnings {
-        warn!("{w}");
+    if restart == 0 {
+        for w in &setup.warnings {
+            warn!("{w}");
+        }
     }
     info!(
         "{} on domain {} ({}): scan={} odom={} plan={} cmd_vel={}{} action={} ({}), {} Hz",
@@ -637,7 +725,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         p.nav2_distro,
         p.control_frequency
     );
-    if p.humble_action() != (super::BUILD_DISTRO == "humble") {
+    if restart == 0 && p.humble_action() != (super::BUILD_DISTRO == "humble") {
         let (distro, build) = (&p.nav2_distro, super::BUILD_DISTRO);
         let rebuild = if p.humble_action() { "--no-default-features --features humble" } else { "--features jazzy" };
         warn!(
@@ -650,9 +738,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     let mut ctl = Controller::<u64>::new(GoalLimits::from_params(p));
     let mut goals: Vec<(u64, ExecutingGoalHandle<L::Goal>)> = Vec::new();
     let mut next_key = 0u64;
-    let mut stats = RunStats::default();
     let mut throttle = Throttle::default();
-    let start = Instant::now();
     // ROS time: the wall clock, or with use_sim_time the last `/clock` sample (none yet: no control).
     // /clock is read here rather than through ros2-client's built-in time source, which subscribes with
     // the type name builtin_interfaces/Time where simulators publish rosgraph_msgs/Clock.
@@ -711,6 +797,11 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     // Until a `local_goal` subscriber has matched once, ros2-client does not know the writer and logs an
     // error for every subscriber count asked; so ask only after this resolves.
     let mut goal_heard = Box::pin(publish.goal.wait_for_subscription(&node).fuse());
+    // After a rebuild: a zero twist once a `cmd_vel` reader has matched the new writer (sooner, it would
+    // reach nobody).
+    let mut owe_restart_zero = restart > 0;
+    let mut cmd_heard = publish.cmd.wait_for_subscription(&node).fuse();
+    let mut lost: Option<Vec<String>> = None;
 
     let mut ticker = super::ticker::Ticker::new(Duration::from_secs_f64(1.0 / p.control_frequency));
     debug!("control tick: {}", if ticker.is_timerfd() { "timerfd" } else { "tokio interval" });
@@ -728,8 +819,6 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     // Only the latency benchmark wakes per scan; otherwise the readers are drained once per step.
     let scan_stream = inputs.scan.async_stream();
     futures::pin_mut!(scan_stream);
-    let shutdown = shutdown.fuse();
-    futures::pin_mut!(shutdown);
 
     // Apply one tick's output: publish, forward feedback and results.
     let apply = |out: TickOutput<u64>,
@@ -761,7 +850,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         let mut timed_tick = false;
         tokio::select! {
             biased;
-            _ = &mut shutdown => break,
+            _ = shutdown.as_mut() => break,
             missed = ticker.tick(), if !tick_on_clock => {
                 refresh_clock();
                 if use_sim_time && sim_clock.get().is_none() {
@@ -776,22 +865,29 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
             Some(r) = scan_stream.next(), if opts.tick_on_scan => match r {
                 Ok((Wire(scan), info)) => {
                     let taken = Instant::now();
-                    inputs.on_scan(&mut planner, &mut stats, &scan, &info, now_s(&node));
+                    inputs.on_scan(&mut *planner, &mut *stats, &scan, &info, now_s(&node));
                     scan_tick = Some(taken);
                 }
                 Err(e) => throttle.report("scan", format!("{e:?}")),
             },
             () = &mut goal_heard, if !publish.goal_matched.get() => publish.goal_matched.set(true),
+            () = &mut cmd_heard, if owe_restart_zero => {
+                owe_restart_zero = false;
+                if !ctl.is_active() && publish.cmd_vel([0.0, 0.0], now_s(&node)) {
+                    stats.cmd_vel_published += 1;
+                    info!("{}: matched again after the rebuild; published a zero twist", tp.cmd_vel);
+                }
+            }
             Some(ev) = ev_rx.recv() => {
                 refresh_clock();
-                inputs.drain(&mut planner, &mut ctl, now_s(&node), &mut throttle, &mut stats);
+                inputs.drain(&mut *planner, &mut ctl, now_s(&node), &mut throttle, &mut *stats);
                 match ev {
                     ActionEvent::Goal { handle, path } => {
                         let key = next_key;
                         next_key += 1;
                         info!("follow_path: new goal {:?} with {} poses", handle.goal_id(), path.poses.len());
                         goals.push((key, handle));
-                        for f in ctl.on_new_goal(&mut planner, key, path, now_s(&node)) {
+                        for f in ctl.on_new_goal(&mut *planner, key, path, now_s(&node)) {
                             info!("follow_path: goal ended: {:?}", f.end);
                             finish(&mut goals, &res_tx, f);
                         }
@@ -800,7 +896,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
                         canceling.borrow_mut().retain(|c| !ids.contains(c));
                         for id in ids {
                             if let Some(key) = goals.iter().find(|(_, h)| h.goal_id() == id).map(|(k, _)| *k) {
-                                if let Some(f) = ctl.on_cancel(&mut planner, key) {
+                                if let Some(f) = ctl.on_cancel(&mut *planner, key) {
                                     info!("follow_path: goal {id:?} canceled; stopping");
                                     finish(&mut goals, &res_tx, f);
                                 }
@@ -808,9 +904,9 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
                         }
                         // Stop now rather than at the next tick.
                         let now = now_s(&node);
-                        let out = ctl.tick(&mut planner, now);
-                        apply(out, &mut goals, &mut stats, now);
-                        publish.diagnostics(&ctl.health(), &stats, start.elapsed().as_secs_f64(), now);
+                        let out = ctl.tick(&mut *planner, now);
+                        apply(out, &mut goals, &mut *stats, now);
+                        publish.diagnostics(&ctl.health(), stats, start.elapsed().as_secs_f64(), now);
                     }
                 }
             },
@@ -819,8 +915,12 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
             _ = clock_sample.notified(), if tick_on_clock => timed_tick = true,
         }
         if timed_tick {
+            if let Some(dead) = watch.as_mut().and_then(|w| w.check(Instant::now())) {
+                lost = Some(dead);
+                break;
+            }
             let now = now_s(&node);
-            inputs.drain(&mut planner, &mut ctl, now, &mut throttle, &mut stats);
+            inputs.drain(&mut *planner, &mut ctl, now, &mut throttle, &mut *stats);
             if tick_on_clock && !inputs.newest.all_at(now) {
                 // The simulator wrote this step's sensors before its /clock, but DDS keeps no order across
                 // topics (a loaded machine delivers the clock first now and then): wait for them, so the
@@ -841,16 +941,16 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
                         break;
                     }
                     tokio::time::sleep(Duration::from_millis(1)).await;
-                    inputs.drain(&mut planner, &mut ctl, now, &mut throttle, &mut stats);
+                    inputs.drain(&mut *planner, &mut ctl, now, &mut throttle, &mut *stats);
                 }
             }
             if opts.record_timing {
                 stats.tick_times_s.push(start.elapsed().as_secs_f64());
             }
             stats.ticks += 1;
-            let out = ctl.tick(&mut planner, now);
-            let fb = apply(out, &mut goals, &mut stats, now);
-            publish.diagnostics(&ctl.health(), &stats, start.elapsed().as_secs_f64(), now);
+            let out = ctl.tick(&mut *planner, now);
+            let fb = apply(out, &mut goals, &mut *stats, now);
+            publish.diagnostics(&ctl.health(), stats, start.elapsed().as_secs_f64(), now);
             if let Some((h, d, s)) = fb.filter(|(h, ..)| !canceling.borrow().contains(&h.goal_id())) {
                 let fb = Wire(msgs::FollowPathFeedback { distance_to_goal: d, speed: s });
                 if let Err(e) = server.publish_feedback(h, fb).await {
@@ -860,33 +960,53 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
         }
         if let Some(taken) = scan_tick {
             let now = now_s(&node);
-            inputs.drain(&mut planner, &mut ctl, now, &mut throttle, &mut stats);
+            inputs.drain(&mut *planner, &mut ctl, now, &mut throttle, &mut *stats);
             stats.ticks += 1;
-            let out = ctl.tick(&mut planner, now);
-            apply(out, &mut goals, &mut stats, now);
+            let out = ctl.tick(&mut *planner, now);
+            apply(out, &mut goals, &mut *stats, now);
             if opts.record_timing {
                 stats.scan_to_cmd_us.push(taken.elapsed().as_secs_f64() * 1e6);
             }
             // After the command is out (and out of the benchmark's scan → cmd_vel span).
-            publish.diagnostics(&ctl.health(), &stats, start.elapsed().as_secs_f64(), now);
+            publish.diagnostics(&ctl.health(), stats, start.elapsed().as_secs_f64(), now);
         }
     }
 
-    // Shutdown: end any goal, then the final zero twist.
-    if let Some(f) = ctl.on_shutdown(&mut planner) {
-        finish(&mut goals, &res_tx, f);
-    }
-    let now = now_s(&node);
-    if publish.cmd_vel([0.0, 0.0], now) {
-        stats.cmd_vel_published += 1;
-    }
-    info!("shutting down: published a final zero twist on {}", tp.cmd_vel);
-    publish.diagnostics_shutdown(&stats, now);
-    drop(res_tx);
-    // Give a pending result (for the aborted goal) a moment to reach its client.
-    let _ = tokio::time::timeout(Duration::from_millis(500), &mut results_done).await;
-    // Let the reliable writer deliver the final stop before the participant goes away.
-    tokio::time::sleep(Duration::from_millis(100)).await;
+    let ending = match lost {
+        None => {
+            // Shutdown: end any goal, then the final zero twist.
+            if let Some(f) = ctl.on_shutdown(planner) {
+                finish(&mut goals, &res_tx, f);
+            }
+            let now = now_s(&node);
+            if publish.cmd_vel([0.0, 0.0], now) {
+                stats.cmd_vel_published += 1;
+            }
+            info!("shutting down: published a final zero twist on {}", tp.cmd_vel);
+            publish.diagnostics_shutdown(stats, now);
+            drop(res_tx);
+            // Give a pending result (for the aborted goal) a moment to reach its client.
+            let _ = tokio::time::timeout(Duration::from_millis(500), &mut results_done).await;
+            // Let the reliable writer deliver the final stop before the participant goes away.
+            tokio::time::sleep(Duration::from_millis(100)).await;
+            Ending::Shutdown
+        }
+        Some(dead) => {
+            // Nothing can be sent on this participant any more: forget the path and the goals, which
+            // the new participant cannot answer.
+            let goal = ctl.on_shutdown(planner).map(|_| " and its follow_path goal");
+            error!(
+                "DDS transport lost: RustDDS's {} ended, so the node could neither hear its sensors nor \
+                 command the robot. RustDDS ends them when a poll is interrupted, which stopping and continuing \
+                 the process does (Ctrl-Z then fg, kill -STOP/-CONT, a debugger or strace attaching, a system \
+                 suspend). Dropped the path{}; building a new participant (rebuild {}).",
+                dead.join(" and "),
+                goal.unwrap_or(""),
+                restart + 1
+            );
+            Ending::TransportLost
+        }
+    };
     // End the tasks, so that their readers, writers and servers go before the participant:
     // an entity dropped after its participant makes RustDDS log an error for each.
     if !results_done.is_finished() {
@@ -900,9 +1020,10 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout>(
     }
     // Dropping the node tells its spinner to stop.
     drop(goal_heard);
+    drop(cmd_heard);
     drop(node);
     let _ = tokio::time::timeout(Duration::from_secs(1), spinner).await;
-    Ok(stats)
+    Ok(ending)
 }
 
 /// Hand every sample waiting in `sub` to `f` (errors to `on_err`; the reader has then moved past the bad
