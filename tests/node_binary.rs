@@ -262,6 +262,7 @@ fn node_binary_rebuilds_its_participant_after_a_stop_and_continue() {
         let world = Rc::new(RefCell::new(World::default()));
         spawn_robot(&mut h, Rc::clone(&world)).unwrap();
         let cmd = record_cmd_vel(&mut h, "/cmd_vel").unwrap();
+        let diag = record::<msgs::DiagnosticArray>(&mut h, "/diagnostics").unwrap();
         let plan_pub = publisher::<msgs::Path>(&mut h, "/plan", qos(true, false, 1)).unwrap();
         let child = Command::new(env!("CARGO_BIN_EXE_local_planner"))
             .args(["--ros-args", "-p", &format!("model_path:={}", model.display())])
@@ -310,6 +311,10 @@ fn node_binary_rebuilds_its_participant_after_a_stop_and_continue() {
             between(&cmd, t_cont, Instant::now())
         );
         assert!(drive(t_cont).await, "the node did not drive on a new plan after the rebuild");
+        // A monitor sees that it happened.
+        let rebuilt =
+            || diag.borrow().iter().any(|(t, d)| *t > t_cont && d.status[0].value("dds_rebuilds") == Some("1"));
+        assert!(wait_until(Duration::from_secs(3), rebuilt).await, "no /diagnostics report with dds_rebuilds 1");
 
         let n = cmd.borrow().len();
         let mut child = guard.0.take().unwrap();

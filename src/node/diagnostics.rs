@@ -45,6 +45,8 @@ pub struct LoopCounters {
     pub ticks: u64,
     /// Control periods skipped so far because the thread woke late.
     pub ticks_missed: u64,
+    /// Times the DDS participant was rebuilt after RustDDS's threads ended (see `node::dds_watch`).
+    pub dds_rebuilds: u64,
 }
 
 impl Diagnostics {
@@ -128,6 +130,7 @@ impl Diagnostics {
         }
         values.push(kv("ticks", counters.ticks.to_string()));
         values.push(kv("ticks_missed", counters.ticks_missed.to_string()));
+        values.push(kv("dds_rebuilds", counters.dds_rebuilds.to_string()));
         DiagnosticArray {
             header: Header::new(stamp, ""),
             status: vec![DiagnosticStatus {
@@ -162,7 +165,7 @@ mod tests {
     }
 
     fn counters(ticks: u64, missed: u64) -> LoopCounters {
-        LoopCounters { ticks, ticks_missed: missed }
+        LoopCounters { ticks, ticks_missed: missed, dds_rebuilds: 0 }
     }
 
     #[test]

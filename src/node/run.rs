@@ -1284,7 +1284,11 @@ impl Publisher {
     /// After a tick: the `/diagnostics` report, when it is due or the controller's state changed.
     fn diagnostics(&self, health: &Health<'_>, stats: &RunStats, mono: f64, now: f64) {
         let Some((writer, reporter)) = &self.diag else { return };
-        let counters = LoopCounters { ticks: stats.ticks, ticks_missed: stats.ticks_missed };
+        let counters = LoopCounters {
+            ticks: stats.ticks,
+            ticks_missed: stats.ticks_missed,
+            dds_rebuilds: stats.transport_restarts,
+        };
         if let Some(report) = reporter.borrow_mut().after_tick(health, counters, mono, ros_time(now)) {
             if let Err(e) = writer.publish(Wire(report)) {
                 debug!("/diagnostics: write failed: {e:?}");
@@ -1295,7 +1299,11 @@ impl Publisher {
     /// The last `/diagnostics` report: the node is shutting down.
     fn diagnostics_shutdown(&self, stats: &RunStats, now: f64) {
         let Some((writer, reporter)) = &self.diag else { return };
-        let counters = LoopCounters { ticks: stats.ticks, ticks_missed: stats.ticks_missed };
+        let counters = LoopCounters {
+            ticks: stats.ticks,
+            ticks_missed: stats.ticks_missed,
+            dds_rebuilds: stats.transport_restarts,
+        };
         if let Err(e) = writer.publish(Wire(reporter.borrow().shutdown(counters, ros_time(now)))) {
             debug!("/diagnostics: write failed: {e:?}");
         }
