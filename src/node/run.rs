@@ -455,7 +455,7 @@ impl Throttle {
 ///
 /// Should RustDDS's threads end under the node (they do after a stop and continue, see
 /// [`super::dds_watch`]), the node drops the dead participant and everything on it, clears the path it
-/// was following (a `follow_path` goal is lost with its client's connection), builds a new participant
+/// was following (a `follow_path` goal in flight gets no result), builds a new participant
 /// and carries on; once a `cmd_vel` reader matches again it publishes a zero twist, so a base that kept
 /// the last command stops.
 pub async fn run<P: PlannerCore>(
@@ -465,9 +465,26 @@ pub async fn run<P: PlannerCore>(
     shutdown: impl Future<Output = ()>,
 ) -> Result<RunStats, NodeError> {
     let log = PollLog::default();
-    let mut stats = RunStats::default();
     let shutdown = shutdown.fuse();
     futures::pin_mut!(shutdown);
+    let mut stats = if setup.params.humble_action() {
+        run_rebuilding::<P, Humble, _>(setup, &mut planner, &opts, shutdown, &log).await
+    } else {
+        run_rebuilding::<P, Jazzy, _>(setup, &mut planner, &opts, shutdown, &log).await
+    }?;
+    stats.slow_polls = log.take();
+    Ok(stats)
+}
+
+/// [`run`] with one `follow_path` layout: a participant, and a new one each time RustDDS's threads end.
+async fn run_rebuilding<P: PlannerCore, L: FollowPathLayout, S: Future<Output = ()>>(
+    setup: &NodeSetup,
+    planner: &mut P,
+    opts: &RunOptions,
+    mut shutdown: std::pin::Pin<&mut futures::future::Fuse<S>>,
+    log: &PollLog,
+) -> Result<RunStats, NodeError> {
+    let mut stats = RunStats::default();
     let start = Instant::now();
     let mut last_build: Option<Instant> = None;
     loop {
@@ -475,7 +492,7 @@ pub async fn run<P: PlannerCore>(
         if let Some(t) = last_build.filter(|t| t.elapsed() < REBUILD_INTERVAL) {
             tokio::select! {
                 _ = shutdown.as_mut() => break,
-                _ = tokio::time::sleep(REBUILD_INTERVAL - t.elapsed()) => {}
+                _ = tokio::time::sleep(REBUILD_INTERVAL.saturating_sub(t.elapsed())) => {}
             }
         }
         last_build = Some(Instant::now());
@@ -485,45 +502,26 @@ pub async fn run<P: PlannerCore>(
             debug!("RustDDS's threads are not watched here (no /proc, or another participant started meanwhile)");
         }
         let attempt = Attempt { start, restart: stats.transport_restarts, watch };
-        let ending = if setup.params.humble_action() {
-            Watched {
-                name: "control loop",
-                inner: Box::pin(run_with::<P, Humble, _>(
-                    &ctx,
-                    setup,
-                    &mut planner,
-                    &opts,
-                    shutdown.as_mut(),
-                    &log,
-                    &mut stats,
-                    attempt,
-                )),
-                log: Rc::clone(&log),
-            }
-            .await
-        } else {
-            Watched {
-                name: "control loop",
-                inner: Box::pin(run_with::<P, Jazzy, _>(
-                    &ctx,
-                    setup,
-                    &mut planner,
-                    &opts,
-                    shutdown.as_mut(),
-                    &log,
-                    &mut stats,
-                    attempt,
-                )),
-                log: Rc::clone(&log),
-            }
-            .await
-        }?;
+        let ending = Watched {
+            name: "control loop",
+            inner: Box::pin(run_with::<P, L, S>(
+                &ctx,
+                setup,
+                planner,
+                opts,
+                shutdown.as_mut(),
+                log,
+                &mut stats,
+                attempt,
+            )),
+            log: Rc::clone(log),
+        }
+        .await?;
         match ending {
             Ending::Shutdown => break,
             Ending::TransportLost => stats.transport_restarts += 1,
         }
     }
-    stats.slow_polls = log.take();
     Ok(stats)
 }
 
