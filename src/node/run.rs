@@ -501,7 +501,7 @@ async fn run_rebuilding<P: PlannerCore, L: FollowPathLayout, S: Future<Output = 
         if watch.is_none() && stats.transport_restarts == 0 {
             debug!("RustDDS's threads are not watched here (no /proc, or another participant started meanwhile)");
         }
-        let attempt = Attempt { start, restart: stats.transport_restarts, watch };
+        let attempt = Attempt { start, watch };
         let ending = Watched {
             name: "control loop",
             inner: Box::pin(run_with::<P, L, S>(
@@ -532,8 +532,6 @@ const REBUILD_INTERVAL: Duration = Duration::from_secs(1);
 struct Attempt {
     /// When the node started (the clock of [`RunStats::tick_times_s`] and the diagnostics' rate).
     start: Instant,
-    /// Participants rebuilt before this one.
-    restart: u64,
     /// The participant's threads, when they can be watched.
     watch: Option<DdsWatch>,
 }
@@ -557,7 +555,9 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout, S: Future<Output = ()>>(
     stats: &mut RunStats,
     attempt: Attempt,
 ) -> Result<Ending, NodeError> {
-    let Attempt { start, restart, mut watch } = attempt;
+    let Attempt { start, mut watch } = attempt;
+    // Participants rebuilt before this one.
+    let restart = stats.transport_restarts;
     let p = &setup.params;
     let tp = &setup.topics;
     let node_name = NodeName::new(&setup.namespace, &setup.name)
@@ -1282,12 +1282,7 @@ impl Publisher {
     /// After a tick: the `/diagnostics` report, when it is due or the controller's state changed.
     fn diagnostics(&self, health: &Health<'_>, stats: &RunStats, mono: f64, now: f64) {
         let Some((writer, reporter)) = &self.diag else { return };
-        let counters = LoopCounters {
-            ticks: stats.ticks,
-            ticks_missed: stats.ticks_missed,
-            dds_rebuilds: stats.transport_restarts,
-        };
-        if let Some(report) = reporter.borrow_mut().after_tick(health, counters, mono, ros_time(now)) {
+        if let Some(report) = reporter.borrow_mut().after_tick(health, loop_counters(stats), mono, ros_time(now)) {
             if let Err(e) = writer.publish(Wire(report)) {
                 debug!("/diagnostics: write failed: {e:?}");
             }
@@ -1297,12 +1292,7 @@ impl Publisher {
     /// The last `/diagnostics` report: the node is shutting down.
     fn diagnostics_shutdown(&self, stats: &RunStats, now: f64) {
         let Some((writer, reporter)) = &self.diag else { return };
-        let counters = LoopCounters {
-            ticks: stats.ticks,
-            ticks_missed: stats.ticks_missed,
-            dds_rebuilds: stats.transport_restarts,
-        };
-        if let Err(e) = writer.publish(Wire(reporter.borrow().shutdown(counters, ros_time(now)))) {
+        if let Err(e) = writer.publish(Wire(reporter.borrow().shutdown(loop_counters(stats), ros_time(now)))) {
             debug!("/diagnostics: write failed: {e:?}");
         }
     }
@@ -1310,6 +1300,11 @@ impl Publisher {
     fn header(&self, now: f64) -> msgs::Header {
         msgs::Header::new(ros_time(now), self.base_frame.clone())
     }
+}
+
+/// The counters `/diagnostics` reports, from the run's statistics.
+fn loop_counters(stats: &RunStats) -> LoopCounters {
+    LoopCounters { ticks: stats.ticks, ticks_missed: stats.ticks_missed, dds_rebuilds: stats.transport_restarts }
 }
 
 /// ROS time in seconds as a message stamp.
