@@ -55,21 +55,16 @@ fn node_binary_remaps_drives_stops_serves_follow_path_and_exits_on_sigint() {
             )
             .unwrap();
 
-        let mut child = Command::new(env!("CARGO_BIN_EXE_local_planner"))
-            .args(["--ros-args", "--params-file", params, "-r", "cmd_vel:=/robot/cmd_vel"])
-            .args(["-p", &format!("model_path:={}", model.display())])
-            .env("RUST_LOG", "info")
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("start local_planner");
-        let mut stderr = child.stderr.take().unwrap();
-        // A failed assertion below must not leave the node running.
-        let mut guard = KillOnDrop(Some(child));
-        let log = std::thread::spawn(move || {
-            let mut s = String::new();
-            let _ = stderr.read_to_string(&mut s);
-            s
-        });
+        let model_arg = format!("model_path:={}", model.display());
+        let node = LocalPlanner::start(&[
+            "--ros-args",
+            "--params-file",
+            params,
+            "-r",
+            "cmd_vel:=/robot/cmd_vel",
+            "-p",
+            &model_arg,
+        ]);
 
         let result = async {
             // `plan` is volatile: republish until the node drives.
@@ -227,15 +222,7 @@ fn node_binary_remaps_drives_stops_serves_follow_path_and_exits_on_sigint() {
         }
         .await;
 
-        // SIGINT: a final zero twist, exit 0.
-        let n = cmd.borrow().len();
-        let mut child = guard.0.take().unwrap();
-        Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
-        let status = tokio::task::spawn_blocking(move || child.wait()).await.unwrap().unwrap();
-        let log = log.join().unwrap();
-        assert!(status.success(), "local_planner exited with {status}; log:\n{log}");
-        assert!(wait_until(Duration::from_secs(1), || cmd.borrow().len() > n).await, "no final twist; log:\n{log}");
-        assert_eq!(cmd.borrow().last().unwrap().1, [0.0, 0.0]);
+        let log = node.sigint_and_expect_clean_exit(&cmd).await;
         assert!(log.contains("cmd_vel=/robot/cmd_vel"), "startup line must show the remap; log:\n{log}");
         // A clean run logs no errors: not for an unheard `local_goal` at every tick, not for entities that
         // outlive the participant at shutdown. (RustDDS's `leave_multicast_group` on exit is its own.)
@@ -264,20 +251,8 @@ fn node_binary_rebuilds_its_participant_after_a_stop_and_continue() {
         let cmd = record_cmd_vel(&mut h, "/cmd_vel").unwrap();
         let diag = record::<msgs::DiagnosticArray>(&mut h, "/diagnostics").unwrap();
         let plan_pub = publisher::<msgs::Path>(&mut h, "/plan", qos(true, false, 1)).unwrap();
-        let child = Command::new(env!("CARGO_BIN_EXE_local_planner"))
-            .args(["--ros-args", "-p", &format!("model_path:={}", model.display())])
-            .env("RUST_LOG", "info")
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("start local_planner");
-        let pid = child.id().to_string();
-        let mut guard = KillOnDrop(Some(child));
-        let mut stderr = guard.0.as_mut().unwrap().stderr.take().unwrap();
-        let log = std::thread::spawn(move || {
-            let mut s = String::new();
-            let _ = stderr.read_to_string(&mut s);
-            s
-        });
+        let node = LocalPlanner::start(&["--ros-args", "-p", &format!("model_path:={}", model.display())]);
+        let pid = node.pid();
         // Republish the (volatile) plan until the node drives, from `since` on.
         let drive = |since: Instant| {
             let (plan_pub, cmd) = (&plan_pub, &cmd);
@@ -316,23 +291,58 @@ fn node_binary_rebuilds_its_participant_after_a_stop_and_continue() {
             || diag.borrow().iter().any(|(t, d)| *t > t_cont && d.status[0].value("dds_rebuilds") == Some("1"));
         assert!(wait_until(Duration::from_secs(3), rebuilt).await, "no /diagnostics report with dds_rebuilds 1");
 
-        let n = cmd.borrow().len();
-        let mut child = guard.0.take().unwrap();
-        signal("-INT");
-        let status = tokio::task::spawn_blocking(move || child.wait()).await.unwrap().unwrap();
-        let log = log.join().unwrap();
-        assert!(status.success(), "local_planner exited with {status}; log:\n{log}");
-        assert!(wait_until(Duration::from_secs(1), || cmd.borrow().len() > n).await, "no final twist; log:\n{log}");
-        assert_eq!(cmd.borrow().last().unwrap().1, [0.0, 0.0]);
+        let log = node.sigint_and_expect_clean_exit(&cmd).await;
         assert!(log.contains("DDS transport lost") && log.contains("(rebuild 1)"), "log:\n{log}");
         assert!(log.contains("matched again after the rebuild"), "log:\n{log}");
     });
 }
 
-struct KillOnDrop(Option<std::process::Child>);
-impl Drop for KillOnDrop {
+/// The `local_planner` binary as a child process (`RUST_LOG=info`), its stderr collected on a thread.
+/// Killed when dropped, so a failed assertion does not leave the node running.
+struct LocalPlanner {
+    child: Option<std::process::Child>,
+    log: Option<std::thread::JoinHandle<String>>,
+}
+
+impl LocalPlanner {
+    fn start(args: &[&str]) -> Self {
+        let mut child = Command::new(env!("CARGO_BIN_EXE_local_planner"))
+            .args(args)
+            .env("RUST_LOG", "info")
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("start local_planner");
+        let mut stderr = child.stderr.take().unwrap();
+        let log = std::thread::spawn(move || {
+            let mut s = String::new();
+            let _ = stderr.read_to_string(&mut s);
+            s
+        });
+        Self { child: Some(child), log: Some(log) }
+    }
+
+    fn pid(&self) -> String {
+        self.child.as_ref().unwrap().id().to_string()
+    }
+
+    /// SIGINT, as Ctrl-C sends: the node must exit 0 and a final zero twist must reach `cmd`. Returns the
+    /// node's log.
+    async fn sigint_and_expect_clean_exit(mut self, cmd: &CmdLog) -> String {
+        let n = cmd.borrow().len();
+        let mut child = self.child.take().unwrap();
+        Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+        let status = tokio::task::spawn_blocking(move || child.wait()).await.unwrap().unwrap();
+        let log = self.log.take().unwrap().join().unwrap();
+        assert!(status.success(), "local_planner exited with {status}; log:\n{log}");
+        assert!(wait_until(Duration::from_secs(1), || cmd.borrow().len() > n).await, "no final twist; log:\n{log}");
+        assert_eq!(cmd.borrow().last().unwrap().1, [0.0, 0.0]);
+        log
+    }
+}
+
+impl Drop for LocalPlanner {
     fn drop(&mut self) {
-        if let Some(c) = self.0.as_mut() {
+        if let Some(c) = self.child.as_mut() {
             let _ = c.kill();
             let _ = c.wait();
         }
