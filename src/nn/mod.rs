@@ -277,10 +277,7 @@ impl Mlp {
             let out = &mut nxt[..fo];
             out.copy_from_slice(layer.b.as_slice().expect("standard layout"));
             let w = layer.w.as_slice().expect("standard layout");
-            for (k, &xk) in cur[..fi].iter().enumerate() {
-                let row = &w[k * fo..(k + 1) * fo];
-                out.iter_mut().zip(row).for_each(|(o, &wv)| *o += xk * wv);
-            }
+            accumulate_rows(out, &cur[..fi], w);
             if i != last {
                 let act = self.activation;
                 out.iter_mut().for_each(|v| *v = act.apply(*v));
@@ -299,6 +296,29 @@ impl Mlp {
     /// Mutable counterpart of [`Mlp::tensors`].
     pub fn tensors_mut(&mut self) -> Vec<&mut [f32]> {
         layer_tensors_mut(&mut self.layers)
+    }
+}
+
+/// `out += xᵀ·W` for a row-major `W` (`x.len()` rows of `out.len()`): the batch-1 product of
+/// [`Mlp::forward_one`]. Four input rows per pass over `out`, so `out` is loaded and stored once per four
+/// rows rather than once per row: the one-row loop spent most of its time on those loads and stores, not
+/// on arithmetic (`dfps-nav bench infer`, docs/performance.md). Portable code the compiler vectorises
+/// (SSE2 here, NEON on the Orin).
+fn accumulate_rows(out: &mut [f32], x: &[f32], w: &[f32]) {
+    let fo = out.len();
+    let mut rows = w.chunks_exact(4 * fo);
+    let mut xs = x.chunks_exact(4);
+    for (block, x4) in (&mut rows).zip(&mut xs) {
+        let (r0, rest) = block.split_at(fo);
+        let (r1, rest) = rest.split_at(fo);
+        let (r2, r3) = rest.split_at(fo);
+        let (x0, x1, x2, x3) = (x4[0], x4[1], x4[2], x4[3]);
+        for ((((o, &a), &b), &c), &d) in out.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3) {
+            *o += x0 * a + x1 * b + x2 * c + x3 * d;
+        }
+    }
+    for (row, &xk) in rows.remainder().chunks_exact(fo).zip(xs.remainder()) {
+        out.iter_mut().zip(row).for_each(|(o, &wv)| *o += xk * wv);
     }
 }
 
@@ -537,16 +557,20 @@ mod tests {
     #[test]
     fn forward_one_matches_batched_forward() {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
-        let mlp = Mlp::new(&[184, 256, 256, 128, 2], Activation::Tanh, 1.0, &mut rng);
-        let x = Array2::from_shape_fn((3, 184), |_| rng.random_range(-1.0..1.0f32));
-        let mut w = MlpWork::default();
-        let y = mlp.forward(x.view(), &mut w).to_owned();
-        let mut s = mlp.scratch();
-        for i in 0..3 {
-            let row = x.row(i).to_vec();
-            let one = mlp.forward_one(&row, &mut s);
-            for j in 0..2 {
-                assert!((one[j] - y[[i, j]]).abs() < 1e-4, "{} vs {}", one[j], y[[i, j]]);
+        // The paper's actor, and widths that are not multiples of forward_one's four-row blocks.
+        for sizes in [&[184, 256, 256, 128, 2][..], &[7, 5, 3], &[3, 6, 1], &[9, 4]] {
+            let mlp = Mlp::new(sizes, Activation::Tanh, 1.0, &mut rng);
+            let x = Array2::from_shape_fn((3, sizes[0]), |_| rng.random_range(-1.0..1.0f32));
+            let mut w = MlpWork::default();
+            let y = mlp.forward(x.view(), &mut w).to_owned();
+            let mut s = mlp.scratch();
+            for i in 0..3 {
+                let row = x.row(i).to_vec();
+                let one = mlp.forward_one(&row, &mut s);
+                assert_eq!(one.len(), y.ncols());
+                for (j, &o) in one.iter().enumerate() {
+                    assert!((o - y[[i, j]]).abs() < 1e-4, "{sizes:?}: {o} vs {}", y[[i, j]]);
+                }
             }
         }
     }
