@@ -113,6 +113,14 @@ pub struct BenchResult {
     pub wakeups_per_s: f64,
     /// The same with no traffic.
     pub wakeups_idle_per_s: f64,
+    /// CPU of one wake-up of a thread that does nothing else (the bare sleep loop above, same seconds as
+    /// phase 2), µs: what this machine charges any program for each sleep and wake. A few µs on bare metal;
+    /// tens of µs on a VM with nested virtualisation, where it is most of an idle loop's cost.
+    pub bare_wakeup_cost_us: f64,
+    /// `wakeups_per_s × bare_wakeup_cost_us`, in % of one core: the part of `cpu_percent_one_core` that a
+    /// program doing nothing but waking as often as the node would cost on this machine. The rest is the
+    /// node's own work (decoding, the policy, RustDDS's packet handling).
+    pub cpu_wakeup_floor_percent: f64,
     /// The node exited 0 after SIGINT and a final zero twist arrived.
     pub clean_shutdown: bool,
     /// Phase 1: polls that held the node's one thread longer than `SLOW_POLL` (10 ms), per task name, as
@@ -127,7 +135,8 @@ impl BenchResult {
             "scan→cmd_vel latency over {} ticks: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; in-process 10 Hz timer \
              jitter p99 {:.2} ms, {} ticks missed; node process at 10 Hz: cmd_vel {:.2} Hz, period jitter p50 {:.2} / p99 {:.2} / max {:.2} ms \
              (source stamps p99 {:.2} ms; a bare sleep loop p99 {:.2} ms), RSS {:.1} MB \
-             (peak {:.1}), CPU {:.2}% of one core ({:.2}% idle), {:.1} wake-ups/s ({:.1} idle), clean shutdown: {}",
+             (peak {:.1}), CPU {:.2}% of one core ({:.2}% idle), {:.1} wake-ups/s ({:.1} idle; a bare wake-up costs \
+             {:.1} µs here, {:.2}% of the CPU), clean shutdown: {}",
             self.ticks,
             self.tick_latency_us_p50,
             self.tick_latency_us_p99,
@@ -146,6 +155,8 @@ impl BenchResult {
             self.cpu_idle_percent_one_core,
             self.wakeups_per_s,
             self.wakeups_idle_per_s,
+            self.bare_wakeup_cost_us,
+            self.cpu_wakeup_floor_percent,
             self.clean_shutdown
         )
     }
@@ -244,6 +255,8 @@ where
         cpu_idle_percent_one_core: p2.cpu_idle_percent,
         wakeups_per_s: p2.wakeups_per_s,
         wakeups_idle_per_s: p2.wakeups_idle_per_s,
+        bare_wakeup_cost_us: p2.bare_wakeup_cost_us,
+        cpu_wakeup_floor_percent: p2.wakeups_per_s * p2.bare_wakeup_cost_us * 1e-4,
         clean_shutdown: p2.clean,
         slow_polls: stats.slow_polls.iter().map(|(k, v)| (k.to_string(), *v)).collect(),
     })
@@ -258,7 +271,7 @@ async fn phase1_harness(cfg: &BenchConfig) -> Result<usize, BenchError> {
     let plan_pub = harness::publisher::<msgs::Path>(&mut h, "/plan", harness::qos(true, false, 1))?;
     // Scans come from the robot task at 50 Hz until the node drives; then from the timed loop below.
     world.borrow_mut().scans_on = true;
-    wait_for_commands(&plan_pub, &cmd, Duration::from_secs(30)).await?;
+    wait_for_commands(&plan_pub, || cmd.borrow().len(), Duration::from_secs(30)).await?;
     world.borrow_mut().scans_on = false;
     let scan_pub = harness::publisher::<msgs::LaserScan>(&mut h, "/scan", harness::qos(false, false, 5))?;
     tokio::time::sleep(Duration::from_millis(500)).await;
@@ -278,13 +291,13 @@ async fn phase1_harness(cfg: &BenchConfig) -> Result<usize, BenchError> {
 
 async fn wait_for_commands(
     plan_pub: &ros2_client::Publisher<Wire<msgs::Path>>,
-    cmd: &harness::CmdLog,
+    received: impl Fn() -> usize,
     timeout: Duration,
 ) -> Result<(), BenchError> {
     let end = Instant::now() + timeout;
     while Instant::now() < end {
         let _ = plan_pub.publish(Wire(harness::straight_path([2.0, 0.0])));
-        if harness::wait_until(Duration::from_millis(500), || cmd.borrow().len() >= 3).await {
+        if harness::wait_until(Duration::from_millis(500), || received() >= 3).await {
             return Ok(());
         }
     }
@@ -308,6 +321,7 @@ struct Phase2 {
     cpu_idle_percent: f64,
     wakeups_per_s: f64,
     wakeups_idle_per_s: f64,
+    bare_wakeup_cost_us: f64,
     clean: bool,
 }
 
@@ -391,8 +405,9 @@ async fn phase2(
     let domain = cfg.domain + 1;
     let mut h = harness::harness_node(domain, "bench_harness_10hz")?;
     let world = Rc::new(RefCell::new(World::default()));
-    let cmd = harness::record_cmd_vel(&mut h, "/cmd_vel")?;
-    let stamps = record_source_stamps(&mut h, "/cmd_vel")?;
+    // One reader, as a base controller has: each reliable reader adds an acknowledgement per command,
+    // and so a wake-up of the node's DDS thread.
+    let cmd = record_commands(&mut h, "/cmd_vel")?;
     let plan_pub = harness::publisher::<msgs::Path>(&mut h, "/plan", harness::qos(true, false, 1))?;
     args.extend(["--ros-args".to_string(), "-p".to_string(), format!("model_path:={}", model.display())]);
     let mut child = std::process::Command::new(&exe)
@@ -413,23 +428,22 @@ async fn phase2(
         tokio::time::sleep(Duration::from_secs(IDLE_SECS)).await;
         let idle = idle0.rates(&ProcSample::read(pid)?, ti.elapsed().as_secs_f64());
         harness::spawn_robot_at(&mut h, Rc::clone(&world), 10.0)?;
-        wait_for_commands(&plan_pub, &cmd, Duration::from_secs(30)).await?;
+        wait_for_commands(&plan_pub, || cmd.borrow().len(), Duration::from_secs(30)).await?;
         tokio::time::sleep(Duration::from_secs(1)).await;
         let cpu0 = ProcSample::read(pid)?;
         let t0 = Instant::now();
         let n0 = cmd.borrow().len();
-        let s0 = stamps.borrow().len();
         let secs = cfg.jitter_secs;
-        let baseline = std::thread::spawn(move || sleep_loop_times(secs));
+        let baseline = std::thread::spawn(move || sleep_loop(secs));
         tokio::time::sleep(Duration::from_secs_f64(cfg.jitter_secs)).await;
-        let base_times = baseline.join().unwrap_or_default();
+        let base = baseline.join().unwrap_or_default();
         let wall = t0.elapsed().as_secs_f64();
         let busy = cpu0.rates(&ProcSample::read(pid)?, wall);
         let (rss, peak) =
             rss_mb(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc status".into()))?;
-        let times: Vec<f64> = cmd.borrow()[n0..].iter().map(|(t, _)| t.duration_since(t0).as_secs_f64()).collect();
-        let src: Vec<f64> = stamps.borrow()[s0..].to_vec();
-        Ok::<_, BenchError>((times, src, base_times, wall, busy, rss, peak, idle))
+        let times: Vec<f64> = cmd.borrow()[n0..].iter().map(|c| c.at.duration_since(t0).as_secs_f64()).collect();
+        let src: Vec<f64> = cmd.borrow()[n0..].iter().filter_map(|c| c.source_s).collect();
+        Ok::<_, BenchError>((times, src, base, wall, busy, rss, peak, idle))
     }
     .await;
     // SIGINT, as Ctrl-C or `ros2 launch` would send.
@@ -440,8 +454,8 @@ async fn phase2(
         .map_err(|e| BenchError::Failed(format!("waiting for the node: {e}")))?
         .map_err(|e| BenchError::Failed(format!("waiting for the node: {e}")))?;
     harness::wait_until(Duration::from_secs(1), || cmd.borrow().len() > n_before).await;
-    let final_zero = cmd.borrow().last().is_some_and(|(_, v)| *v == [0.0, 0.0]) && cmd.borrow().len() > n_before;
-    let (times, src, base_times, wall, busy, rss, peak, idle) = r?;
+    let final_zero = cmd.borrow().last().is_some_and(|c| c.v == [0.0, 0.0]) && cmd.borrow().len() > n_before;
+    let (times, src, base, wall, busy, rss, peak, idle) = r?;
     let jit = jitter_ms(&times, 0.1);
     let src_jit = jitter_ms(&src, 0.1);
     Ok(Phase2 {
@@ -451,32 +465,62 @@ async fn phase2(
         jitter_p99: quantile(&jit, 0.99),
         jitter_max: quantile(&jit, 1.0),
         source_jitter_p99: quantile(&src_jit, 0.99),
-        baseline_jitter_p99: quantile(&jitter_ms(&base_times, 0.1), 0.99),
+        baseline_jitter_p99: quantile(&jitter_ms(&base.times_s, 0.1), 0.99),
         rss_mb: rss,
         rss_peak_mb: peak,
         cpu_percent: busy.0,
         cpu_idle_percent: idle.0,
         wakeups_per_s: busy.1,
         wakeups_idle_per_s: idle.1,
+        bare_wakeup_cost_us: base.cpu_s / base.times_s.len().max(1) as f64 * 1e6,
         clean: status.success() && final_zero,
     })
 }
 
-/// Wake-up times (s) of a bare 100 ms `std::thread::sleep` loop running for `secs`: the machine's timer jitter.
-fn sleep_loop_times(secs: f64) -> Vec<f64> {
-    let t0 = Instant::now();
-    let mut v = Vec::new();
-    while t0.elapsed().as_secs_f64() < secs {
-        std::thread::sleep(Duration::from_millis(100));
-        v.push(t0.elapsed().as_secs_f64());
-    }
-    v
+/// A bare 100 ms `std::thread::sleep` loop: the machine's timer jitter and its cost of a wake-up.
+#[derive(Default)]
+struct SleepLoop {
+    /// Wake-up times, s from the start.
+    times_s: Vec<f64>,
+    /// The thread's own CPU time over the loop (scheduler's account), s.
+    cpu_s: f64,
 }
 
-/// Record the DDS source timestamp (s) of every `Twist` on `topic`, in arrival order.
-fn record_source_stamps(node: &mut ros2_client::Node, topic: &str) -> Result<Rc<RefCell<Vec<f64>>>, NodeError> {
-    harness::record_with::<msgs::Twist, _>(node, topic, |_, info| {
-        info.source_timestamp().map(|t| t.to_nanos() as f64 * 1e-9)
+/// Run [`SleepLoop`] on the calling thread for `secs`.
+fn sleep_loop(secs: f64) -> SleepLoop {
+    let cpu = || {
+        std::fs::read_to_string("/proc/thread-self/schedstat")
+            .ok()
+            .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
+            .map_or(f64::NAN, |ns| ns * 1e-9)
+    };
+    let (t0, c0) = (Instant::now(), cpu());
+    let mut times_s = Vec::new();
+    while t0.elapsed().as_secs_f64() < secs {
+        std::thread::sleep(Duration::from_millis(100));
+        times_s.push(t0.elapsed().as_secs_f64());
+    }
+    SleepLoop { times_s, cpu_s: cpu() - c0 }
+}
+
+/// One `cmd_vel` as the benchmark's base controller receives it.
+struct Command {
+    /// Arrival time.
+    at: Instant,
+    /// (linear.x, linear.y), m/s.
+    v: [f64; 2],
+    /// DDS source timestamp (the node's `write`), s.
+    source_s: Option<f64>,
+}
+
+/// Record every `Twist` on `topic` with one reliable reader, in arrival order.
+fn record_commands(node: &mut ros2_client::Node, topic: &str) -> Result<Rc<RefCell<Vec<Command>>>, NodeError> {
+    harness::record_with::<msgs::Twist, _>(node, topic, |t, info| {
+        Some(Command {
+            at: Instant::now(),
+            v: [t.linear.x, t.linear.y],
+            source_s: info.source_timestamp().map(|t| t.to_nanos() as f64 * 1e-9),
+        })
     })
 }
 
@@ -498,6 +542,16 @@ pub fn run(cfg: &BenchConfig) -> Result<BenchResult, BenchError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_sleep_loop_counts_its_wake_ups_and_its_own_cpu() {
+        let b = sleep_loop(0.35);
+        // Four 100 ms sleeps fit, fewer if the machine is slow to wake the thread.
+        assert!((1..=4).contains(&b.times_s.len()), "{:?}", b.times_s);
+        assert!(b.times_s.windows(2).all(|w| w[1] - w[0] >= 0.1), "{:?}", b.times_s);
+        // Its own CPU, not the process's: a thread that sleeps nearly all of 0.4 s uses far less than that.
+        assert!(b.cpu_s.is_finite() && b.cpu_s > 0.0 && b.cpu_s < 0.1, "{}", b.cpu_s);
+    }
 
     #[test]
     fn quantiles_and_jitter() {
