@@ -114,8 +114,8 @@ pub struct BenchResult {
     /// The same with no traffic.
     pub wakeups_idle_per_s: f64,
     /// CPU of one wake-up of a thread that does nothing else (the bare sleep loop above, same seconds as
-    /// phase 2), µs: what this machine charges any program for each sleep and wake. A few µs on bare metal;
-    /// tens of µs on a VM with nested virtualisation, where it is most of an idle loop's cost.
+    /// phase 2), µs: what this machine charges any program for each sleep and wake. 51–54 µs on the
+    /// nested-virtualisation build VM (docs/performance.md), where it is most of an idle loop's cost.
     pub bare_wakeup_cost_us: f64,
     /// `wakeups_per_s × bare_wakeup_cost_us`, in % of one core: the part of `cpu_percent_one_core` that a
     /// program doing nothing but waking as often as the node would cost on this machine. The rest is the
@@ -405,8 +405,8 @@ async fn phase2(
     let domain = cfg.domain + 1;
     let mut h = harness::harness_node(domain, "bench_harness_10hz")?;
     let world = Rc::new(RefCell::new(World::default()));
-    // One reader, as a base controller has: each reliable reader adds an acknowledgement per command,
-    // and so a wake-up of the node's DDS thread.
+    // One reader, as a base controller has: each reliable reader adds its acknowledgements to the node's
+    // traffic.
     let cmd = record_commands(&mut h, "/cmd_vel")?;
     let plan_pub = harness::publisher::<msgs::Path>(&mut h, "/plan", harness::qos(true, false, 1))?;
     args.extend(["--ros-args".to_string(), "-p".to_string(), format!("model_path:={}", model.display())]);
