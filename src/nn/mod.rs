@@ -306,6 +306,7 @@ impl Mlp {
 /// (SSE2 here, NEON on the Orin).
 fn accumulate_rows(out: &mut [f32], x: &[f32], w: &[f32]) {
     let fo = out.len();
+    debug_assert_eq!(w.len(), x.len() * fo, "weights are not x.len() rows of out.len()");
     let mut rows = w.chunks_exact(4 * fo);
     let mut xs = x.chunks_exact(4);
     for (block, x4) in (&mut rows).zip(&mut xs) {

@@ -343,9 +343,7 @@ impl ProcSample {
         for t in tasks.flatten() {
             let dir = t.path();
             match std::fs::read_to_string(dir.join("schedstat")) {
-                Ok(st) => {
-                    cpu_s += st.split_whitespace().next().and_then(|v| v.parse::<f64>().ok()).unwrap_or(0.0) * 1e-9
-                }
+                Ok(st) => cpu_s += schedstat_run_s(&st).unwrap_or(0.0),
                 Err(_) => all_schedstat = false,
             }
             if let Ok(st) = std::fs::read_to_string(dir.join("status")) {
@@ -366,6 +364,11 @@ impl ProcSample {
     fn rates(&self, later: &ProcSample, secs: f64) -> (f64, f64) {
         ((later.cpu_s - self.cpu_s) / secs * 100.0, later.wakeups.saturating_sub(self.wakeups) as f64 / secs)
     }
+}
+
+/// On-CPU seconds from the text of a `/proc/…/schedstat` file (its first field, in ns).
+fn schedstat_run_s(schedstat: &str) -> Option<f64> {
+    Some(schedstat.split_whitespace().next()?.parse::<f64>().ok()? * 1e-9)
 }
 
 /// CPU seconds (user + system) of process `pid` from `/proc/PID/stat` (clock-tick resolution).
@@ -491,8 +494,8 @@ fn sleep_loop(secs: f64) -> SleepLoop {
     let cpu = || {
         std::fs::read_to_string("/proc/thread-self/schedstat")
             .ok()
-            .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
-            .map_or(f64::NAN, |ns| ns * 1e-9)
+            .and_then(|s| schedstat_run_s(&s))
+            .unwrap_or(f64::NAN)
     };
     let (t0, c0) = (Instant::now(), cpu());
     let mut times_s = Vec::new();
@@ -504,7 +507,7 @@ fn sleep_loop(secs: f64) -> SleepLoop {
 }
 
 /// One `cmd_vel` as the benchmark's base controller receives it.
-struct Command {
+struct ReceivedCmd {
     /// Arrival time.
     at: Instant,
     /// (linear.x, linear.y), m/s.
@@ -514,9 +517,9 @@ struct Command {
 }
 
 /// Record every `Twist` on `topic` with one reliable reader, in arrival order.
-fn record_commands(node: &mut ros2_client::Node, topic: &str) -> Result<Rc<RefCell<Vec<Command>>>, NodeError> {
+fn record_commands(node: &mut ros2_client::Node, topic: &str) -> Result<Rc<RefCell<Vec<ReceivedCmd>>>, NodeError> {
     harness::record_with::<msgs::Twist, _>(node, topic, |t, info| {
-        Some(Command {
+        Some(ReceivedCmd {
             at: Instant::now(),
             v: [t.linear.x, t.linear.y],
             source_s: info.source_timestamp().map(|t| t.to_nanos() as f64 * 1e-9),
