@@ -89,3 +89,28 @@ fn bench_node_settings_are_checked_before_any_dds() {
         assert!(!err.is_empty());
     }
 }
+
+/// A size no machine here can hold is refused at once, naming the keys to lower, before the trainer builds
+/// a single environment or writes to `--out` (it used to allocate until it aborted or the OOM killer came).
+#[test]
+fn train_refuses_sizes_that_cannot_fit_before_it_allocates() {
+    let out = std::env::temp_dir().join(format!("dfps_cli_train_mem_{}", std::process::id()));
+    let out_s = out.to_str().unwrap();
+    let cases: [(&str, &str); 4] = [
+        ("num_envs=10000000", "lower num_envs or sim.horizon"),
+        ("rollout_len=10000000000", "lower num_envs or rollout_len"),
+        ("hidden=[100000000]", "or hidden"),
+        // Not a memory size, but just as endless: evaluation runs each episode to its horizon.
+        ("sim.horizon=4000000000", "over the limit of 100000"),
+    ];
+    for (set, want) in cases {
+        let t0 = std::time::Instant::now();
+        let args = ["train", "--config", "configs/dfps.toml", "--out", out_s, "--quiet", "--set", set];
+        let (ok, stderr) = dfps_nav(&args);
+        assert!(!ok, "train --set {set} succeeded");
+        assert!(stderr.contains(want) && !stderr.contains("panicked"), "train --set {set}:\n{stderr}");
+        assert!(t0.elapsed().as_secs() < 30, "train --set {set} took {:?} to be refused", t0.elapsed());
+        assert!(!out.join("checkpoint.safetensors").exists(), "train --set {set} wrote a checkpoint");
+    }
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -340,6 +340,8 @@ impl TrainConfig {
         if self.hidden.is_empty() || self.hidden.contains(&0) {
             return bad("hidden must list at least one non-zero layer width".into());
         }
+        // The simulator checks its own settings too, but only once the environments are being built.
+        self.sim.validate().map_err(|m| ConfigError::Invalid(format!("sim: {m}")))?;
         Ok(())
     }
 

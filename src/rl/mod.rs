@@ -10,6 +10,7 @@ pub mod experience_state;
 pub mod fal;
 pub mod gae;
 pub mod gaussian;
+pub mod memory;
 pub mod metrics_csv;
 pub mod normalizer;
 pub mod plot;

@@ -94,6 +94,7 @@ impl Trainer {
     /// A fresh run.
     pub fn new(cfg: TrainConfig, modules: Vec<Box<dyn ExperienceModule>>) -> Result<Self, TrainError> {
         cfg.validate()?;
+        super::memory::check_this_machine(&cfg)?;
         let collector = Collector::new(&cfg.sim, cfg.scenario, cfg.num_envs, cfg.seed, cfg.stats_window)?;
         let d = collector.obs_dim();
         // The learner RNG is seeded apart from the simulator's episode seeds.
@@ -630,6 +631,7 @@ pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer,
         }
         let ck = Checkpoint::load(&ck_path)?;
         let cfg = ck.config()?;
+        super::memory::check_this_machine(&cfg)?;
         let mut t = Trainer::from_checkpoint(ck, opts.steps, make_modules(&cfg).map_err(TrainError::Other)?)?;
         truncate_metrics(&metrics_path, t.iteration, &metrics_header(&t.modules)).map_err(io(&metrics_path))?;
         resume_experience(&mut t, &opts.out.join(experience_state::FILE), &cfg, make_modules)?;
@@ -656,6 +658,17 @@ pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer,
         }
         if let Some(p) = &opts.init_from {
             cfg.init_from = Some(p.clone());
+        }
+        // Before the replay buffers and the environments are built: a config too large for this machine
+        // fails here with the key to lower, not in an allocation minutes later.
+        cfg.validate()?;
+        if let Some((est, machine)) = super::memory::check_this_machine(&cfg)? {
+            eprintln!(
+                "memory: this config needs about {:.1} GB once its buffers are full (this machine: {:.1} GB with \
+                 swap)",
+                est.total() / 1e9,
+                machine as f64 / 1e9
+            );
         }
         let modules = make_modules(&cfg).map_err(TrainError::Other)?;
         Trainer::new(cfg, modules)?

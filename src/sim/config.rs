@@ -135,6 +135,11 @@ impl Default for RewardConfig {
     }
 }
 
+/// The longest episode [`SimConfig::validate`] accepts, in steps: 100× Table I's 1000. Evaluation runs
+/// every episode to its end, so a horizon in the billions (a typo, or `u32::MAX`) would never finish on a
+/// policy that stalls.
+pub const MAX_HORIZON: u32 = 100_000;
+
 /// The world of Table I.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -159,7 +164,7 @@ pub struct SimConfig {
     pub dynamic_radius: f32,
     /// Each velocity axis of a dynamic disc is drawn from `U[-s, s]` (Table I: 0.5 m/s).
     pub dynamic_speed: f32,
-    /// Episode horizon in steps (Table I: 1000).
+    /// Episode horizon in steps (Table I: 1000; at most [`MAX_HORIZON`]).
     pub horizon: u32,
     /// Minimum straight-line start–goal distance (paper silent; 1.0 m).
     pub min_start_goal_distance: f32,
@@ -322,6 +327,14 @@ impl SimConfig {
         if self.horizon == 0 || self.max_world_attempts == 0 || self.max_spawn_samples == 0 {
             return Err("horizon, max_world_attempts and max_spawn_samples must be > 0".into());
         }
+        if self.horizon > MAX_HORIZON {
+            return Err(format!(
+                "horizon {} steps is over the limit of {MAX_HORIZON} ({} s at the contract's dt, 100× Table I's horizon): a policy that \
+                 stalls would make every evaluation episode run that long",
+                self.horizon,
+                MAX_HORIZON as f32 * self.contract.dt
+            ));
+        }
         Ok(())
     }
 }
@@ -395,6 +408,10 @@ mod tests {
         let mut c = d.clone();
         c.static_radius.hi = f32::INFINITY;
         cases.push((c, "static_radius"));
+        // A horizon a stalled policy would never end (u32::MAX steps is 13 years simulated).
+        let mut c = d.clone();
+        c.horizon = u32::MAX;
+        cases.push((c, "horizon 4294967295 steps is over the limit of 100000"));
         for (c, name) in cases {
             let e = c.validate().unwrap_err();
             assert!(e.contains(name), "{name}: {e}");
