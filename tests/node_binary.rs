@@ -198,26 +198,32 @@ fn node_binary_remaps_drives_stops_serves_follow_path_and_exits_on_sigint() {
                 poll_until_ready(Duration::from_secs(10), || set.wait_for_service(&h)).await,
                 "set_parameters not found"
             );
+            // `wait_for_service` sees the match from the client's side only: the node's response writer may
+            // not have matched this client's reader yet, and a response sent before that is lost (DDS's
+            // discovery is not symmetric; `ros2 param` has the same race). So a call that gets no answer is
+            // sent again, as a user would; both calls here only read or are refused, so repeating is safe.
+            macro_rules! call {
+                ($client:expr, $req:expr) => {{
+                    let mut answer = None;
+                    for _ in 0..4 {
+                        if let Ok(r) =
+                            tokio::time::timeout(Duration::from_secs(3), $client.async_call_service($req)).await
+                        {
+                            answer = Some(r.unwrap());
+                            break;
+                        }
+                    }
+                    answer.expect("no answer to four calls, 3 s each")
+                }};
+            }
             let names = vec!["model_path".to_string(), "max_speed".to_string(), "no_such".to_string()];
-            let v =
-                tokio::time::timeout(Duration::from_secs(10), get.async_call_service(GetParametersRequest { names }))
-                    .await
-                    .unwrap()
-                    .unwrap()
-                    .values;
+            let v = call!(get, GetParametersRequest { names: names.clone() }).values;
             let types: Vec<u8> = v.iter().map(|v| v.ptype).collect();
             assert_eq!(types, vec![ParameterType::STRING, ParameterType::DOUBLE, ParameterType::NOT_SET]);
             assert_eq!((v[0].string_value.as_str(), v[1].double_value), (model.to_str().unwrap(), 0.5));
             let change =
                 raw::Parameter { name: "max_speed".into(), value: ros2_client::ParameterValue::Double(0.3).into() };
-            let r = tokio::time::timeout(
-                Duration::from_secs(10),
-                set.async_call_service(SetParametersRequest { parameter: vec![change] }),
-            )
-            .await
-            .unwrap()
-            .unwrap()
-            .results;
+            let r = call!(set, SetParametersRequest { parameter: vec![change.clone()] }).results;
             assert!(r.len() == 1 && !r[0].successful && r[0].reason.contains("restart"), "set max_speed: {r:?}");
         }
         .await;
