@@ -3,8 +3,8 @@
 //! A slip such as `--set num_envs=10000000` or `--set hidden=[100000000]` used to have the trainer allocate
 //! until the machine ran out: an abort ("memory allocation of … bytes failed") or the OOM killer, sometimes
 //! after minutes of building environments. [`MemoryEstimate`] adds up the large arrays a run fills, from the
-//! config alone; [`check_fits`] refuses a config when even that exceeds the machine's memory and swap, and
-//! names the keys that drive the largest part.
+//! config alone; [`check_fits`] refuses a config when that exceeds the machine's memory and swap, and names
+//! the keys that drive the largest part.
 //!
 //! The estimate counts each array at the size a long run reaches: replay buffers at capacity, and every
 //! environment's episode in progress at `sim.horizon` steps, which each timed-out episode reaches. It
