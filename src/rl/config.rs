@@ -356,6 +356,44 @@ impl TrainConfig {
     pub fn batch_size(&self) -> usize {
         self.num_envs * self.rollout_len
     }
+
+    /// The experience modules this config switches on, in the order the trainer applies them, each with its
+    /// buffer capacity and batch size: PSIL when `lambda_psil > 0`, FAL when `lambda_fal > 0`, SIL when
+    /// `sil_coef > 0`. The one place that decides it, for the modules themselves
+    /// (`rl::psil::experience_modules`) and for the memory they will take (`rl::memory`).
+    pub fn experience_modules_on(&self) -> Vec<ExperienceModuleOn> {
+        [
+            (ExperienceKind::Psil, self.lambda_psil > 0.0, self.psil_buffer_size, self.psil_batch_size),
+            (ExperienceKind::Fal, self.lambda_fal > 0.0, self.fal_buffer_size, self.fal_batch_size),
+            (ExperienceKind::Sil, self.sil_coef > 0.0, self.sil_buffer_size, self.sil_batch_size),
+        ]
+        .into_iter()
+        .filter(|&(_, on, ..)| on)
+        .map(|(kind, _, buffer_size, batch_size)| ExperienceModuleOn { kind, buffer_size, batch_size })
+        .collect()
+    }
+}
+
+/// The experience modules of Eq. 9, and SIL (the PPO+SIL baseline).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ExperienceKind {
+    /// Prioritized self-imitation (Eq. 7–8).
+    Psil,
+    /// Failure-aversion learning (Eq. 3–6).
+    Fal,
+    /// Self-imitation learning.
+    Sil,
+}
+
+/// One module a config switches on ([`TrainConfig::experience_modules_on`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct ExperienceModuleOn {
+    /// Which module.
+    pub kind: ExperienceKind,
+    /// Its buffer capacity, samples.
+    pub buffer_size: usize,
+    /// Samples it draws per minibatch update.
+    pub batch_size: usize,
 }
 
 #[cfg(test)]

@@ -58,34 +58,18 @@ impl MemoryEstimate {
         // Per batch row: the observation and action, then activations and deltas of every layer.
         let outputs = |w: &[f64]| -> f64 { w[1..].iter().sum() };
         let per_row = (d + 2.0) * F32 + 2.0 * F32 * (outputs(&actor) + outputs(&critic));
-        let modules = Self::modules(cfg);
+        let modules = cfg.experience_modules_on();
         let rows = modules
             .iter()
-            .map(|&(cap, batch)| n(cap).min(n(batch)))
+            .map(|m| n(m.buffer_size).min(n(m.batch_size)))
             .chain(std::iter::once(n(cfg.minibatch_size).min(samples)))
             .fold(0.0, f64::max);
         let update = rows * per_row;
 
         // Replay samples are compact: goal and velocity as f16, action as f16, one byte a LiDAR range.
         let replay_sample = 6.0 * 2.0 + n(cfg.sim.contract.scan_len());
-        let replay = modules.iter().map(|&(cap, _)| n(cap) * replay_sample).sum();
+        let replay = modules.iter().map(|m| n(m.buffer_size) * replay_sample).sum();
         Self { rollout, trajectories, networks, update, replay }
-    }
-
-    /// `(buffer capacity, batch size)` of each experience module `cfg` switches on (as
-    /// [`super::psil::experience_modules`] does).
-    fn modules(cfg: &TrainConfig) -> Vec<(usize, usize)> {
-        let mut m = Vec::new();
-        if cfg.lambda_psil > 0.0 {
-            m.push((cfg.psil_buffer_size, cfg.psil_batch_size));
-        }
-        if cfg.lambda_fal > 0.0 {
-            m.push((cfg.fal_buffer_size, cfg.fal_batch_size));
-        }
-        if cfg.sil_coef > 0.0 {
-            m.push((cfg.sil_buffer_size, cfg.sil_batch_size));
-        }
-        m
     }
 
     /// All parts together.
@@ -115,14 +99,14 @@ pub fn check_fits(cfg: &TrainConfig, machine_bytes: u64) -> Result<MemoryEstimat
         return Ok(est);
     }
     let gb = |b: f64| b / 1e9;
+    let all = est.parts();
     // The parts that matter (at least 1 % of the total), largest first.
-    let parts: Vec<String> = est
-        .parts()
+    let parts: Vec<String> = all
         .iter()
         .filter(|p| p.2 >= est.total() / 100.0)
         .map(|(what, keys, b)| format!("{what} {:.1} GB ({keys})", gb(*b)))
         .collect();
-    let (_, keys, _) = est.parts()[0];
+    let (_, keys, _) = all[0];
     Err(ConfigError::Invalid(format!(
         "this config needs about {:.1} GB, more than this machine's {:.1} GB of memory and swap: {}; lower {keys}",
         gb(est.total()),

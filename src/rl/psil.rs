@@ -18,7 +18,7 @@ use rand::Rng;
 use serde::{Deserialize, Serialize};
 
 use super::buffer::{CompactStore, ReplayBatch, ReplayError, ScalarKind};
-use super::config::TrainConfig;
+use super::config::{ExperienceKind, TrainConfig};
 use super::experience::{ExperienceBatch, ExperienceModule, ModuleLoss, TrainRng};
 use super::experience_state::{StateReader, StateWriter};
 use super::fal::{FalConfig, FalModule};
@@ -345,14 +345,12 @@ impl PsilBuffer {
 pub fn experience_modules(cfg: &TrainConfig) -> Result<Vec<Box<dyn ExperienceModule>>, ReplayError> {
     let contract = &cfg.sim.contract;
     let mut out: Vec<Box<dyn ExperienceModule>> = Vec::new();
-    if cfg.lambda_psil > 0.0 {
-        out.push(Box::new(PsilModule::new(PsilConfig::from_train(cfg), contract, cfg.total_steps)?));
-    }
-    if cfg.lambda_fal > 0.0 {
-        out.push(Box::new(FalModule::new(FalConfig::from_train(cfg), contract)?));
-    }
-    if cfg.sil_coef > 0.0 {
-        out.push(Box::new(SilModule::new(SilConfig::from_train(cfg), contract)?));
+    for m in cfg.experience_modules_on() {
+        out.push(match m.kind {
+            ExperienceKind::Psil => Box::new(PsilModule::new(PsilConfig::from_train(cfg), contract, cfg.total_steps)?),
+            ExperienceKind::Fal => Box::new(FalModule::new(FalConfig::from_train(cfg), contract)?),
+            ExperienceKind::Sil => Box::new(SilModule::new(SilConfig::from_train(cfg), contract)?),
+        });
     }
     Ok(out)
 }

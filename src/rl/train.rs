@@ -661,7 +661,6 @@ pub fn run(opts: &TrainOptions, make_modules: &ModuleFactory) -> Result<Trainer,
         }
         // Before the replay buffers and the environments are built: a config too large for this machine
         // fails here with the key to lower, not in an allocation minutes later.
-        cfg.validate()?;
         if let Some((est, machine)) = super::memory::check_this_machine(&cfg)? {
             eprintln!(
                 "memory: this config needs about {:.1} GB once its buffers are full (this machine: {:.1} GB with \
