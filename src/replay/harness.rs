@@ -334,6 +334,8 @@ pub struct Timing {
     pub bag: String,
     /// Its storage plugin.
     pub storage: String,
+    /// The rosbag2 compression the reader decoded (`zstd, file mode` or `zstd, message mode`), if any.
+    pub compression: Option<String>,
     /// Wall time of the whole replay (open, read, decode, plan, write outputs), s.
     pub wall_s: f64,
     /// Bag duration / wall time.
@@ -689,6 +691,7 @@ pub fn run_with(
     report.timing = Timing {
         bag: bag_path.display().to_string(),
         storage: bag.storage_id().to_owned(),
+        compression: bag.compression().map(str::to_owned),
         wall_s,
         speed_x_real_time: if wall_s > 0.0 { report.duration_s / wall_s } else { f64::INFINITY },
     };
@@ -843,8 +846,12 @@ impl Report {
         let mut s = String::new();
         let _ = writeln!(
             s,
-            "replayed {} ({}, {:.1} s of bag time, {} messages)",
-            self.timing.bag, self.timing.storage, self.duration_s, self.messages
+            "replayed {} ({}{}, {:.1} s of bag time, {} messages)",
+            self.timing.bag,
+            self.timing.storage,
+            self.timing.compression.as_ref().map(|c| format!(", {c}")).unwrap_or_default(),
+            self.duration_s,
+            self.messages
         );
         let r = &self.roles;
         let opt = |o: &Option<String>| o.clone().unwrap_or_else(|| "(none)".into());

@@ -1,6 +1,6 @@
 //! Errors and warnings of the bag reader.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 /// Why a bag could not be opened or read. Every variant names the file involved so a user can tell
 /// which split of a multi-file bag is at fault.
@@ -28,12 +28,21 @@ pub enum BagError {
          convert the bag with `ros2 bag convert`)"
     )]
     UnsupportedStorage { path: PathBuf, storage_id: String },
-    /// A compressed bag (rosbag2 `compression_format` set).
+    /// A compression rosbag2's metadata names that this reader does not decode (it decodes zstd in `file`
+    /// and `message` mode, the compressor rosbag2 ships).
     #[error(
-        "`{path}`: bag is compressed (`{format}`, mode `{mode}`), which this reader does not decode; \
-         decompress it first with `ros2 bag convert`"
+        "`{path}`: bag is compressed with `{format}`, mode `{mode}`; this reader decodes zstd in file and \
+         message mode only: decompress the bag first with `ros2 bag convert`"
     )]
     UnsupportedCompression { path: PathBuf, format: String, mode: String },
+    /// A zstd-compressed storage file (`file` mode) that yields nothing readable.
+    #[error("`{path}`: cannot decompress this zstd storage file: {reason}")]
+    Decompress { path: PathBuf, reason: String },
+    /// One message of a `message`-mode bag whose zstd frame is damaged.
+    #[error(
+        "message on `{topic}` at log time {log_time_ns} ns in `{path}`: cannot decompress its zstd frame: {reason}"
+    )]
+    MessageDecompress { path: PathBuf, topic: String, log_time_ns: i64, reason: String },
     /// A file listed in metadata.yaml is not on disk.
     #[error("split file `{path}` (listed in {metadata}) is missing")]
     MissingFile { path: PathBuf, metadata: PathBuf },
@@ -69,6 +78,23 @@ pub enum BagError {
     /// [`super::TopicSelection`] names a topic the bag does not have.
     #[error("topic `{topic}` is not in the bag (it has: {available})")]
     UnknownTopic { topic: String, available: String },
+}
+
+impl BagError {
+    /// The same error with `from` replaced by `to` wherever it names a file: errors about a decompressed
+    /// copy name the compressed file the user has.
+    pub(crate) fn renamed(self, from: &Path, to: &Path) -> Self {
+        let swap = |p: PathBuf| if p == from { to.to_owned() } else { p };
+        match self {
+            BagError::Open { path, source } => BagError::Open { path: swap(path), source },
+            BagError::Io { path, source } => BagError::Io { path: swap(path), source },
+            BagError::Sqlite { path, context, source } => BagError::Sqlite { path: swap(path), context, source },
+            BagError::Mcap { path, context, source } => BagError::Mcap { path: swap(path), context, source },
+            BagError::Corrupt { path, reason } => BagError::Corrupt { path: swap(path), reason },
+            BagError::UnknownFormat { path } => BagError::UnknownFormat { path: swap(path) },
+            other => other,
+        }
+    }
 }
 
 /// Damage the reader worked around. The bag is still readable, but a user replaying it should know

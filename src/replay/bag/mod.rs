@@ -21,10 +21,14 @@
 //! # Ok(()) }
 //! ```
 //!
+//! Compressed bags: rosbag2's zstd compression in `file` and `message` mode is decoded (see
+//! [`compression`]); MCAP's own chunk compression (zstd, lz4) too.
+//!
 //! Damage handling: a file that cannot be read at all is a [`BagError`] from [`Bag::open`] naming the
 //! file. An MCAP file that was cut short (recorder killed before it wrote the footer) opens, yields every
 //! complete message before the cut, and reports a [`BagWarning`] with the byte offset.
 
+mod compression;
 mod error;
 mod mcap_file;
 mod metadata;
@@ -35,6 +39,7 @@ use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
+use compression::{Compression, Scratch};
 pub use error::{BagError, BagWarning};
 
 /// One topic of the bag, as rosbag2 describes it.
@@ -189,6 +194,11 @@ pub struct Bag {
     start_ns: Option<i64>,
     end_ns: Option<i64>,
     warnings: Vec<BagWarning>,
+    compression: Compression,
+    /// Where `file` mode's storage files were decompressed to.
+    scratch: Option<Arc<Scratch>>,
+    /// Each file's decompressed copy in `scratch`, which `files` reads (`file` mode only).
+    copies: Vec<Option<PathBuf>>,
 }
 
 impl std::fmt::Debug for Bag {
@@ -197,6 +207,7 @@ impl std::fmt::Debug for Bag {
             .field("path", &self.path)
             .field("storage", &self.storage.id())
             .field("files", &self.file_paths)
+            .field("compression", &self.compression)
             .field("topics", &self.topics)
             .field("warnings", &self.warnings)
             .finish_non_exhaustive()
@@ -218,10 +229,18 @@ impl Bag {
     }
 
     fn open_file(path: &Path) -> Result<Bag, BagError> {
-        let storage = Storage::sniff(path)?;
-        let (file, summary) = StorageFile::open(path, storage)?;
+        // A bare `bag_0.db3.zstd` (file mode without its metadata.yaml) is decompressed first.
+        let (scratch, compression) = if compression::is_zstd_file(path)? {
+            (Some(Scratch::new()?), Compression::ZstdFile)
+        } else {
+            (None, Compression::None)
+        };
+        let (file, summary, storage, copy) = open_storage(path, None, scratch.as_ref())?;
         let topics: Vec<TopicInfo> = summary.topics.into_iter().map(topic_info).collect();
         Ok(Bag {
+            compression,
+            scratch: scratch.map(Arc::new),
+            copies: vec![copy],
             path: path.to_owned(),
             storage,
             metadata_version: None,
@@ -253,14 +272,12 @@ impl Bag {
                 ),
             });
         }
-        let format = meta.compression_format.clone().unwrap_or_default();
-        if !format.is_empty() {
-            return Err(BagError::UnsupportedCompression {
-                path: meta_path,
-                format,
-                mode: meta.compression_mode.clone().unwrap_or_default(),
-            });
-        }
+        let compression = Compression::from_metadata(
+            meta.compression_format.as_deref().unwrap_or_default(),
+            meta.compression_mode.as_deref().unwrap_or_default(),
+            &meta_path,
+        )?;
+        let scratch = if compression == Compression::ZstdFile { Some(Scratch::new()?) } else { None };
         let storage = match meta.storage_identifier.as_str() {
             "sqlite3" => Storage::Sqlite3,
             "mcap" => Storage::Mcap,
@@ -282,12 +299,14 @@ impl Bag {
         let (mut start, mut end) = (None::<i64>, None::<i64>);
         let mut files = Vec::new();
         let mut file_paths = Vec::new();
+        let mut copies = Vec::new();
         for rel in &meta.relative_file_paths {
             let path = dir.join(rel);
             if !path.is_file() {
                 return Err(BagError::MissingFile { path, metadata: meta_path });
             }
-            let (file, summary) = StorageFile::open(&path, storage)?;
+            let (file, summary, _, copy) = open_storage(&path, Some(storage), scratch.as_ref())?;
+            copies.push(copy);
             for ft in summary.topics {
                 match topics.iter_mut().find(|t| t.name == ft.name) {
                     Some(t) => t.message_count += ft.message_count,
@@ -328,6 +347,9 @@ impl Bag {
             }
         }
         Ok(Bag {
+            compression,
+            scratch: scratch.map(Arc::new),
+            copies,
             path: dir.to_owned(),
             storage,
             metadata_version: Some(meta.version),
@@ -351,12 +373,18 @@ impl Bag {
         self.storage.id()
     }
 
+    /// rosbag2 compression the reader decodes for you: `Some("zstd, file mode")`, `Some("zstd, message
+    /// mode")`, or `None` (MCAP's own chunk compression is not counted: it is part of the storage format).
+    pub fn compression(&self) -> Option<&'static str> {
+        self.compression.describe()
+    }
+
     /// `metadata.yaml`'s version (5 for Humble, 8/9 for Jazzy), or `None` for a bare file.
     pub fn metadata_version(&self) -> Option<u32> {
         self.metadata_version
     }
 
-    /// The storage files, in reading order.
+    /// The storage files, in reading order, as the bag names them (a `file`-mode bag's `.zstd` files).
     pub fn files(&self) -> &[PathBuf] {
         &self.file_paths
     }
@@ -426,6 +454,10 @@ impl Bag {
         };
         let sources = self.files.iter().map(|f| f.source(&wanted)).collect::<Result<Vec<_>, _>>()?;
         Ok(Messages {
+            decompress: self.compression == Compression::ZstdMessage,
+            file_paths: self.file_paths.clone(),
+            copies: self.copies.clone(),
+            _scratch: self.scratch.clone(),
             heads: sources.iter().map(|_| None).collect(),
             live: vec![true; sources.len()],
             sources,
@@ -433,6 +465,45 @@ impl Bag {
             failed: false,
         })
     }
+}
+
+/// Opens one storage file, decompressing it into `scratch` first when the bag is in `file` mode. The
+/// storage is `storage`, or recognised by content when `None` (a bare file). Errors and warnings name
+/// `path`, the file the user has, not its decompressed copy.
+fn open_storage(
+    path: &Path,
+    storage: Option<Storage>,
+    scratch: Option<&Scratch>,
+) -> Result<(StorageFile, FileSummary, Storage, Option<PathBuf>), BagError> {
+    let Some(scratch) = scratch else {
+        let storage = match storage {
+            Some(s) => s,
+            None => Storage::sniff(path)?,
+        };
+        let (file, summary) = StorageFile::open(path, storage)?;
+        return Ok((file, summary, storage, None));
+    };
+    let (copy, cut) = scratch.decompress_file(path)?;
+    // Errors about the copy name the user's file; a cut stream says so first, since that is the cause.
+    let unreadable = |e: BagError| match &cut {
+        Some(w) => BagError::Decompress {
+            path: path.to_owned(),
+            reason: format!("{}, and that is not a readable storage file ({})", w.message, e.renamed(&copy, path)),
+        },
+        None => e.renamed(&copy, path),
+    };
+    let storage = match storage {
+        Some(s) => s,
+        None => Storage::sniff(&copy).map_err(unreadable)?,
+    };
+    let (file, mut summary) = StorageFile::open(&copy, storage).map_err(unreadable)?;
+    for w in &mut summary.warnings {
+        if w.path == copy {
+            w.path = path.to_owned();
+        }
+    }
+    summary.warnings.extend(cut);
+    Ok((file, summary, storage, Some(copy)))
 }
 
 fn topic_info(t: FileTopic) -> TopicInfo {
@@ -468,6 +539,13 @@ pub struct Messages {
     live: Vec<bool>,
     topic_names: Arc<[Arc<str>]>,
     failed: bool,
+    /// `message` mode: every message is a zstd frame.
+    decompress: bool,
+    /// Each source's file as the bag names it, and its decompressed copy (`file` mode), for errors.
+    file_paths: Vec<PathBuf>,
+    copies: Vec<Option<PathBuf>>,
+    /// Keeps `file` mode's decompressed files until the last reader of them is gone.
+    _scratch: Option<Arc<Scratch>>,
 }
 
 impl Iterator for Messages {
@@ -483,7 +561,10 @@ impl Iterator for Messages {
                     Some(Ok(m)) => self.heads[i] = Some(m),
                     Some(Err(e)) => {
                         self.failed = true;
-                        return Some(Err(e));
+                        return Some(Err(match &self.copies[i] {
+                            Some(copy) => e.renamed(copy, &self.file_paths[i]),
+                            None => e,
+                        }));
                     }
                     None => self.live[i] = false,
                 }
@@ -498,7 +579,22 @@ impl Iterator for Messages {
                 }
             }
         }
-        let m = self.heads[best?].take()?;
+        let best = best?;
+        let mut m = self.heads[best].take()?;
+        if self.decompress {
+            match compression::decompress_message(&m.data) {
+                Ok(data) => m.data = data,
+                Err(reason) => {
+                    self.failed = true;
+                    return Some(Err(BagError::MessageDecompress {
+                        path: self.file_paths[best].clone(),
+                        topic: self.topic_names[m.topic].to_string(),
+                        log_time_ns: m.log_time_ns,
+                        reason,
+                    }));
+                }
+            }
+        }
         Some(Ok(RawMessage {
             topic: Arc::clone(&self.topic_names[m.topic]),
             topic_index: m.topic,
