@@ -21,8 +21,8 @@
 //! # Ok(()) }
 //! ```
 //!
-//! Compressed bags: rosbag2's zstd compression in `file` and `message` mode is decoded (see
-//! [`compression`]); MCAP's own chunk compression (zstd, lz4) too.
+//! Compressed bags: rosbag2's zstd compression in `file` and `message` mode is decoded (docs/replay.md,
+//! "Compressed bags"); MCAP's own chunk compression (zstd, lz4) too.
 //!
 //! Damage handling: a file that cannot be read at all is a [`BagError`] from [`Bag::open`] naming the
 //! file. An MCAP file that was cut short (recorder killed before it wrote the footer) opens, yields every
