@@ -132,7 +132,8 @@ struct DemoArgs {
 #[cfg(feature = "replay")]
 #[derive(clap::Args)]
 struct ReplayArgs {
-    /// The bag: a rosbag2 directory (metadata.yaml + splits) or a bare .db3 / .mcap file.
+    /// The bag: a rosbag2 directory (metadata.yaml + splits; zstd file or message compression is decoded) or a
+    /// bare .db3 / .mcap file (or its .zstd).
     bag: PathBuf,
     /// Policy file (safetensors) exported by `dfps-nav train`, or a run directory for its policy.safetensors
     /// [default: the node's `model_path` when the ROS arguments set it, else models/dfps_nav.safetensors].
