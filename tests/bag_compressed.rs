@@ -4,6 +4,9 @@
 //! PROVENANCE.md), so they check this reader against another writer's layout.
 #![cfg(feature = "replay")]
 
+mod common;
+
+use common::{copy_dir, dir_contents as snapshot};
 use std::fs;
 use std::path::{Path, PathBuf};
 
@@ -19,27 +22,6 @@ fn all(bag: &Bag) -> Vec<RawMessage> {
 
 fn keys(msgs: &[RawMessage]) -> Vec<(String, i64, Vec<u8>)> {
     msgs.iter().map(|m| (m.topic.to_string(), m.log_time_ns, m.data.clone())).collect()
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    fs::create_dir_all(to).unwrap();
-    for e in fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        fs::copy(e.path(), to.join(e.file_name())).unwrap();
-    }
-}
-
-/// Names and contents of every file in `dir`, to show that reading changed nothing.
-fn snapshot(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut v: Vec<_> = fs::read_dir(dir)
-        .unwrap()
-        .map(|e| {
-            let e = e.unwrap();
-            (e.file_name().to_string_lossy().into_owned(), fs::read(e.path()).unwrap())
-        })
-        .collect();
-    v.sort();
-    v
 }
 
 const COMPRESSED: [(&str, &str, &str); 3] = [

@@ -3,6 +3,9 @@
 //! damaged inputs, and a mutation fuzz harness.
 #![cfg(feature = "replay")]
 
+mod common;
+
+use common::copy_dir;
 use std::collections::{BTreeMap, HashMap};
 use std::fs;
 use std::path::{Path, PathBuf};
@@ -156,14 +159,6 @@ fn humble_v5_bag_without_message_definitions_opens() {
     assert!(msgs.windows(2).all(|w| w[0].log_time_ns <= w[1].log_time_ns));
     let scan = msgs.iter().find(|m| &*m.topic == "/scan").unwrap();
     assert_eq!(header_of(&scan.data).2, "laser_frame");
-}
-
-fn copy_dir(from: &Path, to: &Path) {
-    fs::create_dir_all(to).unwrap();
-    for e in fs::read_dir(from).unwrap() {
-        let e = e.unwrap();
-        fs::copy(e.path(), to.join(e.file_name())).unwrap();
-    }
 }
 
 #[test]

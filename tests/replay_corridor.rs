@@ -6,6 +6,7 @@
 
 mod common;
 
+use common::dir_contents as files;
 use dfps_nav::planner::StopReason;
 use dfps_nav::replay::bag::{Bag, TopicSelection};
 use dfps_nav::replay::{run, run_file, run_with, ReplayError, ReplayOptions, Report};
@@ -296,18 +297,6 @@ fn the_planner_stops_at_the_goal_exactly_when_the_truth_robot_is_within_toleranc
     let a = r.agreement.as_ref().unwrap();
     assert_eq!(a.pairs, 168, "the first recorded /cmd_vel is logged after the t = 0 tick");
     assert!(a.cosine_similarity.unwrap() > 0.5, "{a:?}");
-}
-
-fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
-    let mut v: Vec<_> = fs::read_dir(dir)
-        .unwrap()
-        .map(|e| {
-            let e = e.unwrap();
-            (e.file_name().to_string_lossy().into_owned(), fs::read(e.path()).unwrap())
-        })
-        .collect();
-    v.sort();
-    v
 }
 
 #[test]

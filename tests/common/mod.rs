@@ -1,4 +1,4 @@
-//! Shared fixtures for integration tests: small policy models and ROS message builders.
+//! Shared fixtures for integration tests: small policy models, ROS message builders and directory helpers.
 #![allow(dead_code)]
 
 use dfps_nav::model::{ModelInfo, PolicyModel};
@@ -117,4 +117,27 @@ pub fn straight_path(stamp: Time, a: [f64; 2], b: [f64; 2]) -> Path {
             })
             .collect(),
     }
+}
+
+/// Copies the files of `from` (one level, as a bag directory is) into `to`, creating it.
+pub fn copy_dir(from: &std::path::Path, to: &std::path::Path) {
+    std::fs::create_dir_all(to).expect("create the copy's directory");
+    for e in std::fs::read_dir(from).expect("list the directory to copy") {
+        let e = e.expect("a directory entry");
+        std::fs::copy(e.path(), to.join(e.file_name())).expect("copy a file");
+    }
+}
+
+/// Names and contents of the files in `dir`, sorted by name: compare two of these to show that outputs are
+/// byte-identical, or that reading a directory changed nothing in it.
+pub fn dir_contents(dir: &std::path::Path) -> Vec<(String, Vec<u8>)> {
+    let mut v: Vec<_> = std::fs::read_dir(dir)
+        .expect("list the directory")
+        .map(|e| {
+            let e = e.expect("a directory entry");
+            (e.file_name().to_string_lossy().into_owned(), std::fs::read(e.path()).expect("read a file"))
+        })
+        .collect();
+    v.sort();
+    v
 }
