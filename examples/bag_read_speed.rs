@@ -15,9 +15,19 @@ fn main() -> Result<(), BagError> {
     let mut bags: Vec<PathBuf> = std::env::args_os().skip(1).map(PathBuf::from).collect();
     if bags.is_empty() {
         let root = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures/bags");
-        bags = ["corridor_sqlite3", "corridor_mcap", "mumble_straight"].iter().map(|b| root.join(b)).collect();
+        bags = [
+            "corridor_sqlite3",
+            "corridor_mcap",
+            "mumble_straight",
+            "corridor_sqlite3_zstd_file",
+            "corridor_sqlite3_zstd_message",
+            "corridor_mcap_zstd_file",
+        ]
+        .iter()
+        .map(|b| root.join(b))
+        .collect();
     }
-    println!("{:<20} {:>7} {:>9} {:>6} {:>12} {:>10}", "bag", "storage", "messages", "MB", "messages/s", "MB/s");
+    println!("{:<30} {:>7} {:>9} {:>6} {:>12} {:>10}", "bag", "storage", "messages", "MB", "messages/s", "MB/s");
     for path in bags {
         let (mut passes, mut messages, mut bytes) = (0u64, 0u64, 0u64);
         let mut storage = "";
@@ -35,7 +45,7 @@ fn main() -> Result<(), BagError> {
         let secs = start.elapsed().as_secs_f64();
         let name = path.file_name().map_or_else(|| path.display().to_string(), |n| n.to_string_lossy().into());
         println!(
-            "{:<20} {:>7} {:>9} {:>6.2} {:>12.0} {:>10.1}",
+            "{:<30} {:>7} {:>9} {:>6.2} {:>12.0} {:>10.1}",
             name,
             storage,
             messages / passes,
