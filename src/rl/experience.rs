@@ -74,6 +74,12 @@ pub trait ExperienceModule: Send {
     /// Coefficient of this term in the actor objective (λ_PSIL, λ_FAL, …).
     fn weight(&self) -> f64;
 
+    /// Samples this module asks for per update (`psil_batch_size`, `fal_batch_size`, …); `None` takes the PPO
+    /// minibatch size.
+    fn batch_size(&self) -> Option<usize> {
+        None
+    }
+
     /// A finished trajectory, with `outcome` set, handed over as its episode ends.
     fn on_trajectory(&mut self, t: &Trajectory);
 

@@ -400,6 +400,10 @@ impl ExperienceModule for FalModule {
         self.buf.config().lambda
     }
 
+    fn batch_size(&self) -> Option<usize> {
+        Some(self.buf.config().batch_size)
+    }
+
     fn on_trajectory(&mut self, t: &Trajectory) {
         if t.outcome == Some(Outcome::Collision) && !t.is_empty() && self.buf.add_trajectory(t).is_err() {
             self.rejected += 1;

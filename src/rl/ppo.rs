@@ -297,12 +297,7 @@ fn minibatch_step(
         if weight == 0.0 {
             continue;
         }
-        let n_req = match module.name() {
-            "psil" => cfg.psil_batch_size,
-            "fal" => cfg.fal_batch_size,
-            "sil" => cfg.sil_batch_size,
-            _ => cfg.minibatch_size,
-        };
+        let n_req = module.batch_size().unwrap_or(cfg.minibatch_size);
         let Some(batch) = module.sample(n_req, rng) else {
             continue;
         };

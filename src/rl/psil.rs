@@ -433,6 +433,10 @@ impl ExperienceModule for PsilModule {
         self.buf.config().lambda
     }
 
+    fn batch_size(&self) -> Option<usize> {
+        Some(self.buf.config().batch_size)
+    }
+
     fn on_trajectory(&mut self, t: &Trajectory) {
         self.steps_seen += t.len() as u64;
         if t.outcome == Some(Outcome::Success) && !t.is_empty() {
@@ -507,6 +511,27 @@ mod tests {
         assert_eq!(anneal_beta(0.4, 1.0), 1.0);
         assert_eq!(anneal_beta(0.4, 7.0), 1.0);
         assert_eq!(anneal_beta(0.4, f64::NAN), 0.4);
+    }
+
+    #[test]
+    fn each_module_asks_for_its_own_batch_size() {
+        let cfg = TrainConfig {
+            lambda_psil: 0.5,
+            lambda_fal: 0.5,
+            sil_coef: 0.5,
+            psil_buffer_size: 1000,
+            fal_buffer_size: 1000,
+            sil_buffer_size: 1000,
+            psil_batch_size: 111,
+            fal_batch_size: 222,
+            sil_batch_size: 333,
+            ..Default::default()
+        };
+        let modules = experience_modules(&cfg).unwrap();
+        let got: Vec<_> = modules.iter().map(|m| (m.name(), m.batch_size())).collect();
+        assert_eq!(got, [("psil", Some(111)), ("fal", Some(222)), ("sil", Some(333))]);
+        let on: Vec<_> = cfg.experience_modules_on().iter().map(|m| m.batch_size).collect();
+        assert_eq!(on, [111, 222, 333], "the memory estimate counts the same batches");
     }
 
     #[test]
