@@ -133,16 +133,21 @@ struct DemoArgs {
 #[derive(clap::Args)]
 struct ReplayArgs {
     /// The bag: a rosbag2 directory (metadata.yaml + splits; zstd file or message compression is decoded) or a
-    /// bare .db3 / .mcap file (or its .zstd).
-    bag: PathBuf,
+    /// bare .db3 / .mcap file (or its .zstd). Several bags are replayed one after another with the same
+    /// settings, each into its own subdirectory of --out (named after the bag), and a table compares them; a
+    /// bag that fails is reported and the rest still run.
+    #[arg(required = true, num_args = 1.., value_name = "BAG")]
+    bags: Vec<PathBuf>,
     /// Policy file (safetensors) exported by `dfps-nav train`, or a run directory for its policy.safetensors
     /// [default: the node's `model_path` when the ROS arguments set it, else models/dfps_nav.safetensors].
     #[arg(long)]
     model: Option<PathBuf>,
-    /// Write commands.csv and report.json (and path.svg / replayed.mcap) here.
+    /// Write commands.csv and report.json (and path.svg / replayed.mcap) here; with several bags, into
+    /// DIR/<bag name>/.
     #[arg(long)]
     out: Option<PathBuf>,
-    /// Print the report (plus replay speed) as one JSON object instead of the summary.
+    /// Print the report (plus replay speed) as one JSON object instead of the summary; with several bags, one
+    /// line per bag (`{"bag": …, "error": …}` for one that failed).
     #[arg(long)]
     json: bool,
     /// Draw DIR/path.svg: robot path from TF, local goals, commanded velocity arrows.
@@ -826,7 +831,7 @@ fn run(cli: Cli) -> Result<(), String> {
             .into_iter()
             .filter_map(|(role, yes)| yes.then_some(role))
             .collect();
-            let opts = dfps_nav::replay::ReplayOptions {
+            let mut opts = dfps_nav::replay::ReplayOptions {
                 planner: node.planner,
                 control_rate_hz: a.rate.or(node.rate_hz).unwrap_or(10.0),
                 scan_topic: a.scan_topic.or(node.scan_topic),
@@ -842,30 +847,63 @@ fn run(cli: Cli) -> Result<(), String> {
                 write_mcap: a.mcap,
                 progress: !a.json,
             };
-            let r = dfps_nav::replay::run_file(&a.bag, &model, &opts).map_err(|e| match e {
+            let explain = |e: dfps_nav::replay::ReplayError| match e {
                 dfps_nav::replay::ReplayError::Topic { role, topic, why } if from_node.contains(&role) => format!(
                     "{topic}, the node's {} topic after the remaps and namespace in the ROS arguments: {why}; \
                      fix the remap or pass --{role}-topic",
                     role.replace('-', "_")
                 ),
                 e => e.to_string(),
-            })?;
-            if a.json {
-                #[derive(serde::Serialize)]
-                struct Out<'a> {
-                    #[serde(flatten)]
-                    report: &'a dfps_nav::replay::Report,
-                    timing: &'a dfps_nav::replay::Timing,
+            };
+            #[derive(serde::Serialize)]
+            struct Out<'a> {
+                #[serde(flatten)]
+                report: &'a dfps_nav::replay::Report,
+                timing: &'a dfps_nav::replay::Timing,
+            }
+            let json_line = |r: &dfps_nav::replay::Report| {
+                serde_json::to_string(&Out { report: r, timing: &r.timing }).map_err(|e| e.to_string())
+            };
+            let policy = dfps_nav::replay::load_model(&model).map_err(|e| e.to_string())?;
+            if let [bag] = a.bags.as_slice() {
+                let r = dfps_nav::replay::run(bag, &policy, &opts).map_err(explain)?;
+                if a.json {
+                    println!("{}", json_line(&r)?);
+                } else {
+                    print!("{}", r.summary());
+                    if let Some(d) = &a.out {
+                        println!("  wrote {}", d.display());
+                    }
                 }
-                println!(
-                    "{}",
-                    serde_json::to_string(&Out { report: &r, timing: &r.timing }).map_err(|e| e.to_string())?
-                );
-            } else {
-                print!("{}", r.summary());
-                if let Some(d) = &a.out {
-                    println!("  wrote {}", d.display());
+                return Ok(());
+            }
+            use dfps_nav::replay::batch::{self, BagOutcome};
+            let dirs = a.out.as_deref().map(|out| batch::out_dirs(&a.bags, out));
+            let mut outcomes = Vec::new();
+            for (i, bag) in a.bags.iter().enumerate() {
+                opts.out_dir = dirs.as_ref().map(|d| d[i].clone());
+                let result = dfps_nav::replay::run(bag, &policy, &opts).map_err(explain);
+                match (&result, a.json) {
+                    (Ok(r), true) => println!("{}", json_line(r)?),
+                    (Err(e), true) => {
+                        println!("{}", serde_json::json!({ "bag": bag.display().to_string(), "error": e }))
+                    }
+                    (Ok(r), false) => {
+                        print!("{}", r.summary());
+                        if let Some(d) = &opts.out_dir {
+                            println!("  wrote {}", d.display());
+                        }
+                    }
+                    (Err(e), false) => eprintln!("error: {}: {e}", bag.display()),
                 }
+                outcomes.push(BagOutcome { bag: bag.clone(), result });
+            }
+            if !a.json {
+                print!("\n{}", batch::table(&outcomes));
+            }
+            let failed = outcomes.iter().filter(|o| o.result.is_err()).count();
+            if failed > 0 {
+                return Err(format!("{failed} of {} bags failed (each named above)", outcomes.len()));
             }
         }
     }

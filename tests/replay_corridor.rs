@@ -675,3 +675,58 @@ fn a_goal_pose_drives_a_bag_without_a_plan_with_accept_goal_pose() {
         assert!(json.is_none() && err.contains("/operator/goal") && err.contains("goal_pose topic"), "{err}");
     }
 }
+
+/// Several bags in one command: each is replayed as it would be alone, into `--out`'s subdirectory named after
+/// it; one that cannot be read is named in the table and the exit status, and the others still run.
+#[test]
+fn several_bags_replay_each_as_alone_and_a_bad_one_loses_none_of_the_others() {
+    let tmp = tempfile::tempdir().unwrap();
+    let cli = |args: &[&str], out: &Path| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_dfps-nav"))
+            .arg("replay")
+            .args(args)
+            .arg("--out")
+            .arg(out)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap()
+    };
+    let single = tmp.path().join("single");
+    assert!(cli(&["tests/fixtures/bags/corridor_sqlite3"], &single).status.success());
+
+    let many = tmp.path().join("many");
+    let bags = [
+        "tests/fixtures/bags/corridor_sqlite3",
+        "tests/fixtures/bags/no_such_bag",
+        "tests/fixtures/bags/corridor_mcap",
+    ];
+    let o = cli(&bags, &many);
+    let (stdout, stderr) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(!o.status.success(), "a failed bag fails the command");
+    assert!(stdout.contains("3 bags: 2 replayed, 1 failed"), "{stdout}");
+    assert!(stdout.contains("failed: tests/fixtures/bags/no_such_bag: cannot open bag"), "{stdout}");
+    assert!(stderr.contains("1 of 3 bags failed"), "{stderr}");
+    let row = stdout.lines().find(|l| l.starts_with("tests/fixtures/bags/corridor_mcap ")).expect("a row per bag");
+    assert!(row.contains("169") && row.contains("goal_reached"), "{row}");
+    let mut dirs: Vec<_> =
+        fs::read_dir(&many).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
+    dirs.sort();
+    assert_eq!(dirs, ["corridor_mcap", "corridor_sqlite3"]);
+    for d in dirs {
+        assert!(files(&many.join(&d)) == files(&single), "{d}: differs from the bag replayed alone");
+    }
+
+    // --json: one line per bag, in order, the failure as {bag, error}.
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_dfps-nav"))
+        .args(["replay", "--json"])
+        .args(bags)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    let lines: Vec<serde_json::Value> =
+        String::from_utf8_lossy(&o.stdout).lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(lines.len(), 3);
+    assert_eq!((lines[0]["ticks"].as_u64(), lines[2]["ticks"].as_u64()), (Some(169), Some(169)));
+    assert!(lines[1]["error"].as_str().unwrap().contains("no_such_bag"), "{}", lines[1]);
+    assert!(!o.status.success());
+}

@@ -350,11 +350,16 @@ pub fn run(bag: &Path, model: &PolicyModel, opts: &ReplayOptions) -> Result<Repo
 /// Like [`run`], but load the model from `model_path` (with an error that says how to get one if it is
 /// missing).
 pub fn run_file(bag: &Path, model_path: &Path, opts: &ReplayOptions) -> Result<Report, ReplayError> {
+    run(bag, &load_model(model_path)?, opts)
+}
+
+/// The policy file [`run_file`] loads, with an error that says how to get one if it is missing: for a caller
+/// that replays several bags with one model.
+pub fn load_model(model_path: &Path) -> Result<PolicyModel, ReplayError> {
     if !model_path.exists() {
         return Err(ReplayError::ModelMissing { path: model_path.to_owned() });
     }
-    let model = PolicyModel::load(model_path)?;
-    run(bag, &model, opts)
+    Ok(PolicyModel::load(model_path)?)
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
