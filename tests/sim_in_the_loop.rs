@@ -293,3 +293,71 @@ fn demo_cli_runs_goal_poses_and_reports_the_source() {
     assert_eq!((s["episodes"].as_u64(), s["identical_to_in_process"].as_u64()), (Some(2), Some(2)), "{s}");
     assert!(out_dir.path().join("report.json").exists() && out_dir.path().join("episodes.svg").exists());
 }
+
+/// Kills a child process when dropped, so a failing test leaves no node or sim-robot behind.
+struct Child(std::process::Child);
+
+impl Drop for Child {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+/// A stop and continue (Ctrl-Z then `fg`) ends RustDDS's threads in the sim-robot, which cannot go on without
+/// them: it used to fail blaming the node ("is the node running with use_sim_time:=true?"). It now says
+/// that its own DDS threads ended, and why.
+#[test]
+fn sim_robot_says_its_dds_ended_after_a_stop_and_continue() {
+    const DOMAIN_STOP: u16 = 82;
+    let Some(_alone) = enter_alone("sim_robot_says_its_dds_ended_after_a_stop_and_continue", DOMAIN_STOP) else {
+        return;
+    };
+    // Their stderr goes to files: a pipe nobody reads while they run could fill and block them.
+    let logs = tempfile::tempdir().unwrap();
+    let cli = |args: &[&str], log: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_dfps-nav"))
+            .args(args)
+            .env("ROS_DOMAIN_ID", DOMAIN_STOP.to_string())
+            .env("ROS_LOCALHOST_ONLY", "1")
+            .env("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .stdout(std::process::Stdio::null())
+            .stderr(std::fs::File::create(logs.path().join(log)).unwrap())
+            .spawn()
+            .unwrap()
+    };
+    let _node = Child(cli(
+        &[
+            "node",
+            "--ros-args",
+            "-p",
+            "use_sim_time:=true",
+            "-p",
+            "enable_stamped_cmd_vel:=true",
+            "-p",
+            "xy_goal_tolerance:=0.04",
+        ],
+        "node.log",
+    ));
+    let mut robot = Child(cli(&["sim-robot", "--scenario", "static", "--episodes", "50", "--seed", "1"], "robot.log"));
+    // Mid-run: the node found and the first episode driving (each episode runs in real time).
+    std::thread::sleep(std::time::Duration::from_secs(6));
+    assert!(robot.0.try_wait().unwrap().is_none(), "the sim-robot ended before it was stopped");
+    let pid = robot.0.id().to_string();
+    for sig in ["-STOP", "-CONT"] {
+        assert!(std::process::Command::new("kill").args([sig, pid.as_str()]).status().unwrap().success());
+        std::thread::sleep(std::time::Duration::from_millis(300));
+    }
+    let t0 = Instant::now();
+    let status = loop {
+        if let Some(s) = robot.0.try_wait().unwrap() {
+            break s;
+        }
+        assert!(t0.elapsed().as_secs() < 60, "the sim-robot still runs 60 s after a stop and continue");
+        std::thread::sleep(std::time::Duration::from_millis(200));
+    };
+    let stderr = std::fs::read_to_string(logs.path().join("robot.log")).unwrap();
+    assert!(!status.success());
+    assert!(stderr.contains("this process's DDS") && stderr.contains("stopped and continued"), "{stderr}");
+}

@@ -23,6 +23,7 @@
 use super::robot::{EpisodeRun, RobotError, SimRobot, SimRobotConfig};
 use super::{GoalSource, Job, SimClock};
 use crate::node::dds_env::DdsEnv;
+use crate::node::dds_watch::DdsWatch;
 use crate::node::harness::{publisher, qos, subscription};
 use crate::node::run::{Clock, NodeError};
 use crate::node::{qos as node_qos, Wire};
@@ -104,6 +105,19 @@ pub enum SimRobotError {
         /// What went wrong.
         why: String,
     },
+    /// RustDDS's threads in this process ended (the process was stopped and continued), so whatever failed
+    /// next failed for that reason.
+    #[error(
+        "this process's DDS {threads} ended, so the sim-robot could neither publish nor hear the node (RustDDS \
+         ends them when a process is stopped and continued: Ctrl-Z then fg, kill -STOP and -CONT, a debugger or \
+         strace attaching); run the sim-robot again and leave it running. What failed then: {cause}"
+    )]
+    DdsEnded {
+        /// Which of its threads ended.
+        threads: String,
+        /// The error that followed.
+        cause: String,
+    },
     /// The node stopped answering while its goal was active.
     #[error(
         "no cmd_vel for step {step} of {scenario} episode {episode} within {waited_s:.1} s although the goal is \
@@ -162,7 +176,10 @@ pub async fn run_episodes(
     jobs: &[Job],
     mut on_episode: impl FnMut(&EpisodeRun),
 ) -> Result<DdsRun, SimRobotError> {
-    let ctx = opts.dds.context().map_err(NodeError::from)?;
+    // RustDDS's threads end for good when the process is stopped and continued; the sim-robot cannot go on
+    // without them, but it can say why it failed (see `node::dds_watch`).
+    let (ctx, watch) = DdsWatch::around(|| opts.dds.context());
+    let ctx = ctx.map_err(NodeError::from)?;
     let name = NodeName::new("/", &opts.node_name)
         .map_err(|e| NodeError::Name { name: opts.node_name.clone(), reason: format!("{e:?}") })?;
     let mut node = create("the sim-robot node", ctx.new_node(name, NodeOptions::new().enable_rosout(false)))?;
@@ -447,7 +464,12 @@ pub async fn run_episodes(
     for t in tasks {
         let _ = t.await;
     }
-    result
+    match (result, watch.as_ref().map(DdsWatch::dead)) {
+        (Err(e), Some(dead)) if !dead.is_empty() => {
+            Err(SimRobotError::DdsEnded { threads: dead.join(" and "), cause: e.to_string() })
+        }
+        (result, _) => result,
+    }
 }
 
 /// A base controller's reliable `/cmd_vel` reader of type `T`: a task hands every sample, as `read` makes
