@@ -901,6 +901,15 @@ fn run(cli: Cli) -> Result<(), String> {
             if !a.json {
                 print!("\n{}", batch::table(&outcomes));
             }
+            if let Some(out) = &a.out {
+                let path = out.join(batch::SUMMARY_CSV);
+                std::fs::create_dir_all(out)
+                    .and_then(|()| std::fs::write(&path, batch::summary_csv(&outcomes)))
+                    .map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+                if !a.json {
+                    println!("wrote {}", path.display());
+                }
+            }
             let failed = outcomes.iter().filter(|o| o.result.is_err()).count();
             if failed > 0 {
                 return Err(format!("{failed} of {} bags failed (each named above)", outcomes.len()));

@@ -711,9 +711,15 @@ fn several_bags_replay_each_as_alone_and_a_bad_one_loses_none_of_the_others() {
     let mut dirs: Vec<_> =
         fs::read_dir(&many).unwrap().map(|e| e.unwrap().file_name().into_string().unwrap()).collect();
     dirs.sort();
-    assert_eq!(dirs, ["corridor_mcap", "corridor_sqlite3"]);
-    for d in dirs {
-        assert!(files(&many.join(&d)) == files(&single), "{d}: differs from the bag replayed alone");
+    assert_eq!(dirs, ["corridor_mcap", "corridor_sqlite3", "summary.csv"]);
+    let csv = fs::read_to_string(many.join("summary.csv")).unwrap();
+    let rows: Vec<Vec<&str>> = csv.lines().map(|l| l.split(',').collect()).collect();
+    assert_eq!(rows.len(), 4, "a header and a row per bag, in order:\n{csv}");
+    assert_eq!((rows[1][0], rows[1][1], rows[1][3], rows[1][6]), (bags[0], "ok", "169", "goal_reached"));
+    assert_eq!((rows[2][0], rows[2][1]), (bags[1], "error"));
+    assert!(csv.lines().nth(2).unwrap().contains(",\"cannot open bag"), "the message, quoted:\n{csv}");
+    for d in &dirs[..2] {
+        assert!(files(&many.join(d)) == files(&single), "{d}: differs from the bag replayed alone");
     }
 
     // --json: one line per bag, in order, the failure as {bag, error}.

@@ -18,9 +18,10 @@ pub struct BagOutcome {
 }
 
 /// The output directory of each bag under `out`: the bag's own name (its directory or file name), with `-2`,
-/// `-3`, … added where two bags share a name (`day1/rec` and `day2/rec` → `rec`, `rec-2`).
+/// `-3`, … added where two bags share a name (`day1/rec` and `day2/rec` → `rec`, `rec-2`), or take the name
+/// of the summary file beside them.
 pub fn out_dirs(bags: &[PathBuf], out: &Path) -> Vec<PathBuf> {
-    let mut taken = HashSet::new();
+    let mut taken = HashSet::from([SUMMARY_CSV.to_owned()]);
     bags.iter()
         .map(|b| {
             let base = b
@@ -82,17 +83,81 @@ pub fn table(outcomes: &[BagOutcome]) -> String {
     s
 }
 
+/// The file [`summary_csv`] is written to, in the output directory beside the bags' own.
+pub const SUMMARY_CSV: &str = "summary.csv";
+
+/// Header of `summary.csv`.
+pub const SUMMARY_CSV_HEADER: &str = "bag,status,duration_s,ticks,driving_ticks,escape_ticks,final,\
+min_clearance_m,min_clearance_t_s,speed_mean,speed_max,plans_received,plans_rejected,cmd_vel_pairs,\
+cmd_vel_mae_norm,cmd_vel_cosine,error";
+
+/// `summary.csv`: the table's figures and a few more, one row per bag in the order given, for a spreadsheet or
+/// pandas. A failed bag has `status` `error` and its message in `error`; a figure a bag has none of is empty.
+pub fn summary_csv(outcomes: &[BagOutcome]) -> String {
+    let mut s = String::from(SUMMARY_CSV_HEADER);
+    s.push('\n');
+    for o in outcomes {
+        let bag = csv_field(&o.bag.display().to_string());
+        let row = match &o.result {
+            Ok(r) => {
+                let opt = |v: Option<f64>| v.map_or_else(String::new, |v| v.to_string());
+                let a = r.agreement.as_ref();
+                [
+                    bag,
+                    "ok".into(),
+                    r.duration_s.to_string(),
+                    r.ticks.to_string(),
+                    r.driving_ticks.to_string(),
+                    r.escape_ticks.to_string(),
+                    csv_field(&r.final_decision),
+                    opt(r.min_clearance.map(|(c, _)| c as f64)),
+                    opt(r.min_clearance.map(|(_, t)| t)),
+                    r.speed.mean.to_string(),
+                    r.speed.max.to_string(),
+                    r.plans_received.to_string(),
+                    r.plans_rejected.to_string(),
+                    opt(a.map(|a| a.pairs as f64)),
+                    opt(a.map(|a| a.mae_norm)),
+                    opt(a.and_then(|a| a.cosine_similarity)),
+                    String::new(),
+                ]
+            }
+            Err(e) => {
+                let mut row: [String; 17] = Default::default();
+                row[0] = bag;
+                row[1] = "error".into();
+                row[16] = csv_field(e);
+                row
+            }
+        };
+        s.push_str(&row.join(","));
+        s.push('\n');
+    }
+    s
+}
+
+/// A CSV field, quoted (RFC 4180) when it holds a comma, a quote or a line break.
+fn csv_field(v: &str) -> String {
+    if v.contains([',', '"', '\n', '\r']) {
+        format!("\"{}\"", v.replace('"', "\"\""))
+    } else {
+        v.to_owned()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     #[test]
     fn bags_that_share_a_name_get_their_own_directories() {
-        let bags: Vec<PathBuf> =
-            ["day1/rec", "day2/rec", "x/run_0.mcap", "rec", "/", "day3/rec/"].iter().map(PathBuf::from).collect();
+        let bags: Vec<PathBuf> = ["day1/rec", "day2/rec", "x/run_0.mcap", "rec", "/", "day3/rec/", "summary.csv"]
+            .iter()
+            .map(PathBuf::from)
+            .collect();
         let dirs = out_dirs(&bags, Path::new("out"));
         let names: Vec<_> = dirs.iter().map(|d| d.strip_prefix("out").unwrap().to_str().unwrap()).collect();
-        assert_eq!(names, ["rec", "rec-2", "run_0.mcap", "rec-3", "bag", "rec-4"]);
+        assert_eq!(names, ["rec", "rec-2", "run_0.mcap", "rec-3", "bag", "rec-4", "summary.csv-2"]);
     }
 
     #[test]
@@ -104,5 +169,17 @@ mod tests {
         let t = table(&outcomes);
         assert!(t.starts_with("2 bags: 0 replayed, 2 failed\n"), "{t}");
         assert!(t.contains("failed: a: cannot open bag `a`\nfailed: b: no scan topic\n"), "{t}");
+        let csv = summary_csv(&outcomes);
+        let lines: Vec<_> = csv.lines().collect();
+        assert_eq!(lines[0], SUMMARY_CSV_HEADER);
+        let columns = SUMMARY_CSV_HEADER.split(',').count();
+        assert_eq!(lines[2], format!("b,error{}no scan topic", ",".repeat(columns - 2)));
+    }
+
+    #[test]
+    fn csv_fields_with_commas_or_quotes_are_quoted() {
+        assert_eq!(csv_field("plain"), "plain");
+        assert_eq!(csv_field("a,b"), "\"a,b\"");
+        assert_eq!(csv_field("say \"hi\""), "\"say \"\"hi\"\"\"");
     }
 }
