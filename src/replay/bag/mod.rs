@@ -452,7 +452,17 @@ impl Bag {
                 wanted
             }
         };
-        let sources = self.files.iter().map(|f| f.source(&wanted)).collect::<Result<Vec<_>, _>>()?;
+        let sources = self
+            .files
+            .iter()
+            .zip(self.copies.iter().zip(&self.file_paths))
+            .map(|(f, (copy, path))| {
+                f.source(&wanted).map_err(|e| match copy {
+                    Some(copy) => e.renamed(copy, path),
+                    None => e,
+                })
+            })
+            .collect::<Result<Vec<_>, _>>()?;
         Ok(Messages {
             decompress: self.compression == Compression::ZstdMessage,
             file_paths: self.file_paths.clone(),
