@@ -227,3 +227,59 @@ fn replay_of_a_compressed_bag_matches_the_uncompressed_one_and_leaves_no_files_b
     let left: Vec<_> = fs::read_dir(&scratch).unwrap().map(|e| e.unwrap().file_name()).collect();
     assert!(left.is_empty(), "decompressed files left in TMPDIR: {left:?}");
 }
+
+/// `file` mode needs somewhere to decompress to: without it, the error says which setting to change.
+#[test]
+fn a_file_mode_bag_with_no_usable_tmpdir_says_to_set_tmpdir() {
+    let tmp = tempfile::tempdir().unwrap();
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_dfps-nav"))
+        .args(["replay", "tests/fixtures/bags/corridor_sqlite3_zstd_file"])
+        .env("TMPDIR", tmp.path().join("does_not_exist"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
+    assert!(stderr.contains("set TMPDIR"), "{stderr}");
+    // A message-mode bag decompresses in memory and needs no TMPDIR.
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_dfps-nav"))
+        .args(["replay", "tests/fixtures/bags/corridor_sqlite3_zstd_message"])
+        .env("TMPDIR", tmp.path().join("does_not_exist"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// A `TMPDIR` that fills up while a `file`-mode split is decompressed: the error names the bag's file, says what
+/// to do, and the partial copy is removed. Runs the CLI on a 200 KB tmpfs in a private mount namespace
+/// (`unshare -rm`); the decompressed split is 1.2 MB.
+#[test]
+fn a_tmpdir_that_fills_up_is_an_error_that_says_so_and_leaves_nothing() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mnt = tmp.path().join("small");
+    fs::create_dir(&mnt).unwrap();
+    let usable = std::process::Command::new("unshare")
+        .args(["-rm", "sh", "-c", "mount -t tmpfs -o size=200k tmpfs \"$0\""])
+        .arg(&mnt)
+        .status()
+        .is_ok_and(|s| s.success());
+    if !usable {
+        eprintln!("SKIPPED: `unshare -rm` cannot mount a tmpfs here");
+        return;
+    }
+    let script = "mount -t tmpfs -o size=200k tmpfs \"$0\" && TMPDIR=\"$0\" \"$1\" replay \
+                  tests/fixtures/bags/corridor_sqlite3_zstd_file; rc=$?; ls -A \"$0\"; exit $rc";
+    let o = std::process::Command::new("unshare")
+        .args(["-rm", "sh", "-c", script])
+        .arg(&mnt)
+        .arg(env!("CARGO_BIN_EXE_dfps-nav"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
+        .unwrap();
+    let (stdout, stderr) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert!(!o.status.success());
+    assert!(stderr.contains("corridor_sqlite3_zstd_file.db3.zstd") && stderr.contains("set TMPDIR"), "{stderr}");
+    assert!(stderr.contains("No space left"), "{stderr}");
+    assert!(stdout.trim().is_empty(), "left in TMPDIR: {stdout}");
+}

@@ -121,7 +121,15 @@ impl Scratch {
             _ => PathBuf::from(format!("{}.decompressed", name.display())),
         };
         let dst = self.dir.path().join(stem);
-        let io_err = |path: &Path, source| BagError::Io { path: path.to_owned(), source };
+        // Writing the copy is what fails on a full disk: say where, and what to do.
+        let io_err = |dst: &Path, e: std::io::Error| BagError::Decompress {
+            path: src.to_owned(),
+            reason: format!(
+                "cannot write its decompressed copy `{}` ({e}); set TMPDIR to a directory with room for the \
+                 uncompressed bag",
+                dst.display()
+            ),
+        };
         let input = std::fs::File::open(src).map_err(|source| BagError::Open { path: src.to_owned(), source })?;
         let output = std::fs::File::create(&dst).map_err(|e| io_err(&dst, e))?;
         let mut writer = std::io::BufWriter::new(output);
