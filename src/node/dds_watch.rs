@@ -70,6 +70,25 @@ impl DdsWatch {
     }
 }
 
+/// Waits up to `timeout` until this process runs at least `n` participants' RustDDS threads (an event loop and
+/// a discovery thread each); whether it does. A caller that builds a second participant beside one another
+/// thread is building waits here first, so that [`DdsWatch::around`] can tell the two apart (`dfps-nav demo`:
+/// the node and the sim-robot). `false` at once without `/proc`.
+pub fn wait_for_participants(n: usize, timeout: Duration) -> bool {
+    let end = Instant::now() + timeout;
+    loop {
+        let Some(threads) = rustdds_threads() else { return false };
+        let count = |name: &str| threads.values().filter(|t| t.as_str() == name).count();
+        if count(EVENT_LOOP) >= n && count(DISCOVERY) >= n {
+            return true;
+        }
+        if Instant::now() >= end {
+            return false;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+}
+
 /// The process's threads whose names start with "RustDDS", by thread id; `None` without `/proc`.
 fn rustdds_threads() -> Option<BTreeMap<u32, String>> {
     let dir = std::fs::read_dir("/proc/self/task").ok()?;
@@ -133,5 +152,17 @@ mod tests {
         drop(lone.0);
         lone.1.join().unwrap();
         assert!(DdsWatch::around(|| ()).1.is_none(), "no thread started");
+
+        // Waiting for a participant another thread builds. (Not "none yet" first: other unit tests may run
+        // real participants in this process meanwhile.)
+        let building = std::thread::spawn(|| {
+            std::thread::sleep(Duration::from_millis(50));
+            (fake("RustDDS Participant 2 event loop"), fake("RustDDS discovery thread"))
+        });
+        assert!(wait_for_participants(1, Duration::from_secs(10)));
+        let ((a, ah), (b, bh)) = building.join().unwrap();
+        drop((a, b));
+        ah.join().unwrap();
+        bh.join().unwrap();
     }
 }

@@ -21,7 +21,7 @@ use crate::sim::{Scenario, SimConfig};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::Serialize;
 use std::path::PathBuf;
-use std::time::Instant;
+use std::time::{Duration, Instant};
 
 /// What the demo runs.
 #[derive(Debug, Clone)]
@@ -237,6 +237,9 @@ pub fn run_loops(spec: &LoopSpec<'_>, on_episode: impl FnMut(&EpisodeRun)) -> Re
             }))
         })
         .map_err(NodeError::Runtime)?;
+    // The node's participant first, so that each side can watch its own RustDDS threads (a stop and continue
+    // ends them; `node::dds_watch`). Without `/proc`, or if the node is slow to start, this goes on unwatched.
+    crate::node::dds_watch::wait_for_participants(1, Duration::from_secs(10));
     let opts = DdsOptions { goal, ..DdsOptions::new(dds_env) };
     let result = block_on_local(dds::run_episodes(&opts, sim, robot, jobs, on_episode));
     let _ = stop_tx.send(());
