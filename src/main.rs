@@ -864,18 +864,21 @@ fn run(cli: Cli) -> Result<(), String> {
             let json_line = |r: &dfps_nav::replay::Report| {
                 serde_json::to_string(&Out { report: r, timing: &r.timing }).map_err(|e| e.to_string())
             };
-            let policy = dfps_nav::replay::load_model(&model).map_err(|e| e.to_string())?;
-            if let [bag] = a.bags.as_slice() {
-                let r = dfps_nav::replay::run(bag, &policy, &opts).map_err(explain)?;
+            // One bag's report: a JSON line, or the summary and where its files went.
+            let show = |r: &dfps_nav::replay::Report, dir: Option<&std::path::Path>| -> Result<(), String> {
                 if a.json {
-                    println!("{}", json_line(&r)?);
+                    println!("{}", json_line(r)?);
                 } else {
                     print!("{}", r.summary());
-                    if let Some(d) = &a.out {
+                    if let Some(d) = dir {
                         println!("  wrote {}", d.display());
                     }
                 }
-                return Ok(());
+                Ok(())
+            };
+            let policy = dfps_nav::replay::load_model(&model).map_err(|e| e.to_string())?;
+            if let [bag] = a.bags.as_slice() {
+                return show(&dfps_nav::replay::run(bag, &policy, &opts).map_err(explain)?, a.out.as_deref());
             }
             use dfps_nav::replay::batch::{self, BagOutcome};
             let dirs = a.out.as_deref().map(|out| batch::out_dirs(&a.bags, out));
@@ -883,18 +886,12 @@ fn run(cli: Cli) -> Result<(), String> {
             for (i, bag) in a.bags.iter().enumerate() {
                 opts.out_dir = dirs.as_ref().map(|d| d[i].clone());
                 let result = dfps_nav::replay::run(bag, &policy, &opts).map_err(explain);
-                match (&result, a.json) {
-                    (Ok(r), true) => println!("{}", json_line(r)?),
-                    (Err(e), true) => {
+                match &result {
+                    Ok(r) => show(r, opts.out_dir.as_deref())?,
+                    Err(e) if a.json => {
                         println!("{}", serde_json::json!({ "bag": bag.display().to_string(), "error": e }))
                     }
-                    (Ok(r), false) => {
-                        print!("{}", r.summary());
-                        if let Some(d) = &opts.out_dir {
-                            println!("  wrote {}", d.display());
-                        }
-                    }
-                    (Err(e), false) => eprintln!("error: {}: {e}", bag.display()),
+                    Err(e) => eprintln!("error: {}: {e}", bag.display()),
                 }
                 outcomes.push(BagOutcome { bag: bag.clone(), result });
             }

@@ -42,7 +42,7 @@ impl DdsWatch {
         let out = build();
         let (Some(before), Some(after)) = (before, rustdds_threads()) else { return (out, None) };
         let new: BTreeMap<u32, String> = after.into_iter().filter(|(tid, _)| !before.contains_key(tid)).collect();
-        let count = |name: &str| new.values().filter(|n| n.as_str() == name).count();
+        let count = |name| named(&new, name);
         let watch = (new.len() == 2 && count(EVENT_LOOP) == 1 && count(DISCOVERY) == 1)
             .then(|| DdsWatch { threads: new, last_check: Instant::now() });
         (out, watch)
@@ -78,8 +78,7 @@ pub fn wait_for_participants(n: usize, timeout: Duration) -> bool {
     let end = Instant::now() + timeout;
     loop {
         let Some(threads) = rustdds_threads() else { return false };
-        let count = |name: &str| threads.values().filter(|t| t.as_str() == name).count();
-        if count(EVENT_LOOP) >= n && count(DISCOVERY) >= n {
+        if named(&threads, EVENT_LOOP) >= n && named(&threads, DISCOVERY) >= n {
             return true;
         }
         if Instant::now() >= end {
@@ -87,6 +86,11 @@ pub fn wait_for_participants(n: usize, timeout: Duration) -> bool {
         }
         std::thread::sleep(Duration::from_millis(5));
     }
+}
+
+/// How many of `threads` are called `name`.
+fn named(threads: &BTreeMap<u32, String>, name: &str) -> usize {
+    threads.values().filter(|t| t.as_str() == name).count()
 }
 
 /// The process's threads whose names start with "RustDDS", by thread id; `None` without `/proc`.

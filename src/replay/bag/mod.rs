@@ -456,12 +456,7 @@ impl Bag {
             .files
             .iter()
             .zip(self.copies.iter().zip(&self.file_paths))
-            .map(|(f, (copy, path))| {
-                f.source(&wanted).map_err(|e| match copy {
-                    Some(copy) => e.renamed(copy, path),
-                    None => e,
-                })
-            })
+            .map(|(f, (copy, path))| f.source(&wanted).map_err(|e| naming_users_file(e, copy.as_deref(), path)))
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Messages {
             decompress: self.compression == Compression::ZstdMessage,
@@ -474,6 +469,15 @@ impl Bag {
             topic_names: Arc::clone(&self.topic_names),
             failed: false,
         })
+    }
+}
+
+/// `e` naming `path`, the file the user has, where it names `copy`, the decompressed copy read in its place
+/// (`file` mode); `e` itself when nothing was decompressed.
+fn naming_users_file(e: BagError, copy: Option<&Path>, path: &Path) -> BagError {
+    match copy {
+        Some(copy) => e.renamed(copy, path),
+        None => e,
     }
 }
 
@@ -571,10 +575,7 @@ impl Iterator for Messages {
                     Some(Ok(m)) => self.heads[i] = Some(m),
                     Some(Err(e)) => {
                         self.failed = true;
-                        return Some(Err(match &self.copies[i] {
-                            Some(copy) => e.renamed(copy, &self.file_paths[i]),
-                            None => e,
-                        }));
+                        return Some(Err(naming_users_file(e, self.copies[i].as_deref(), &self.file_paths[i])));
                     }
                     None => self.live[i] = false,
                 }
