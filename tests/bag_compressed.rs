@@ -134,6 +134,41 @@ fn damaged_compressed_files_are_errors_or_warnings_naming_the_users_file() {
     assert!(e.to_string().contains(&file.display().to_string()), "{e}");
 }
 
+/// rosbag2 compresses a file-mode split when it closes it, so a recording that was cut off leaves its last
+/// split plain, and a user may decompress one by hand (`zstd -d --rm`). Both read, with a warning.
+#[test]
+fn a_file_mode_split_that_is_not_compressed_reads_as_it_is_with_a_warning() {
+    let want = keys(&all(&Bag::open(fixtures().join("corridor_sqlite3")).unwrap()));
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("bag");
+    copy_dir(&fixtures().join("corridor_sqlite3_zstd_file"), &dir);
+    let listed = dir.join("corridor_sqlite3_zstd_file.db3.zstd");
+    let plain = zstd::stream::decode_all(&fs::read(&listed).unwrap()[..]).unwrap();
+
+    // The listed name, plain contents.
+    fs::write(&listed, &plain).unwrap();
+    let bag = Bag::open(&dir).unwrap();
+    assert_eq!(bag.files(), std::slice::from_ref(&listed));
+    let [w] = bag.warnings() else { panic!("one warning expected: {:?}", bag.warnings()) };
+    assert_eq!(w.path, listed);
+    assert!(w.message.contains("plain sqlite3 file, not zstd"), "{w}");
+    assert!(keys(&all(&bag)) == want);
+
+    // Decompressed by hand: the listed `.zstd` is gone, the plain file has its name less the suffix.
+    let by_hand = dir.join("corridor_sqlite3_zstd_file.db3");
+    fs::rename(&listed, &by_hand).unwrap();
+    let bag = Bag::open(&dir).unwrap();
+    assert_eq!(bag.files(), std::slice::from_ref(&by_hand));
+    let texts: Vec<String> = bag.warnings().iter().map(|w| w.to_string()).collect();
+    assert!(texts.iter().any(|t| t.contains("metadata.yaml") && t.contains("which is missing")), "{texts:?}");
+    assert!(keys(&all(&bag)) == want);
+
+    // Neither name there: still the missing-file error, naming what metadata.yaml lists.
+    fs::remove_file(&by_hand).unwrap();
+    let e = Bag::open(&dir).unwrap_err();
+    assert!(matches!(&e, BagError::MissingFile { path, .. } if *path == listed), "{e}");
+}
+
 #[test]
 fn a_damaged_message_frame_is_an_error_naming_topic_time_and_file() {
     let tmp = tempfile::tempdir().unwrap();
@@ -241,6 +276,9 @@ fn a_file_mode_bag_with_no_usable_tmpdir_says_to_set_tmpdir() {
     let stderr = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
     assert!(stderr.contains("set TMPDIR"), "{stderr}");
+    // It names the bag that needed the space and the directory it could not use, not a read of either.
+    assert!(stderr.contains("corridor_sqlite3_zstd_file") && stderr.contains("does_not_exist"), "{stderr}");
+    assert!(!stderr.contains("I/O error reading"), "{stderr}");
     // A message-mode bag decompresses in memory and needs no TMPDIR.
     let o = std::process::Command::new(env!("CARGO_BIN_EXE_dfps-nav"))
         .args(["replay", "tests/fixtures/bags/corridor_sqlite3_zstd_message"])

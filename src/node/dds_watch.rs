@@ -73,15 +73,16 @@ impl DdsWatch {
 /// Waits up to `timeout` until this process runs at least `n` participants' RustDDS threads (an event loop and
 /// a discovery thread each); whether it does. A caller that builds a second participant beside one another
 /// thread is building waits here first, so that [`DdsWatch::around`] can tell the two apart (`dfps-nav demo`:
-/// the node and the sim-robot). `false` at once without `/proc`.
-pub fn wait_for_participants(n: usize, timeout: Duration) -> bool {
+/// the node and the sim-robot). `false` at once without `/proc`, and as soon as `gave_up()` says so (the
+/// thread that was to build them has ended).
+pub fn wait_for_participants(n: usize, timeout: Duration, gave_up: impl Fn() -> bool) -> bool {
     let end = Instant::now() + timeout;
     loop {
         let Some(threads) = rustdds_threads() else { return false };
         if named(&threads, EVENT_LOOP) >= n && named(&threads, DISCOVERY) >= n {
             return true;
         }
-        if Instant::now() >= end {
+        if Instant::now() >= end || gave_up() {
             return false;
         }
         std::thread::sleep(Duration::from_millis(5));
@@ -163,10 +164,14 @@ mod tests {
             std::thread::sleep(Duration::from_millis(50));
             (fake("RustDDS Participant 2 event loop"), fake("RustDDS discovery thread"))
         });
-        assert!(wait_for_participants(1, Duration::from_secs(10)));
+        assert!(wait_for_participants(1, Duration::from_secs(10), || false));
         let ((a, ah), (b, bh)) = building.join().unwrap();
         drop((a, b));
         ah.join().unwrap();
         bh.join().unwrap();
+        // The builder ended without building: the wait ends then, not at its timeout.
+        let t = Instant::now();
+        assert!(!wait_for_participants(1000, Duration::from_secs(30), || true));
+        assert!(t.elapsed() < Duration::from_secs(10), "gave_up did not end the wait");
     }
 }

@@ -238,8 +238,9 @@ pub fn run_loops(spec: &LoopSpec<'_>, on_episode: impl FnMut(&EpisodeRun)) -> Re
         })
         .map_err(NodeError::Runtime)?;
     // The node's participant first, so that each side can watch its own RustDDS threads (a stop and continue
-    // ends them; `node::dds_watch`). Without `/proc`, or if the node is slow to start, this goes on unwatched.
-    crate::node::dds_watch::wait_for_participants(1, Duration::from_secs(10));
+    // ends them; `node::dds_watch`). Without `/proc`, or if the node is slow to start, this goes on unwatched;
+    // a node that fails at start ends the wait at once, and its error is what the join below reports.
+    crate::node::dds_watch::wait_for_participants(1, Duration::from_secs(10), || node.is_finished());
     let opts = DdsOptions { goal, ..DdsOptions::new(dds_env) };
     let result = block_on_local(dds::run_episodes(&opts, sim, robot, jobs, on_episode));
     let _ = stop_tx.send(());

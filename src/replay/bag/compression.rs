@@ -67,6 +67,12 @@ impl Compression {
     }
 }
 
+/// `bag_0.db3` for `bag_0.db3.zstd` (or `.zst`): the name a split has once decompressed by hand.
+pub(crate) fn uncompressed_name(path: &Path) -> Option<PathBuf> {
+    let ext = path.extension()?;
+    (ext.eq_ignore_ascii_case("zstd") || ext.eq_ignore_ascii_case("zst")).then(|| path.with_extension(""))
+}
+
 /// Whether `path` starts with a zstd frame (a bare `bag_0.db3.zstd` given without its directory).
 pub(crate) fn is_zstd_file(path: &Path) -> Result<bool, BagError> {
     let mut head = [0u8; 4];
@@ -96,15 +102,12 @@ pub(crate) struct Scratch {
 }
 
 impl Scratch {
-    pub(crate) fn new() -> Result<Self, BagError> {
-        let dir = tempfile::Builder::new().prefix("dfps-nav-bag-").tempdir().map_err(|source| BagError::Io {
-            path: std::env::temp_dir(),
-            source: std::io::Error::new(
-                source.kind(),
-                format!(
-                    "cannot create a directory for the decompressed files ({source}); set TMPDIR to a writable one"
-                ),
-            ),
+    /// `bag` is the bag being opened, named in the error so a user knows which input needed the space.
+    pub(crate) fn new(bag: &Path) -> Result<Self, BagError> {
+        let dir = tempfile::Builder::new().prefix("dfps-nav-bag-").tempdir().map_err(|source| BagError::Scratch {
+            bag: bag.to_owned(),
+            tmpdir: std::env::temp_dir(),
+            source,
         })?;
         Ok(Scratch { dir })
     }
@@ -206,7 +209,7 @@ mod tests {
         let junk = src_dir.path().join("junk.zstd");
         std::fs::write(&junk, b"not zstd at all").unwrap();
 
-        let scratch = Scratch::new().unwrap();
+        let scratch = Scratch::new(Path::new("test.bag")).unwrap();
         let (out, warning) = scratch.decompress_file(&whole).unwrap();
         assert_eq!(out.file_name().unwrap(), "bag_0.db3");
         assert!(warning.is_none());

@@ -49,6 +49,18 @@ pub enum BagError {
     /// A bare file that is neither SQLite nor MCAP.
     #[error("`{path}` is neither an SQLite (.db3) nor an MCAP file (its first bytes match neither format)")]
     UnknownFormat { path: PathBuf },
+    /// `file` mode decompresses to a private directory under `$TMPDIR`, and it could not be made.
+    #[error(
+        "`{bag}` is compressed in file mode and must be decompressed to disk first, but no directory could be \
+         made for that under `{tmpdir}`: {source}; set TMPDIR to a writable directory with room for the \
+         uncompressed bag"
+    )]
+    Scratch {
+        bag: PathBuf,
+        tmpdir: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
     /// An I/O error while reading a storage file.
     #[error("I/O error reading `{path}`: {source}")]
     Io {

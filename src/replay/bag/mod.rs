@@ -231,7 +231,7 @@ impl Bag {
     fn open_file(path: &Path) -> Result<Bag, BagError> {
         // A bare `bag_0.db3.zstd` (file mode without its metadata.yaml) is decompressed first.
         let (scratch, compression) = if compression::is_zstd_file(path)? {
-            (Some(Scratch::new()?), Compression::ZstdFile)
+            (Some(Scratch::new(path)?), Compression::ZstdFile)
         } else {
             (None, Compression::None)
         };
@@ -277,7 +277,7 @@ impl Bag {
             meta.compression_mode.as_deref().unwrap_or_default(),
             &meta_path,
         )?;
-        let scratch = if compression == Compression::ZstdFile { Some(Scratch::new()?) } else { None };
+        let scratch = if compression == Compression::ZstdFile { Some(Scratch::new(dir)?) } else { None };
         let storage = match meta.storage_identifier.as_str() {
             "sqlite3" => Storage::Sqlite3,
             "mcap" => Storage::Mcap,
@@ -301,9 +301,25 @@ impl Bag {
         let mut file_paths = Vec::new();
         let mut copies = Vec::new();
         for rel in &meta.relative_file_paths {
-            let path = dir.join(rel);
+            let mut path = dir.join(rel);
             if !path.is_file() {
-                return Err(BagError::MissingFile { path, metadata: meta_path });
+                // `zstd -d --rm bag_0.db3.zstd` leaves `bag_0.db3`: read that in its place.
+                match compression::uncompressed_name(&path)
+                    .filter(|p| compression == Compression::ZstdFile && p.is_file())
+                {
+                    Some(plain) => {
+                        warnings.push(BagWarning {
+                            path: meta_path.clone(),
+                            byte_offset: None,
+                            message: format!(
+                                "it lists `{rel}`, which is missing; reading `{}` in its place",
+                                plain.display()
+                            ),
+                        });
+                        path = plain;
+                    }
+                    None => return Err(BagError::MissingFile { path, metadata: meta_path }),
+                }
             }
             let (file, summary, _, copy) = open_storage(&path, Some(storage), scratch.as_ref())?;
             copies.push(copy);
@@ -497,6 +513,23 @@ fn open_storage(
         let (file, summary) = StorageFile::open(path, storage)?;
         return Ok((file, summary, storage, None));
     };
+    // rosbag2 compresses a split only once it closes it, so the last split of a recording that was cut off
+    // is a plain storage file; so is one a user decompressed by hand. Read such a file as it is, and say so.
+    if !compression::is_zstd_file(path)? {
+        if let Ok(found) = Storage::sniff(path) {
+            let storage = storage.unwrap_or(found);
+            let (file, mut summary) = StorageFile::open(path, storage)?;
+            summary.warnings.push(BagWarning {
+                path: path.to_owned(),
+                byte_offset: None,
+                message: format!(
+                    "the bag is compressed in file mode, but this split is a plain {} file, not zstd: reading it as it is",
+                    found.id()
+                ),
+            });
+            return Ok((file, summary, storage, None));
+        }
+    }
     let (copy, cut) = scratch.decompress_file(path)?;
     // Errors about the copy name the user's file; a cut stream says so first, since that is the cause.
     let unreadable = |e: BagError| match &cut {
