@@ -54,6 +54,10 @@ fn bench_node_runs_both_phases_and_reports_every_figure() {
         assert!(v > 0.0 && v < 1000.0, "{k} = {v}: {r}");
     }
     assert!(num("cpu_percent_one_core") < 100.0, "{r}");
+    // The split by thread adds up, and RustDDS's threads (which handle every datagram) are a part of it.
+    let (node, dds) = (num("cpu_node_thread_percent_one_core"), num("cpu_dds_threads_percent_one_core"));
+    assert!(node > 0.0 && dds > 0.0, "{r}");
+    assert!((node + dds - num("cpu_percent_one_core")).abs() < 1e-9, "{r}");
     let cost = num("bare_wakeup_cost_us");
     assert!(cost > 0.0 && cost < 10_000.0, "bare_wakeup_cost_us = {cost}: {r}");
     let floor = num("cpu_wakeup_floor_percent");

@@ -108,6 +108,13 @@ pub struct BenchResult {
     pub cpu_percent_one_core: f64,
     /// CPU of the node process with no traffic at all (DDS discovery, its timer), % of one core.
     pub cpu_idle_percent_one_core: f64,
+    /// The part of `cpu_percent_one_core` spent on RustDDS's own threads (the participant's event loop,
+    /// which receives and sends every datagram, and discovery), % of one core; `null` where the kernel keeps
+    /// no per-thread `schedstat`.
+    pub cpu_dds_threads_percent_one_core: f64,
+    /// The rest: the node's thread (the control loop, reading the inputs, the planner step, publishing), %
+    /// of one core. This is the part the node's own code decides.
+    pub cpu_node_thread_percent_one_core: f64,
     /// Voluntary context switches per second of all the node's threads over phase 2: how often it
     /// sleeps and wakes, the main cost of an otherwise idle 10 Hz loop (see docs/performance.md).
     pub wakeups_per_s: f64,
@@ -135,7 +142,7 @@ impl BenchResult {
             "scan→cmd_vel latency over {} ticks: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; in-process 10 Hz timer \
              jitter p99 {:.2} ms, {} ticks missed; node process at 10 Hz: cmd_vel {:.2} Hz, period jitter p50 {:.2} / p99 {:.2} / max {:.2} ms \
              (source stamps p99 {:.2} ms; a bare sleep loop p99 {:.2} ms), RSS {:.1} MB \
-             (peak {:.1}), CPU {:.2}% of one core ({:.2}% idle), {:.1} wake-ups/s ({:.1} idle; a bare wake-up costs \
+             (peak {:.1}), CPU {:.2}% of one core ({:.2}% the node's thread, {:.2}% RustDDS's; {:.2}% idle), {:.1} wake-ups/s ({:.1} idle; a bare wake-up costs \
              {:.1} µs here, {:.2}% of the CPU), clean shutdown: {}",
             self.ticks,
             self.tick_latency_us_p50,
@@ -152,6 +159,8 @@ impl BenchResult {
             self.rss_mb,
             self.rss_peak_mb,
             self.cpu_percent_one_core,
+            self.cpu_node_thread_percent_one_core,
+            self.cpu_dds_threads_percent_one_core,
             self.cpu_idle_percent_one_core,
             self.wakeups_per_s,
             self.wakeups_idle_per_s,
@@ -253,6 +262,8 @@ where
         rss_peak_mb: p2.rss_peak_mb,
         cpu_percent_one_core: p2.cpu_percent,
         cpu_idle_percent_one_core: p2.cpu_idle_percent,
+        cpu_dds_threads_percent_one_core: p2.cpu_dds_percent,
+        cpu_node_thread_percent_one_core: p2.cpu_percent - p2.cpu_dds_percent,
         wakeups_per_s: p2.wakeups_per_s,
         wakeups_idle_per_s: p2.wakeups_idle_per_s,
         bare_wakeup_cost_us: p2.bare_wakeup_cost_us,
@@ -319,6 +330,7 @@ struct Phase2 {
     rss_peak_mb: f64,
     cpu_percent: f64,
     cpu_idle_percent: f64,
+    cpu_dds_percent: f64,
     wakeups_per_s: f64,
     wakeups_idle_per_s: f64,
     bare_wakeup_cost_us: f64,
@@ -331,6 +343,8 @@ struct ProcSample {
     /// On-CPU seconds, all threads (the scheduler's nanosecond account, `schedstat`; the tick-sampled
     /// `utime + stime` where that is missing).
     cpu_s: f64,
+    /// On-CPU seconds of the threads RustDDS names `RustDDS …` (NaN without `schedstat`).
+    dds_cpu_s: f64,
     /// Voluntary context switches, all threads: each is one sleep and one wake-up.
     wakeups: u64,
 }
@@ -339,11 +353,16 @@ impl ProcSample {
     fn read(pid: u32) -> Result<ProcSample, BenchError> {
         let fail = || BenchError::Failed(format!("cannot read /proc/{pid} (the node exited?)"));
         let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).map_err(|_| fail())?;
-        let (mut cpu_s, mut wakeups, mut all_schedstat) = (0.0, 0u64, true);
+        let (mut cpu_s, mut dds_cpu_s, mut wakeups, mut all_schedstat) = (0.0, 0.0, 0u64, true);
         for t in tasks.flatten() {
             let dir = t.path();
+            let dds = std::fs::read_to_string(dir.join("comm")).is_ok_and(|c| c.starts_with("RustDDS"));
             match std::fs::read_to_string(dir.join("schedstat")) {
-                Ok(st) => cpu_s += schedstat_run_s(&st).unwrap_or(0.0),
+                Ok(st) => {
+                    let run = schedstat_run_s(&st).unwrap_or(0.0);
+                    cpu_s += run;
+                    dds_cpu_s += if dds { run } else { 0.0 };
+                }
                 Err(_) => all_schedstat = false,
             }
             if let Ok(st) = std::fs::read_to_string(dir.join("status")) {
@@ -356,13 +375,19 @@ impl ProcSample {
         }
         if !all_schedstat {
             cpu_s = cpu_seconds_from_stat(pid).ok_or_else(fail)?;
+            dds_cpu_s = f64::NAN;
         }
-        Ok(ProcSample { cpu_s, wakeups })
+        Ok(ProcSample { cpu_s, dds_cpu_s, wakeups })
     }
 
     /// (CPU in % of one core, wake-ups per second) from `self` to `later`, `secs` apart.
     fn rates(&self, later: &ProcSample, secs: f64) -> (f64, f64) {
         ((later.cpu_s - self.cpu_s) / secs * 100.0, later.wakeups.saturating_sub(self.wakeups) as f64 / secs)
+    }
+
+    /// CPU of RustDDS's threads from `self` to `later`, `secs` apart, in % of one core.
+    fn dds_percent(&self, later: &ProcSample, secs: f64) -> f64 {
+        (later.dds_cpu_s - self.dds_cpu_s) / secs * 100.0
     }
 }
 
@@ -441,12 +466,14 @@ async fn phase2(
         tokio::time::sleep(Duration::from_secs_f64(cfg.jitter_secs)).await;
         let base = baseline.join().unwrap_or_default();
         let wall = t0.elapsed().as_secs_f64();
-        let busy = cpu0.rates(&ProcSample::read(pid)?, wall);
+        let cpu1 = ProcSample::read(pid)?;
+        let busy = cpu0.rates(&cpu1, wall);
+        let dds = cpu0.dds_percent(&cpu1, wall);
         let (rss, peak) =
             rss_mb(pid).ok_or_else(|| BenchError::Failed("cannot read the node's /proc status".into()))?;
         let times: Vec<f64> = cmd.borrow()[n0..].iter().map(|c| c.at.duration_since(t0).as_secs_f64()).collect();
         let src: Vec<f64> = cmd.borrow()[n0..].iter().filter_map(|c| c.source_s).collect();
-        Ok::<_, BenchError>((times, src, base, wall, busy, rss, peak, idle))
+        Ok::<_, BenchError>((times, src, base, wall, busy, dds, rss, peak, idle))
     }
     .await;
     // SIGINT, as Ctrl-C or `ros2 launch` would send.
@@ -458,7 +485,7 @@ async fn phase2(
         .map_err(|e| BenchError::Failed(format!("waiting for the node: {e}")))?;
     harness::wait_until(Duration::from_secs(1), || cmd.borrow().len() > n_before).await;
     let final_zero = cmd.borrow().last().is_some_and(|c| c.v == [0.0, 0.0]) && cmd.borrow().len() > n_before;
-    let (times, src, base, wall, busy, rss, peak, idle) = r?;
+    let (times, src, base, wall, busy, dds, rss, peak, idle) = r?;
     let jit = jitter_ms(&times, 0.1);
     let src_jit = jitter_ms(&src, 0.1);
     Ok(Phase2 {
@@ -473,6 +500,7 @@ async fn phase2(
         rss_peak_mb: peak,
         cpu_percent: busy.0,
         cpu_idle_percent: idle.0,
+        cpu_dds_percent: dds,
         wakeups_per_s: busy.1,
         wakeups_idle_per_s: idle.1,
         bare_wakeup_cost_us: base.cpu_s / base.times_s.len().max(1) as f64 * 1e6,
