@@ -85,6 +85,9 @@ pub enum DemoError {
     /// The node's planner could not be built.
     #[error("local planner node: {0}")]
     Planner(String),
+    /// The node stopped before the first episode without saying why.
+    #[error("the local planner node stopped before the first episode; rerun with RUST_LOG=debug to see why")]
+    NodeEnded,
     /// The node thread panicked.
     #[error("the local planner thread panicked; rerun with RUST_LOG=debug and report the log")]
     NodePanicked,
@@ -241,6 +244,16 @@ pub fn run_loops(spec: &LoopSpec<'_>, on_episode: impl FnMut(&EpisodeRun)) -> Re
     // ends them; `node::dds_watch`). Without `/proc`, or if the node is slow to start, this goes on unwatched;
     // a node that fails at start ends the wait at once, and its error is what the join below reports.
     crate::node::dds_watch::wait_for_participants(1, Duration::from_secs(10), || node.is_finished());
+    if node.is_finished() {
+        // It could not start: its error now, not after the sim-robot has waited for it in vain.
+        return match node.join() {
+            Ok(r) => {
+                r??;
+                Err(DemoError::NodeEnded)
+            }
+            Err(_) => Err(DemoError::NodePanicked),
+        };
+    }
     let opts = DdsOptions { goal, ..DdsOptions::new(dds_env) };
     let result = block_on_local(dds::run_episodes(&opts, sim, robot, jobs, on_episode));
     let _ = stop_tx.send(());
