@@ -358,6 +358,10 @@ struct BenchNodeArgs {
     /// Seconds of the 10 Hz phase (period jitter, CPU, RSS of a separate node process).
     #[arg(long, default_value_t = 60.0, value_parser = positive::<f64>)]
     jitter_secs: f64,
+    /// Rate of /odom and /tf during the 10 Hz phase, Hz (scans stay at 10 Hz). Robots often publish them at
+    /// 30–100 Hz: set yours to see what they cost the node.
+    #[arg(long, default_value_t = 10.0, value_parser = positive::<f64>)]
+    odom_hz: f64,
     /// Policy model; default: a randomly initialised actor written to a temp file.
     #[arg(long)]
     model: Option<PathBuf>,
@@ -599,6 +603,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 ticks: a.ticks,
                 scan_hz: a.scan_hz,
                 jitter_secs: a.jitter_secs,
+                odom_hz: a.odom_hz,
                 model: a.model,
                 domain: a.domain,
             };

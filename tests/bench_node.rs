@@ -20,7 +20,7 @@ fn bench_node_runs_both_phases_and_reports_every_figure() {
     }
     // 20 Hz scans: a debug build keeps up on a loaded CI machine, where 200 Hz may not.
     let out = Command::new(env!("CARGO_BIN_EXE_dfps-nav"))
-        .args(["bench", "node", "--ticks", "60", "--scan-hz", "20", "--jitter-secs", "3"])
+        .args(["bench", "node", "--ticks", "60", "--scan-hz", "20", "--jitter-secs", "3", "--odom-hz", "30"])
         .args(["--domain", &DOMAIN.to_string(), "--json"])
         .output()
         .expect("run dfps-nav bench node");
@@ -45,6 +45,7 @@ fn bench_node_runs_both_phases_and_reports_every_figure() {
     for k in ["period_jitter_ms_p50", "period_jitter_ms_p99", "source_period_jitter_ms_p99"] {
         assert!(num(k) >= 0.0, "{k}: {r}");
     }
+    assert_eq!(num("odom_hz"), 30.0, "{r}");
     let (rss, peak) = (num("rss_mb"), num("rss_peak_mb"));
     assert!(1.0 < rss && rss <= peak && peak < 1000.0, "{r}");
     // CPU and wake-ups are read from /proc: a process that ran 3 s at 10 Hz used some, and far from all,

@@ -76,7 +76,7 @@ fn library_callers_get_the_same_refusals() {
 #[test]
 fn bench_node_settings_are_checked_before_any_dds() {
     use dfps_nav::node::bench::BenchConfig;
-    let ok = BenchConfig { ticks: 10, scan_hz: 200.0, jitter_secs: 5.0, model: None, domain: 76 };
+    let ok = BenchConfig { ticks: 10, scan_hz: 200.0, jitter_secs: 5.0, odom_hz: 10.0, model: None, domain: 76 };
     assert!(ok.validate().is_ok());
     for bad in [
         BenchConfig { ticks: 0, ..ok.clone() },
@@ -84,6 +84,8 @@ fn bench_node_settings_are_checked_before_any_dds() {
         BenchConfig { scan_hz: f64::INFINITY, ..ok.clone() },
         BenchConfig { jitter_secs: f64::NAN, ..ok.clone() },
         BenchConfig { jitter_secs: 0.2, ..ok.clone() },
+        BenchConfig { odom_hz: 0.0, ..ok.clone() },
+        BenchConfig { odom_hz: 5_000.0, ..ok.clone() },
     ] {
         let err = bad.validate().unwrap_err().to_string();
         assert!(!err.is_empty());

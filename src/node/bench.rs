@@ -34,6 +34,9 @@ pub struct BenchConfig {
     pub scan_hz: f64,
     /// Length of phase 2, s.
     pub jitter_secs: f64,
+    /// Rate of `/odom` and `/tf` in phase 2, Hz (scans stay at 10 Hz). 10 by default; robots often publish
+    /// them at 30–100 Hz, and every message costs the node's DDS threads a wake-up.
+    pub odom_hz: f64,
     /// Model file (the caller creates a random one when the user gave none).
     pub model: Option<PathBuf>,
     /// DDS domain.
@@ -48,6 +51,9 @@ impl BenchConfig {
         }
         if !(self.scan_hz.is_finite() && self.scan_hz > 0.0 && self.scan_hz <= 10_000.0) {
             return Err(BenchError::Failed(format!("scan_hz must be in (0, 10000] Hz, got {}", self.scan_hz)));
+        }
+        if !(self.odom_hz.is_finite() && self.odom_hz > 0.0 && self.odom_hz <= 1_000.0) {
+            return Err(BenchError::Failed(format!("odom_hz must be in (0, 1000] Hz, got {}", self.odom_hz)));
         }
         if !(self.jitter_secs.is_finite() && self.jitter_secs >= 1.0 && self.jitter_secs <= 86_400.0) {
             return Err(BenchError::Failed(format!(
@@ -98,6 +104,8 @@ pub struct BenchResult {
     /// thread of the benchmark process, over the same seconds as phase 2, ms. No node can be steadier than
     /// this; on a VM it is often well above the node's 5 ms target.
     pub baseline_sleep_jitter_ms_p99: f64,
+    /// Rate of `/odom` and `/tf` in phase 2, Hz, as configured (scans at 10 Hz).
+    pub odom_hz: f64,
     /// Resident set of the node process at the end of phase 2, MB (target ≤ 30).
     pub rss_mb: f64,
     /// Peak resident set of the node process, MB.
@@ -258,6 +266,7 @@ where
         period_jitter_ms_max: p2.jitter_max,
         source_period_jitter_ms_p99: p2.source_jitter_p99,
         baseline_sleep_jitter_ms_p99: p2.baseline_jitter_p99,
+        odom_hz: cfg.odom_hz,
         rss_mb: p2.rss_mb,
         rss_peak_mb: p2.rss_peak_mb,
         cpu_percent_one_core: p2.cpu_percent,
@@ -455,7 +464,7 @@ async fn phase2(
         let ti = Instant::now();
         tokio::time::sleep(Duration::from_secs(IDLE_SECS)).await;
         let idle = idle0.rates(&ProcSample::read(pid)?, ti.elapsed().as_secs_f64());
-        harness::spawn_robot_at(&mut h, Rc::clone(&world), 10.0)?;
+        harness::spawn_robot_rates(&mut h, Rc::clone(&world), 10.0, cfg.odom_hz)?;
         wait_for_commands(&plan_pub, || cmd.borrow().len(), Duration::from_secs(30)).await?;
         tokio::time::sleep(Duration::from_secs(1)).await;
         let cpu0 = ProcSample::read(pid)?;

@@ -146,6 +146,17 @@ pub fn spawn_robot(node: &mut Node, world: Rc<RefCell<World>>) -> Result<(), Nod
 /// Start the synthetic robot: `/tf_static` once (transient local, before anyone listens: the node must get
 /// it as a late joiner), then at `hz` `/scan` (360 beams, while `scans_on`), `/odom` and `/tf`.
 pub fn spawn_robot_at(node: &mut Node, world: Rc<RefCell<World>>, hz: f64) -> Result<(), NodeError> {
+    spawn_robot_rates(node, world, hz, hz)
+}
+
+/// [`spawn_robot_at`] with `/odom` and `/tf` at their own rate, as on a robot whose base controller and
+/// state estimator publish at 30–100 Hz while the LiDAR runs at 10. Equal rates publish in one burst.
+pub fn spawn_robot_rates(
+    node: &mut Node,
+    world: Rc<RefCell<World>>,
+    scan_hz: f64,
+    odom_hz: f64,
+) -> Result<(), NodeError> {
     let scan_pub = publisher::<msgs::LaserScan>(node, "/scan", qos(false, false, 5))?;
     let odom_pub = publisher::<msgs::Odometry>(node, "/odom", qos(true, false, 10))?;
     let tf_pub = publisher::<msgs::TFMessage>(node, "/tf", qos(true, false, 100))?;
@@ -153,28 +164,42 @@ pub fn spawn_robot_at(node: &mut Node, world: Rc<RefCell<World>>, hz: f64) -> Re
     tf_static_pub
         .publish(Wire(msgs::TFMessage { transforms: vec![tf("base_link", "laser", 0.0, 0.0, wall_stamp())] }))
         .map_err(|e| NodeError::Create { what: "/tf_static sample".into(), reason: format!("{e:?}") })?;
-    tokio::task::spawn_local(async move {
-        let _keep = tf_static_pub;
-        let mut iv = tokio::time::interval(Duration::from_secs_f64(1.0 / hz));
+    let scan_world = Rc::clone(&world);
+    let scans = async move {
+        let mut iv = tokio::time::interval(Duration::from_secs_f64(1.0 / scan_hz));
         loop {
             iv.tick().await;
-            let w = world.borrow().clone();
-            let t = wall_stamp();
-            if w.scans_on {
-                let mut scan = scan_msg(360, w.range);
-                scan.header.stamp = t;
+            let (on, range) = {
+                let w = scan_world.borrow();
+                (w.scans_on, w.range)
+            };
+            if on {
+                let mut scan = scan_msg(360, range);
+                scan.header.stamp = wall_stamp();
                 let _ = scan_pub.publish(Wire(scan));
             }
+        }
+    };
+    let motion = async move {
+        let mut iv = tokio::time::interval(Duration::from_secs_f64(1.0 / odom_hz));
+        loop {
+            iv.tick().await;
+            let pose = world.borrow().pose;
+            let t = wall_stamp();
             let mut odom = msgs::Odometry {
                 header: msgs::Header::new(t, "odom"),
                 child_frame_id: "base_link".into(),
                 ..Default::default()
             };
-            odom.pose.pose.position = msgs::Point { x: w.pose[0], y: w.pose[1], z: 0.0 };
+            odom.pose.pose.position = msgs::Point { x: pose[0], y: pose[1], z: 0.0 };
             let _ = odom_pub.publish(Wire(odom));
-            let tfs = vec![tf("map", "odom", 0.0, 0.0, t), tf("odom", "base_link", w.pose[0], w.pose[1], t)];
+            let tfs = vec![tf("map", "odom", 0.0, 0.0, t), tf("odom", "base_link", pose[0], pose[1], t)];
             let _ = tf_pub.publish(Wire(msgs::TFMessage { transforms: tfs }));
         }
+    };
+    tokio::task::spawn_local(async move {
+        let _keep = tf_static_pub;
+        futures::future::join(scans, motion).await;
     });
     Ok(())
 }
