@@ -242,7 +242,7 @@ pub fn run_loops(spec: &LoopSpec<'_>, on_episode: impl FnMut(&EpisodeRun)) -> Re
         .map_err(NodeError::Runtime)?;
     // The node's participant first, so that each side can watch its own RustDDS threads (a stop and continue
     // ends them; `node::dds_watch`). Without `/proc`, or if the node is slow to start, this goes on unwatched;
-    // a node that fails at start ends the wait at once, and its error is what the join below reports.
+    // a node that fails at start ends the wait at once.
     crate::node::dds_watch::wait_for_participants(1, Duration::from_secs(10), || node.is_finished());
     if node.is_finished() {
         // It could not start: its error now, not after the sim-robot has waited for it in vain.

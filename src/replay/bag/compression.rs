@@ -117,12 +117,7 @@ impl Scratch {
     /// the warning: an MCAP file then reads up to its last whole chunk, as an unfinished recording does.
     pub(crate) fn decompress_file(&self, src: &Path) -> Result<(PathBuf, Option<BagWarning>), BagError> {
         let name = src.file_name().map(Path::new).unwrap_or(Path::new("storage"));
-        let stem = match name.extension() {
-            Some(ext) if ext.eq_ignore_ascii_case("zstd") || ext.eq_ignore_ascii_case("zst") => {
-                name.file_stem().map(PathBuf::from).unwrap_or_else(|| name.to_owned())
-            }
-            _ => PathBuf::from(format!("{}.decompressed", name.display())),
-        };
+        let stem = uncompressed_name(name).unwrap_or_else(|| PathBuf::from(format!("{}.decompressed", name.display())));
         let dst = self.dir.path().join(stem);
         // Writing the copy is what fails on a full disk: say where, and what to do.
         let io_err = |dst: &Path, e: std::io::Error| BagError::Decompress {
