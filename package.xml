@@ -10,8 +10,10 @@
   <maintainer email="dfps-nav@example.invalid">dfps-nav maintainers</maintainer>
   <license>BSD-3-Clause</license>
 
-  <!-- Built by colcon-ros-cargo (`colcon build --packages-select dfps_nav`) or by launch_docs/install.sh. -->
-  <buildtool_depend>ament_cargo</buildtool_depend>
+  <!-- Built by colcon with colcon-ros-cargo and cargo-ament-build (the command is the first one in
+       launch_docs/README.md), or without colcon by launch_docs/install.sh. No buildtool_depend: both are
+       installed with pip and cargo, not from a ROS distribution, so rosdep has no key for them.
+       XML comments must not contain two hyphens in a row: write no command-line options in here. -->
 
   <!-- Runtime: the message packages whose types the node speaks on the wire (no C++ linkage: the node
        serialises them itself), and the launch system for launch/local_planner.launch.py. -->
@@ -20,6 +22,7 @@
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>nav2_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
 

@@ -9,10 +9,11 @@
 #   --target TRIPLE  cross-compile, e.g. aarch64-unknown-linux-gnu for the Jetson Orin Nano
 #   --binary PATH    install this local_planner binary instead of building one
 #
-# Lays out what `ros2 run` / `ros2 launch` look for:
+# Lays out what `ros2 run` / `ros2 launch` look for, as `colcon build` (cargo-ament-build) does:
 #   DIR/lib/dfps_nav/local_planner
 #   DIR/share/ament_index/resource_index/packages/dfps_nav
-#   DIR/share/dfps_nav/{package.xml,launch/,config/,models/}
+#   DIR/share/dfps_nav/package.xml
+#   DIR/share/dfps_nav/{launch/,config/,models/}   the directories of install_to_share in Cargo.toml
 #   DIR/share/dfps_nav/local_setup.sh   (adds DIR to AMENT_PREFIX_PATH)
 # then: . DIR/share/dfps_nav/local_setup.sh && ros2 run dfps_nav local_planner
 set -eu
@@ -28,7 +29,7 @@ while [ $# -gt 0 ]; do
         --distro) distro="$2"; shift 2 ;;
         --target) target="$2"; shift 2 ;;
         --binary) binary="$2"; shift 2 ;;
-        -h|--help) sed -n '2,19p' "$0"; exit 0 ;;
+        -h|--help) sed -n '2,18p' "$0"; exit 0 ;;
         *) echo "install.sh: unknown argument '$1' (see --help)" >&2; exit 2 ;;
     esac
 done
@@ -57,25 +58,26 @@ if [ -z "$binary" ]; then
 fi
 [ -x "$binary" ] || { echo "install.sh: $binary is not an executable; build it first or pass --binary" >&2; exit 1; }
 
+# What goes under share/dfps_nav/: `install_to_share = [...]` of [package.metadata.ros] in Cargo.toml, the one
+# list both this script and cargo-ament-build (colcon build) install; each directory is copied whole to
+# share/dfps_nav/<its last component>/, as cargo-ament-build copies it.
+share_dirs=$(sed -n 's/^install_to_share[[:space:]]*=[[:space:]]*\[\(.*\)\][[:space:]]*$/\1/p' "$here/Cargo.toml" \
+    | tr ',' '\n' | sed -n 's/^[[:space:]]*"\([^"]*\)"[[:space:]]*$/\1/p')
+[ -n "$share_dirs" ] || { echo "install.sh: no install_to_share = [...] line in $here/Cargo.toml" >&2; exit 1; }
+
 share="$prefix/share/dfps_nav"
-mkdir -p "$prefix/lib/dfps_nav" "$prefix/share/ament_index/resource_index/packages" \
-    "$share/launch" "$share/config" "$share/models"
+mkdir -p "$prefix/lib/dfps_nav" "$prefix/share/ament_index/resource_index/packages" "$share"
 cp "$binary" "$prefix/lib/dfps_nav/local_planner"
 chmod 755 "$prefix/lib/dfps_nav/local_planner"
 # The ament index marker: an empty file named after the package.
 : > "$prefix/share/ament_index/resource_index/packages/dfps_nav"
 cp "$here/package.xml" "$share/package.xml"
-cp "$here"/launch_docs/launch/*.launch.py "$share/launch/"
-cp "$here"/launch_docs/config/*.yaml "$share/config/"
-found_model=0
-if [ -d "$here/models" ]; then
-    for m in "$here"/models/*.safetensors; do
-        [ -e "$m" ] || continue
-        cp "$m" "$share/models/"
-        found_model=1
-    done
-fi
-[ "$found_model" = 1 ] || echo "install.sh: warning: no models/*.safetensors to install; set model_path" >&2
+for d in $share_dirs; do
+    [ -d "$here/$d" ] || { echo "install.sh: install_to_share entry '$d' is not a directory of $here" >&2; exit 1; }
+    cp -RL "$here/$d" "$share/"
+done
+[ -f "$share/models/dfps_nav.safetensors" ] \
+    || echo "install.sh: warning: no models/dfps_nav.safetensors installed; set model_path" >&2
 cat > "$share/local_setup.sh" <<SETUP
 # Source to make dfps_nav visible to ros2 run / ros2 launch.
 export AMENT_PREFIX_PATH="$prefix\${AMENT_PREFIX_PATH:+:\$AMENT_PREFIX_PATH}"
