@@ -255,6 +255,11 @@ struct ExportArgs {
     /// Output model file (safetensors), e.g. models/dfps_nav.safetensors.
     #[arg(long)]
     out: PathBuf,
+    /// Export with the symmetrised actor (`true`) or the plain one (`false`) instead of the run config's
+    /// `symmetric_actor`: the weights are the same, the deterministic action averages them over the square's
+    /// 8 symmetries.
+    #[arg(long)]
+    symmetric: Option<bool>,
 }
 
 #[derive(clap::Args)]
@@ -291,6 +296,9 @@ struct BenchInferArgs {
     /// Planner steps timed after a 100 ms sleep each (the node's situation: one step per control period).
     #[arg(long, default_value_t = 50, value_parser = at_least_one::<usize>)]
     sleep_calls: usize,
+    /// Time the symmetrised actor (`true`, 8 passes per decision, as the shipped model runs) or the plain one.
+    #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
+    symmetric: bool,
     /// Print one JSON object.
     #[arg(long)]
     json: bool,
@@ -331,6 +339,10 @@ struct EvalArgs {
     /// `accept_goal_pose` (no global plan) at its `lookahead_distance`, e.g. 0.8
     #[arg(long, value_parser = positive::<f32>)]
     goal_lookahead: Option<f32>,
+    /// Average the actor over the square map's 8 symmetries (`true`) or not (`false`), whatever the model file
+    /// says (its `symmetric_actor`); echoed in the JSON.
+    #[arg(long)]
+    symmetric: Option<bool>,
 }
 
 #[derive(Subcommand)]
@@ -639,8 +651,8 @@ fn run(cli: Cli) -> Result<(), String> {
             }
         }
         Command::Bench(BenchCommand::Infer(a)) => {
-            let r = rl::bench::bench_infer(a.calls);
-            let s = dfps_nav::planner::bench::bench_step(rl::bench::bench_model(), a.calls, a.sleep_calls);
+            let r = rl::bench::bench_infer(a.calls, a.symmetric);
+            let s = dfps_nav::planner::bench::bench_step(rl::bench::bench_model(a.symmetric), a.calls, a.sleep_calls);
             if a.json {
                 let mut v = serde_json::to_value(&r).map_err(|e| e.to_string())?;
                 if let (Some(o), serde_json::Value::Object(extra)) =
@@ -732,7 +744,17 @@ fn run(cli: Cli) -> Result<(), String> {
             let ck_path = a.run.join(rl::train::files::CHECKPOINT);
             let ck = rl::checkpoint::Checkpoint::load(&ck_path).map_err(|e| format!("{}: {e}", ck_path.display()))?;
             let trainer = rl::train::Trainer::from_checkpoint(ck, None, Vec::new()).map_err(|e| e.to_string())?;
-            trainer.policy_model().save(&a.out).map_err(|e| e.to_string())?;
+            let mut model = trainer.policy_model();
+            if let Some(sym) = a.symmetric {
+                if sym && !model.contract.supports_symmetry() {
+                    return Err(format!(
+                        "--symmetric true needs n_beams divisible by 4, got {}",
+                        model.contract.n_beams
+                    ));
+                }
+                model.symmetric = sym;
+            }
+            model.save(&a.out).map_err(|e| e.to_string())?;
             eprintln!("wrote {} ({} env steps)", a.out.display(), trainer.env_steps);
         }
         Command::Plot(a) => {
@@ -767,8 +789,18 @@ fn run(cli: Cli) -> Result<(), String> {
             if a.goal_lookahead.is_some_and(|l| !(l.is_finite() && l > 0.0)) {
                 return Err("--goal-lookahead must be a distance > 0 in metres".into());
             }
-            let r =
-                dfps_nav::eval::evaluate_file(&a.model, &opts).map_err(|e| format!("{}: {e}", a.model.display()))?;
+            let mut model =
+                dfps_nav::model::PolicyModel::load(&a.model).map_err(|e| format!("{}: {e}", a.model.display()))?;
+            if let Some(sym) = a.symmetric {
+                if sym && !model.contract.supports_symmetry() {
+                    return Err(format!(
+                        "--symmetric true needs n_beams divisible by 4; this model has {}",
+                        model.contract.n_beams
+                    ));
+                }
+                model.symmetric = sym;
+            }
+            let r = dfps_nav::eval::evaluate(&model, &opts).map_err(|e| format!("{}: {e}", a.model.display()))?;
             if a.json {
                 println!("{}", serde_json::to_string(&r).map_err(|e| e.to_string())?);
             } else {

@@ -13,12 +13,12 @@ use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use msg_bridge::contract::{ObservationContract, ACT_DIM, CONTRACT_VERSION};
+use msg_bridge::contract::{ActionSquash, ObservationContract, ACT_DIM, CONTRACT_VERSION};
 use ndarray::{Array1, Array2};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use thiserror::Error;
 
-use crate::nn::{Activation, Layer, Mlp, Scratch};
+use crate::nn::{Activation, Layer, Mlp, MlpWork, Scratch};
 
 /// Value of the `format` metadata key.
 pub const FORMAT: &str = "dfps-nav-policy";
@@ -67,6 +67,11 @@ pub mod keys {
     pub const ENV_STEPS: &str = "env_steps";
     /// `git rev-parse HEAD` of the trainer, or `unknown`.
     pub const GIT_COMMIT: &str = "git_commit";
+    /// `clip` or `tanh` (`msg_bridge::ActionSquash`); files written before it existed lack the key and clip.
+    pub const ACTION_SQUASH: &str = "action_squash";
+    /// `true`: the deterministic action averages the actor over the square's 8 symmetries
+    /// ([`super::PolicyModel::symmetric`]); files written before it existed lack the key and do not.
+    pub const SYMMETRIC: &str = "symmetric_actor";
 }
 
 /// Why a model file could not be used. Messages say what to do.
@@ -133,7 +138,8 @@ pub struct ModelInfo {
     pub git_commit: String,
 }
 
-/// A deployable policy: normalise → actor MLP → Gaussian mean, clipped to ±a_max.
+/// A deployable policy: normalise → actor MLP → Gaussian mean (optionally averaged over the square's
+/// symmetries) → the contract's squash to ±a_max.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PolicyModel {
     /// The actor network (`obs_dim → … → 2`).
@@ -151,6 +157,11 @@ pub struct PolicyModel {
     pub log_std: [f32; 2],
     /// The observation/action contract the model was trained with.
     pub contract: ObservationContract,
+    /// Average the actor's mean over the 8 symmetries of the square map (`msg_bridge::Symmetry`): transform the
+    /// observation, run the actor, transform its output back, average. The result commutes exactly with every
+    /// symmetry of the world, which removes the position-dependent bias a single network carries at rest; it
+    /// costs 8 forward passes per decision (`dfps-nav bench infer`).
+    pub symmetric: bool,
     /// Provenance.
     pub info: ModelInfo,
 }
@@ -159,7 +170,12 @@ pub struct PolicyModel {
 #[derive(Debug, Clone)]
 pub struct ActScratch {
     input: Vec<f32>,
+    transformed: Vec<f32>,
     mlp: Scratch,
+    /// The 8 transformed, normalised observations of the symmetrised actor, run as one batch (a matrix
+    /// product is several times cheaper than 8 vector products).
+    batch: Array2<f32>,
+    work: MlpWork,
 }
 
 impl PolicyModel {
@@ -179,21 +195,35 @@ impl PolicyModel {
             norm_eps: 1e-8,
             log_std: [0.0; 2],
             contract,
+            symmetric: false,
             info: ModelInfo::default(),
         }
     }
 
     /// Buffers for [`PolicyModel::act`].
     pub fn scratch(&self) -> ActScratch {
-        ActScratch { input: vec![0.0; self.actor.inputs()], mlp: self.actor.scratch() }
+        let d = self.actor.inputs();
+        let rows = if self.symmetric { msg_bridge::Symmetry::ALL.len() } else { 0 };
+        let mut s = ActScratch {
+            input: vec![0.0; d],
+            transformed: vec![0.0; d],
+            mlp: self.actor.scratch(),
+            batch: Array2::zeros((rows, d)),
+            work: MlpWork::default(),
+        };
+        if self.symmetric {
+            // Shape the work buffers now, so `act` does not allocate.
+            let _ = self.actor.forward(s.batch.view(), &mut s.work);
+        }
+        s
     }
 
-    /// Deterministic action (the Gaussian mean, clipped per axis to ±a_max) for one raw observation laid out
-    /// as in `msg_bridge::contract`. Allocation-free; rejects wrong lengths and non-finite values.
+    /// Deterministic action (the Gaussian mean through the contract's squash, within ±a_max per axis) for one
+    /// raw observation laid out as in `msg_bridge::contract`. Allocation-free; rejects wrong lengths and
+    /// non-finite values.
     pub fn act(&self, obs: &[f32], scratch: &mut ActScratch) -> Result<[f32; 2], ModelError> {
         let m = self.mean(obs, scratch)?;
-        let a = self.contract.a_max;
-        Ok([m[0].clamp(-a, a), m[1].clamp(-a, a)])
+        Ok(self.contract.squash(m))
     }
 
     /// A sample of the Gaussian policy, `mean + σ·z` for standard-normal `z`, clipped like [`PolicyModel::act`]:
@@ -202,33 +232,58 @@ impl PolicyModel {
     /// [`PolicyModel::act`].
     pub fn act_sampled(&self, obs: &[f32], scratch: &mut ActScratch, z: [f32; 2]) -> Result<[f32; 2], ModelError> {
         let m = self.mean(obs, scratch)?;
-        let a = self.contract.a_max;
-        let s = |i: usize| (m[i] + self.log_std[i].exp() * z[i]).clamp(-a, a);
-        Ok([s(0), s(1)])
+        let s = |i: usize| m[i] + self.log_std[i].exp() * z[i];
+        Ok(self.contract.squash([s(0), s(1)]))
     }
 
-    /// The actor's raw output (the Gaussian mean) for one raw observation.
-    fn mean(&self, obs: &[f32], scratch: &mut ActScratch) -> Result<[f32; 2], ModelError> {
+    /// The Gaussian mean for one raw observation: the actor's raw output, or with [`symmetric`](Self::symmetric)
+    /// its average over the 8 symmetries of the square.
+    pub fn mean(&self, obs: &[f32], scratch: &mut ActScratch) -> Result<[f32; 2], ModelError> {
         let d = self.actor.inputs();
         if obs.len() != d {
             return Err(ModelError::ObsLen { got: obs.len(), expected: d });
         }
-        for (i, ((dst, &x), (&m, &v))) in
-            scratch.input.iter_mut().zip(obs).zip(self.obs_mean.iter().zip(&self.obs_var)).enumerate()
-        {
-            if !x.is_finite() {
-                return Err(ModelError::NonFinite { index: i, value: x });
-            }
+        if let Some((i, &x)) = obs.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+            return Err(ModelError::NonFinite { index: i, value: x });
+        }
+        if !self.symmetric {
+            return Ok(self.raw_mean(obs, &mut scratch.input, &mut scratch.mlp));
+        }
+        let ActScratch { transformed, batch, work, .. } = scratch;
+        for (g, mut row) in msg_bridge::Symmetry::ALL.into_iter().zip(batch.rows_mut()) {
+            self.contract.transform_observation(g, obs, transformed);
+            self.normalize_into(transformed, row.as_slice_mut().expect("standard layout"));
+        }
+        let out = self.actor.forward(batch.view(), work);
+        let mut sum = [0.0f32; 2];
+        for (g, m) in msg_bridge::Symmetry::ALL.into_iter().zip(out.rows()) {
+            let m = g.invert([m[0], m[1]]);
+            sum = [sum[0] + m[0], sum[1] + m[1]];
+        }
+        let n = msg_bridge::Symmetry::ALL.len() as f32;
+        Ok([sum[0] / n, sum[1] / n])
+    }
+
+    /// The normaliser: `clip((x − mean)/√(var + eps), ±obs_clip)`.
+    fn normalize_into(&self, obs: &[f32], out: &mut [f32]) {
+        for (dst, (&x, (&m, &v))) in out.iter_mut().zip(obs.iter().zip(self.obs_mean.iter().zip(&self.obs_var))) {
             *dst = ((x - m) / (v + self.norm_eps).sqrt()).clamp(-self.obs_clip, self.obs_clip);
         }
-        let out = self.actor.forward_one(&scratch.input, &mut scratch.mlp);
-        Ok([out[0], out[1]])
+    }
+
+    /// Normalise a checked raw observation into `input` and run the actor once.
+    fn raw_mean(&self, obs: &[f32], input: &mut [f32], mlp: &mut Scratch) -> [f32; 2] {
+        self.normalize_into(obs, input);
+        let out = self.actor.forward_one(input, mlp);
+        [out[0], out[1]]
     }
 
     /// Error unless this model was trained for `expected`.
+    /// The action squash is the model's own (the world does not depend on it), so it is not compared.
     pub fn check_contract(&self, expected: &ObservationContract) -> Result<(), ModelError> {
-        if self.contract != *expected {
-            return Err(ModelError::ContractMismatch { model: self.contract, expected: *expected });
+        let expected = ObservationContract { action_squash: self.contract.action_squash, ..*expected };
+        if self.contract != expected {
+            return Err(ModelError::ContractMismatch { model: self.contract, expected });
         }
         Ok(())
     }
@@ -264,6 +319,8 @@ impl PolicyModel {
             (keys::CONFIG, self.info.config.clone()),
             (keys::ENV_STEPS, self.info.env_steps.to_string()),
             (keys::GIT_COMMIT, self.info.git_commit.clone()),
+            (keys::ACTION_SQUASH, c.action_squash.as_str().to_string()),
+            (keys::SYMMETRIC, self.symmetric.to_string()),
         ]
         .into_iter()
         .map(|(k, v)| (k.to_string(), v))
@@ -351,6 +408,13 @@ impl PolicyModel {
                 .map(|v| num(keys::SCAN_HISTORY, v, path))
                 .transpose()?
                 .unwrap_or(1),
+            // Optional: files from before it existed clip the Gaussian mean.
+            action_squash: match meta.get(keys::ACTION_SQUASH) {
+                None => ActionSquash::Clip,
+                Some(v) => ActionSquash::parse(v).ok_or_else(|| {
+                    invalid(format!("metadata `{}` = {v:?} is not `clip` or `tanh`", keys::ACTION_SQUASH))
+                })?,
+            },
         };
         contract.validate().map_err(|e| invalid(format!("metadata: {e}")))?;
         let obs_dim: usize = num(keys::OBS_DIM, get(keys::OBS_DIM)?, path)?;
@@ -396,12 +460,25 @@ impl PolicyModel {
             norm_eps: num(keys::NORM_EPS, get(keys::NORM_EPS)?, path)?,
             log_std: [ls[0], ls[1]],
             contract,
+            symmetric: match meta.get(keys::SYMMETRIC).map(String::as_str) {
+                None | Some("false") => false,
+                Some("true") => true,
+                Some(v) => {
+                    return Err(invalid(format!("metadata `{}` = {v:?} is not `true` or `false`", keys::SYMMETRIC)))
+                }
+            },
             info: ModelInfo {
                 config: meta.get(keys::CONFIG).cloned().unwrap_or_default(),
                 env_steps: num(keys::ENV_STEPS, get(keys::ENV_STEPS)?, path)?,
                 git_commit: meta.get(keys::GIT_COMMIT).cloned().unwrap_or_default(),
             },
         };
+        if model.symmetric && !model.contract.supports_symmetry() {
+            return Err(invalid(format!(
+                "symmetric_actor needs n_beams divisible by 4 (a quarter turn is a whole number of beams), got {}",
+                model.contract.n_beams
+            )));
+        }
         Ok(model)
     }
 }
@@ -487,8 +564,75 @@ mod tests {
             norm_eps: 1e-8,
             log_std: [-0.5, -0.25],
             contract: c,
+            symmetric: false,
             info: ModelInfo { config: "x = 1\n".into(), env_steps: 1234, git_commit: "abc".into() },
         }
+    }
+
+    #[test]
+    fn squash_and_symmetry_are_recorded_and_read_back_and_old_files_clip() {
+        let dir = tempfile::tempdir().unwrap();
+        let obs: Vec<f32> = (0..184).map(|i| ((i * 7) % 13) as f32 * 0.08).collect();
+        let mut m = model();
+        m.contract.action_squash = ActionSquash::Tanh;
+        m.symmetric = true;
+        let p = dir.path().join("t.safetensors");
+        m.save(&p).unwrap();
+        let back = PolicyModel::load(&p).unwrap();
+        assert_eq!(back, m);
+        let mut sc = back.scratch();
+        let a = back.act(&obs, &mut sc).unwrap();
+        let mu = back.mean(&obs, &mut sc).unwrap();
+        assert_eq!(a, [mu[0].tanh(), mu[1].tanh()]);
+
+        // A file without the keys (every export before them) loads as a clipped, plain Gaussian and acts as
+        // before: the clip of the raw actor output.
+        let plain = model();
+        let bytes = {
+            let p = dir.path().join("p.safetensors");
+            plain.save(&p).unwrap();
+            std::fs::read(&p).unwrap()
+        };
+        let (n, header) = SafeTensors::read_metadata(&bytes).unwrap();
+        let mut meta = header.metadata().clone().unwrap();
+        assert!(meta.remove(keys::ACTION_SQUASH).is_some() && meta.remove(keys::SYMMETRIC).is_some());
+        let mut t = TensorWriter::default();
+        let st = SafeTensors::deserialize(&bytes).unwrap();
+        for (name, view) in st.tensors() {
+            let v: Vec<f32> =
+                view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+            t.add(name, view.shape().to_vec(), &v);
+        }
+        let _ = n;
+        let old = PolicyModel::from_bytes(&t.serialize(meta).unwrap(), Path::new("old")).unwrap();
+        assert_eq!(old, plain);
+        assert_eq!((old.contract.action_squash, old.symmetric), (ActionSquash::Clip, false));
+        let mut sc = old.scratch();
+        let raw = old.mean(&obs, &mut sc).unwrap();
+        assert_eq!(old.act(&obs, &mut sc).unwrap(), [raw[0].clamp(-1.0, 1.0), raw[1].clamp(-1.0, 1.0)]);
+    }
+
+    #[test]
+    fn the_symmetric_actor_commutes_with_every_symmetry_of_the_square() {
+        let mut m = model();
+        m.symmetric = true;
+        let c = m.contract;
+        let obs: Vec<f32> = (0..184).map(|i| ((i * 7) % 13) as f32 * 0.08).collect();
+        let mut sc = m.scratch();
+        let a = m.mean(&obs, &mut sc).unwrap();
+        let mut t = vec![0.0; 184];
+        for g in msg_bridge::Symmetry::ALL {
+            c.transform_observation(g, &obs, &mut t);
+            let b = m.mean(&t, &mut sc).unwrap();
+            let ga = g.apply(a);
+            assert!((b[0] - ga[0]).abs() < 1e-5 && (b[1] - ga[1]).abs() < 1e-5, "{g:?}: {b:?} vs {ga:?}");
+        }
+        // The plain actor does not (so the test can fail).
+        m.symmetric = false;
+        let a = m.mean(&obs, &mut sc).unwrap();
+        c.transform_observation(msg_bridge::Symmetry::ALL[1], &obs, &mut t);
+        let b = m.mean(&t, &mut sc).unwrap();
+        assert!((b[0] - msg_bridge::Symmetry::ALL[1].apply(a)[0]).abs() > 1e-4);
     }
 
     #[test]

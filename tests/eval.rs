@@ -2,7 +2,7 @@
 
 mod common;
 
-use dfps_nav::eval::{evaluate_file, EvalOptions};
+use dfps_nav::eval::{evaluate, evaluate_file, EvalOptions};
 use dfps_nav::sim::Scenario;
 
 fn opts(seed: u64, episodes: usize) -> EvalOptions {
@@ -77,8 +77,9 @@ fn a_wrong_model_file_is_a_clear_error() {
     assert!(missing.contains("nope.safetensors"), "{missing}");
 }
 
-/// The shipped model parks short of the goal on an empty map (a fixed point of its deterministic mean);
-/// `eval` says so in its timeout breakdown, and the planner's stall escape gets it going again.
+/// The shipped weights without the symmetrised actor park short of the goal on an empty map (a fixed point of
+/// the deterministic mean); `eval` says so in its timeout breakdown, and the planner's stall escape gets it going
+/// again.
 #[test]
 fn timeouts_are_broken_down_and_the_stall_escape_gets_a_parked_policy_moving() {
     use dfps_nav::planner::escape::EscapeConfig;
@@ -88,15 +89,17 @@ fn timeouts_are_broken_down_and_the_stall_escape_gets_a_parked_policy_moving() {
     let mut empty = opts(777, 60);
     empty.sim.static_count = Range::new(0, 0);
     empty.sim.trap_count = 0;
-    let mean = evaluate_file(&shipped, &empty).unwrap();
+    let mut plain = dfps_nav::model::PolicyModel::load(&shipped).unwrap();
+    plain.symmetric = false;
+    let mean = evaluate(&plain, &empty).unwrap();
     let t = &mean.timeouts;
     assert!((t.parked + t.confined + t.wandering - mean.metrics.timeout).abs() < 1e-12, "{t:?}");
     assert!(t.parked > 0.0, "the mean policy parks on an empty map: {t:?}");
     assert!(t.parked_goal_distance_median.is_some_and(|d| d > 0.05), "{t:?}");
 
     let escape = EvalOptions { stall_escape: Some(EscapeConfig::default()), ..empty };
-    let a = evaluate_file(&shipped, &escape).unwrap();
-    assert_eq!(a.records, evaluate_file(&shipped, &escape).unwrap().records, "seeded per episode");
+    let a = evaluate(&plain, &escape).unwrap();
+    assert_eq!(a.records, evaluate(&plain, &escape).unwrap().records, "seeded per episode");
     assert_eq!(serde_json::to_value(&a).unwrap()["policy"], "mean + stall escape");
     assert!(
         a.metrics.sr > mean.metrics.sr + 0.1 && a.timeouts.parked < t.parked,

@@ -65,11 +65,61 @@ pub struct ObservationContract {
     /// LiDAR frames in one observation, newest first, one control period apart (1..=[`MAX_SCAN_HISTORY`]).
     /// The paper uses 1; every model exported before this field existed has 1.
     pub scan_history: usize,
+    /// How the policy's raw output (a Gaussian sample in training, its mean on the robot) becomes the executed
+    /// acceleration ([`ActionSquash`]). Every model exported before this field existed uses `clip`.
+    pub action_squash: ActionSquash,
+}
+
+/// The map from the actor's unbounded output `u` to the executed, bounded acceleration `a`.
+///
+/// With `clip` (the paper's, VMAS's `u_range`) the trainer explores with `clip(μ + σz)` but the robot runs
+/// `clip(μ)`: where half the samples saturate, the mean's effective gain differs from the one trained, and
+/// `log π` is that of an action that was never executed. With `tanh` both run the same map, `a_max·tanh(·)`,
+/// which is smooth and one-to-one: the executed action's log-density is the Gaussian one of `u` less the
+/// Jacobian `Σ log(a_max·(1 − tanh²u))`, which does not depend on the policy's parameters, so PPO's ratio and
+/// every imitation loss keep their Gaussian form in `u` (the trainer stores `u`, so a saturated action keeps
+/// a finite log-probability).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ActionSquash {
+    /// `clip(u, ±a_max)` per axis.
+    #[default]
+    Clip,
+    /// `a_max·tanh(u)` per axis (a tanh-squashed Gaussian policy).
+    Tanh,
+}
+
+impl ActionSquash {
+    /// The name in config and model files.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Clip => "clip",
+            Self::Tanh => "tanh",
+        }
+    }
+
+    /// Parse [`as_str`](Self::as_str)'s names.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "clip" => Some(Self::Clip),
+            "tanh" => Some(Self::Tanh),
+            _ => None,
+        }
+    }
 }
 
 impl Default for ObservationContract {
     fn default() -> Self {
-        Self { n_beams: N_BEAMS, lidar_range: 1.0, v_max: 0.5, a_max: 1.0, dt: 0.1, drag: 0.0, scan_history: 1 }
+        Self {
+            n_beams: N_BEAMS,
+            lidar_range: 1.0,
+            v_max: 0.5,
+            a_max: 1.0,
+            dt: 0.1,
+            drag: 0.0,
+            scan_history: 1,
+            action_squash: ActionSquash::Clip,
+        }
     }
 }
 
@@ -101,6 +151,15 @@ impl ObservationContract {
             ));
         }
         Ok(())
+    }
+
+    /// The executed acceleration for the actor's raw output `u` ([`ActionSquash`]): within `±a_max` per axis.
+    pub fn squash(&self, u: [f32; 2]) -> [f32; 2] {
+        let a = self.a_max;
+        match self.action_squash {
+            ActionSquash::Clip => [u[0].clamp(-a, a), u[1].clamp(-a, a)],
+            ActionSquash::Tanh => [a * u[0].tanh(), a * u[1].tanh()],
+        }
     }
 
     /// Length of one observation vector.
@@ -161,6 +220,97 @@ impl ObservationContract {
     pub fn acceleration_to_reach(&self, v: [f32; 2], target: [f32; 2]) -> [f32; 2] {
         let keep = 1.0 - self.drag;
         [(target[0] - keep * v[0]) / self.dt, (target[1] - keep * v[1]) / self.dt]
+    }
+}
+
+/// One of the 8 symmetries of the square map (the dihedral group D4): an optional reflection across the x axis,
+/// `(x, y) → (x, −y)`, then `quarter_turns` counter-clockwise turns of 90°, `(x, y) → (−y, x)`.
+///
+/// The Table I world is square and its generator draws every pose uniformly, so a transformed world is as likely
+/// as the original, and a good policy should commute with these transforms: rotating the world should rotate
+/// its action. Each is a signed permutation of the axes, so it commutes with a per-axis odd squash (`tanh`,
+/// `clip`). The trainer's augmentation and the symmetrised actor (`PolicyModel`) take their transforms from
+/// here, and only from here.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Symmetry {
+    /// Counter-clockwise quarter turns applied after the reflection (0..4).
+    pub quarter_turns: u8,
+    /// Reflect across the x axis first.
+    pub reflect: bool,
+}
+
+impl Symmetry {
+    /// The identity.
+    pub const IDENTITY: Self = Self { quarter_turns: 0, reflect: false };
+
+    /// All 8 elements, the identity first.
+    pub const ALL: [Self; 8] = [
+        Self { quarter_turns: 0, reflect: false },
+        Self { quarter_turns: 1, reflect: false },
+        Self { quarter_turns: 2, reflect: false },
+        Self { quarter_turns: 3, reflect: false },
+        Self { quarter_turns: 0, reflect: true },
+        Self { quarter_turns: 1, reflect: true },
+        Self { quarter_turns: 2, reflect: true },
+        Self { quarter_turns: 3, reflect: true },
+    ];
+
+    /// Transform a planar vector (a position, velocity or acceleration) exactly: only swaps and negations.
+    pub fn apply(self, v: [f32; 2]) -> [f32; 2] {
+        let mut w = if self.reflect { [v[0], -v[1]] } else { v };
+        for _ in 0..self.quarter_turns % 4 {
+            w = [-w[1], w[0]];
+        }
+        w
+    }
+
+    /// The inverse of [`apply`](Self::apply).
+    pub fn invert(self, v: [f32; 2]) -> [f32; 2] {
+        let mut w = v;
+        for _ in 0..self.quarter_turns % 4 {
+            w = [w[1], -w[0]];
+        }
+        if self.reflect {
+            [w[0], -w[1]]
+        } else {
+            w
+        }
+    }
+
+    /// The index of the beam whose range beam `i` reads after the transform, for `n_beams` divisible by 4:
+    /// a turn shifts the scan by `n/4` beams, a reflection reverses its order about beam 0.
+    pub fn source_beam(self, i: usize, n_beams: usize) -> usize {
+        let shift = (self.quarter_turns as usize % 4) * (n_beams / 4);
+        if self.reflect {
+            (shift + n_beams - i % n_beams) % n_beams
+        } else {
+            (i + n_beams - shift) % n_beams
+        }
+    }
+}
+
+impl ObservationContract {
+    /// Whether [`Symmetry`] transforms map the beam grid onto itself (a quarter turn is a whole number of beams).
+    pub fn supports_symmetry(&self) -> bool {
+        self.n_beams % 4 == 0
+    }
+
+    /// The observation of the world transformed by `g`: goal and velocity transformed, each LiDAR frame
+    /// permuted ([`Symmetry::source_beam`]). `obs` and `out` hold [`obs_dim`](Self::obs_dim) values.
+    pub fn transform_observation(&self, g: Symmetry, obs: &[f32], out: &mut [f32]) {
+        assert!(self.supports_symmetry(), "symmetry transforms need n_beams divisible by 4");
+        assert_eq!(obs.len(), self.obs_dim(), "obs must have obs_dim entries");
+        assert_eq!(out.len(), self.obs_dim(), "out must have obs_dim entries");
+        let goal = g.apply([obs[GOAL_OFFSET], obs[GOAL_OFFSET + 1]]);
+        let vel = g.apply([obs[VEL_OFFSET], obs[VEL_OFFSET + 1]]);
+        out[GOAL_OFFSET..GOAL_OFFSET + GOAL_DIM].copy_from_slice(&goal);
+        out[VEL_OFFSET..VEL_OFFSET + VEL_DIM].copy_from_slice(&vel);
+        let n = self.n_beams;
+        for (src, dst) in obs[LIDAR_OFFSET..].chunks_exact(n).zip(out[LIDAR_OFFSET..].chunks_exact_mut(n)) {
+            for (i, d) in dst.iter_mut().enumerate() {
+                *d = src[g.source_beam(i, n)];
+            }
+        }
     }
 }
 
@@ -253,6 +403,68 @@ mod tests {
         ] {
             let e = bad.validate().unwrap_err();
             assert!(e.contains(field), "{field}: {e}");
+        }
+    }
+
+    #[test]
+    fn symmetries_form_the_group_of_the_square() {
+        let v = [0.3f32, -0.7];
+        let mut images = Vec::new();
+        for g in Symmetry::ALL {
+            assert_eq!(g.invert(g.apply(v)), v, "{g:?}");
+            // A transform preserves length and maps the beam grid onto itself, one to one.
+            let mut seen = [false; 180];
+            for i in 0..180 {
+                seen[g.source_beam(i, 180)] = true;
+            }
+            assert!(seen.iter().all(|&s| s), "{g:?}");
+            images.push(g.apply(v));
+        }
+        images.sort_by(|a, b| a.partial_cmp(b).unwrap());
+        images.dedup();
+        assert_eq!(images.len(), 8, "the 8 elements are distinct");
+        // A quarter turn is a 45-beam shift; a reflection keeps beam 0 and reverses the rest.
+        let q = Symmetry { quarter_turns: 1, reflect: false };
+        assert_eq!((q.source_beam(45, 180), q.source_beam(0, 180)), (0, 135));
+        let f = Symmetry { quarter_turns: 0, reflect: true };
+        assert_eq!((f.source_beam(0, 180), f.source_beam(1, 180), f.source_beam(90, 180)), (0, 179, 90));
+        assert_eq!(q.apply([1.0, 0.0]), [0.0, 1.0]);
+        assert_eq!(f.apply([0.0, 1.0]), [0.0, -1.0]);
+    }
+
+    #[test]
+    fn a_point_seen_by_a_beam_is_seen_by_the_transformed_beam() {
+        let c = ObservationContract { scan_history: 2, ..Default::default() };
+        let mut obs = vec![1.0f32; c.obs_dim()];
+        obs[..4].copy_from_slice(&[0.4, 0.1, -0.2, 0.3]);
+        obs[4 + 10] = 0.5; // an object at 20° in the newest frame
+        obs[4 + 180 + 100] = 0.25; // and at 200° in the older one
+        for g in Symmetry::ALL {
+            let mut out = vec![0.0; c.obs_dim()];
+            c.transform_observation(g, &obs, &mut out);
+            assert_eq!(&out[..2], &g.apply([0.4, 0.1]));
+            assert_eq!(&out[2..4], &g.apply([-0.2, 0.3]));
+            // Where the object went: the beam whose angle is the image of 20°.
+            let dir = |deg: f32| [deg.to_radians().cos(), deg.to_radians().sin()];
+            let img = |deg: f32| {
+                let d = g.apply(dir(deg));
+                (d[1].atan2(d[0]).to_degrees().rem_euclid(360.0) / 2.0).round() as usize % 180
+            };
+            assert_eq!(out[4 + img(20.0)], 0.5, "{g:?}");
+            assert_eq!(out[4 + 180 + img(200.0)], 0.25, "{g:?}");
+            assert_eq!(out.iter().filter(|&&x| x == 1.0).count(), obs.iter().filter(|&&x| x == 1.0).count());
+        }
+    }
+
+    #[test]
+    fn the_squash_keeps_actions_within_a_max() {
+        let clip = ObservationContract::default();
+        let tanh = ObservationContract { action_squash: ActionSquash::Tanh, a_max: 2.0, ..Default::default() };
+        assert_eq!(clip.squash([3.0, -0.5]), [1.0, -0.5]);
+        let a = tanh.squash([50.0, -0.5]);
+        assert!(a[0] <= 2.0 && (a[1] - 2.0 * (-0.5f32).tanh()).abs() < 1e-7, "{a:?}");
+        for s in [ActionSquash::Clip, ActionSquash::Tanh] {
+            assert_eq!(ActionSquash::parse(s.as_str()), Some(s));
         }
     }
 

@@ -56,4 +56,4 @@ pub mod path;
 pub mod scan;
 pub mod tf;
 
-pub use contract::{FrameStack, ObservationContract};
+pub use contract::{ActionSquash, FrameStack, ObservationContract, Symmetry};

@@ -114,6 +114,10 @@ pub struct EvalReport {
     /// `"mean"` (the deterministic policy, the paper's and the node's default), `"mean + stall escape"`
     /// (`--stall-escape`) or `"sampled"` (`--stochastic`).
     pub policy: &'static str,
+    /// Whether the actor was averaged over the square's 8 symmetries (`PolicyModel::symmetric`).
+    pub symmetric_actor: bool,
+    /// How the executed action is bounded: `clip` or `tanh` (the model's `action_squash`).
+    pub action_squash: &'static str,
     /// How the timeouts ended: parked, confined (circling or dithering) or wandering.
     pub timeouts: TimeoutBreakdown,
     /// What the collisions were with: wall, static disc, trap bar, or a moving disc (driven into, or run down).
@@ -226,6 +230,8 @@ pub fn evaluate(model: &PolicyModel, opts: &EvalOptions) -> Result<EvalReport, E
             (false, true) => "mean + stall escape",
             (false, false) => "mean",
         },
+        symmetric_actor: model.symmetric,
+        action_squash: model.contract.action_squash.as_str(),
         timeouts: metrics::timeout_breakdown(&timeouts, records.len()),
         collisions: metrics::collision_breakdown(&collisions, records.len()),
         records,

@@ -72,9 +72,10 @@ pub fn bench_train(cfg: TrainConfig, iterations: usize) -> Result<TrainBench, Tr
     })
 }
 
-/// The paper-sized actor (`184 → 256 → 256 → 128 → 2`, tanh) with fixed random weights, as benchmarked.
-pub fn bench_model() -> PolicyModel {
-    PolicyModel::random(0, 0.01)
+/// The paper-sized actor (`184 → 256 → 256 → 128 → 2`, tanh) with fixed random weights, as benchmarked;
+/// `symmetric`: averaged over the square's 8 symmetries (`PolicyModel::symmetric`), as the shipped model is.
+pub fn bench_model(symmetric: bool) -> PolicyModel {
+    PolicyModel { symmetric, ..PolicyModel::random(0, 0.01) }
 }
 
 /// Result of `bench infer`.
@@ -88,12 +89,14 @@ pub struct InferBench {
     pub calls: usize,
     /// Actor widths.
     pub layer_sizes: Vec<usize>,
+    /// Whether `act` averaged the actor over the 8 symmetries (8 passes).
+    pub symmetric_actor: bool,
 }
 
 /// Batch-1 latency of the paper's actor (`184 → 256 → 256 → 128 → 2`, tanh) through `PolicyModel::act`,
 /// on the calling thread.
-pub fn bench_infer(calls: usize) -> InferBench {
-    let model = bench_model();
+pub fn bench_infer(calls: usize, symmetric: bool) -> InferBench {
+    let model = bench_model(symmetric);
     let c = model.contract;
     let mut s = model.scratch();
     let obs: Vec<f32> = (0..c.obs_dim()).map(|i| ((i * 37 % 101) as f32) / 101.0).collect();
@@ -109,5 +112,11 @@ pub fn bench_infer(calls: usize) -> InferBench {
         .collect();
     us.sort_by(|a, b| a.total_cmp(b));
     let q = |p: f64| us[((us.len() - 1) as f64 * p).round() as usize];
-    InferBench { infer_us_p50: q(0.5), infer_us_p99: q(0.99), calls: us.len(), layer_sizes: model.actor.sizes() }
+    InferBench {
+        infer_us_p50: q(0.5),
+        infer_us_p99: q(0.99),
+        calls: us.len(),
+        layer_sizes: model.actor.sizes(),
+        symmetric_actor: model.symmetric,
+    }
 }

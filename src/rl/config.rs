@@ -185,6 +185,14 @@ pub struct TrainConfig {
     /// With `init_from`: keep the checkpoint's log σ instead of starting from `init_log_std`, so the warm
     /// start explores as the checkpoint's run did.
     pub keep_log_std: bool,
+    /// Export the policy with the symmetrised actor (`PolicyModel::symmetric`, not in the paper): the robot's
+    /// deterministic action averages the actor over the square's 8 symmetries. Training itself is unchanged;
+    /// the periodic evaluation scores the symmetrised policy.
+    pub symmetric_actor: bool,
+    /// Augment the PSIL/FAL/SIL batches with the square's 8 symmetries (not in the paper): each stored sample is
+    /// seen under a random rotation/reflection of the map (`rl::ppo::augment_by_symmetry`). PPO's rollout
+    /// samples are not transformed (its ratio would be wrong for them).
+    pub symmetry_augment: bool,
     /// Simulator settings (defaults: paper Table I).
     pub sim: SimConfig,
 }
@@ -215,6 +223,8 @@ impl Default for TrainConfig {
             init_log_std: 0.0,
             final_log_std: None,
             keep_log_std: false,
+            symmetric_actor: false,
+            symmetry_augment: false,
             obs_clip: 10.0,
             stats_window: 500,
             checkpoint_every: 10,
@@ -331,6 +341,12 @@ impl TrainConfig {
         }
         if !self.init_log_std.is_finite() || self.final_log_std.is_some_and(|v| !v.is_finite()) {
             return bad("init_log_std and final_log_std must be finite".into());
+        }
+        if (self.symmetric_actor || self.symmetry_augment) && !self.sim.contract.supports_symmetry() {
+            return bad(format!(
+                "symmetric_actor and symmetry_augment need sim.contract.n_beams divisible by 4, got {}",
+                self.sim.contract.n_beams
+            ));
         }
         if self.keep_log_std && self.final_log_std.is_some() {
             return bad("keep_log_std keeps the init_from checkpoint's log σ: leave final_log_std unset (a σ \

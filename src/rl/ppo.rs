@@ -5,8 +5,10 @@
 use ndarray::{s, Array1, Array2, ArrayView1, ArrayView2};
 use rand::seq::SliceRandom;
 
+use msg_bridge::{ActionSquash, ObservationContract, Symmetry};
+
 use super::config::TrainConfig;
-use super::experience::{ExperienceModule, TrainRng};
+use super::experience::{ExperienceBatch, ExperienceModule, TrainRng};
 use super::gae::normalize_advantages;
 use super::gaussian::{self, HeadGrad};
 use super::normalizer::RunningNorm;
@@ -65,12 +67,34 @@ pub fn ppo_clip_term(
     (loss * inv_n, g, ClipStats { clip_frac: clipped as f64 * inv_n, approx_kl: kl * inv_n })
 }
 
-/// Entropy term as a loss, `−H(π)` (so a positive coefficient is a bonus). The state-independent log-std
-/// makes it independent of the mean: `∂/∂logσ_j = −1`.
-pub fn entropy_term(log_std: [f32; 2], n: usize) -> (f64, HeadGrad) {
+/// Entropy term as a loss, `−H(π)` averaged over the minibatch (so a positive coefficient is a bonus), of the
+/// executed action's distribution. For the clipped Gaussian (`ActionSquash::Clip`) that is the Gaussian's
+/// entropy, as in CleanRL: the state-independent log-std makes it independent of the mean,
+/// `∂/∂logσ_j = −1`. For `tanh` it is the squashed distribution's ([`gaussian::squashed_entropy_1d`]), which
+/// depends on each sample's mean.
+pub fn entropy_term(mean: ArrayView2<'_, f32>, log_std: [f32; 2], squash: ActionSquash, a_max: f32) -> (f64, HeadGrad) {
+    let n = mean.nrows();
     let mut g = HeadGrad::zeros(n);
-    g.d_log_std = [-1.0, -1.0];
-    (-gaussian::entropy(&log_std), g)
+    match squash {
+        ActionSquash::Clip => {
+            g.d_log_std = [-1.0, -1.0];
+            (-gaussian::entropy(&log_std), g)
+        }
+        ActionSquash::Tanh => {
+            let inv_n = 1.0 / n.max(1) as f64;
+            let mut h = 0.0;
+            for i in 0..n {
+                for j in 0..2 {
+                    let (hj, dm, dls) =
+                        gaussian::squashed_entropy_1d(mean[[i, j]] as f64, log_std[j] as f64, a_max as f64);
+                    h += hj * inv_n;
+                    g.d_mean[[i, j]] = (-dm * inv_n) as f32;
+                    g.d_log_std[j] -= dls * inv_n;
+                }
+            }
+            (-h, g)
+        }
+    }
 }
 
 /// Critic loss (Eq. 10), `½·(1/n) Σ (V − R)²`, and its gradient `(V − R)/n` per sample.
@@ -165,11 +189,37 @@ pub struct UpdateWork {
     /// Second actor work/gradient set: large module batches are split over two threads.
     ext_work: MlpWork,
     ext_grads: Vec<Layer>,
+    /// One module's own actor gradient, kept apart to measure its norm before it joins `actor_grads`.
+    mod_grads: Vec<Layer>,
 }
 
 /// Module batches at least this large are split in two halves run on two threads (forward and backward);
 /// below it the thread hand-off costs more than it saves.
 const SPLIT_MIN_ROWS: usize = 2048;
+
+/// The square's symmetry as data augmentation for the imitation terms (`symmetry_augment`): each sample of a
+/// PSIL/FAL/SIL batch is replaced by its image under one of the 8 symmetries, drawn uniformly
+/// (`msg_bridge::Symmetry`): the observation transformed, the stored action `u` with it. In the symmetric Table I
+/// world the image is an equally valid experience (the squash is odd per axis, so the executed action
+/// transforms the same way, and the value and return are unchanged). PPO's own samples stay as collected:
+/// its ratio needs `π_old(g·a | g·o)`, which equals the stored `π_old(a | o)` only for an equivariant policy.
+fn augment_by_symmetry(batch: &mut ExperienceBatch, contract: &ObservationContract, rng: &mut TrainRng) {
+    use rand::Rng;
+    let mut row = vec![0.0f32; batch.obs.ncols()];
+    for i in 0..batch.len() {
+        let g = Symmetry::ALL[rng.random_range(0..Symmetry::ALL.len())];
+        if g == Symmetry::IDENTITY {
+            continue;
+        }
+        let mut o = batch.obs.row_mut(i);
+        let src = o.as_slice().expect("standard layout");
+        contract.transform_observation(g, src, &mut row);
+        o.as_slice_mut().expect("standard layout").copy_from_slice(&row);
+        let a = g.apply([batch.actions[[i, 0]], batch.actions[[i, 1]]]);
+        batch.actions[[i, 0]] = a[0];
+        batch.actions[[i, 1]] = a[1];
+    }
+}
 
 /// Accumulates the weighted head gradient of all terms on one batch.
 fn add_head(dst_mean: &mut Array2<f32>, dst_ls: &mut [f64; 2], g: &HeadGrad, w: f64) {
@@ -267,7 +317,8 @@ fn minibatch_step(
             let mean = actor.forward(mb_obs.view(), actor_work);
             let (l_clip, g_clip, cs) =
                 ppo_clip_term(mean, log_std, mb_act.view(), mb_logp, mb_adv, cfg.clip_eps as f64);
-            let (l_ent, g_ent) = entropy_term(log_std, m);
+            let c = &cfg.sim.contract;
+            let (l_ent, g_ent) = entropy_term(mean, log_std, c.action_squash, c.a_max);
             let mut d_mean = Array2::<f32>::zeros((m, 2));
             add_head(&mut d_mean, &mut d_ls, &g_clip, 1.0);
             if cfg.ent_coef != 0.0 {
@@ -287,6 +338,9 @@ fn minibatch_step(
     );
     st.add("policy", l_clip);
     st.add("entropy", -l_ent);
+    // Per-term actor gradient norms (network weights, as each term enters Eq. 9 with its coefficient):
+    // PPO's clip and entropy here, each module's below. They say which term steers the actor.
+    st.add("grad_norm_ppo", nn::global_norm(&nn::layer_tensors(&w.actor_grads)));
     st.add("value", l_v);
     st.clip_frac += cs.clip_frac;
     st.approx_kl += cs.approx_kl;
@@ -298,9 +352,12 @@ fn minibatch_step(
             continue;
         }
         let n_req = module.batch_size().unwrap_or(cfg.minibatch_size);
-        let Some(batch) = module.sample(n_req, rng) else {
+        let Some(mut batch) = module.sample(n_req, rng) else {
             continue;
         };
+        if cfg.symmetry_augment {
+            augment_by_symmetry(&mut batch, &cfg.sim.contract, rng);
+        }
         if batch.is_empty() {
             continue;
         }
@@ -334,25 +391,34 @@ fn minibatch_step(
         let mut dm = Array2::<f32>::zeros((bn, 2));
         add_head(&mut dm, &mut d_ls, &ml.head, weight);
         {
-            let UpdateWork { actor_work, ext_work, ext_obs, actor_grads, ext_grads, .. } = &mut *w;
+            let UpdateWork { actor_work, ext_work, ext_obs, actor_grads, ext_grads, mod_grads, .. } = &mut *w;
             let (x0, x1) = (ext_obs.slice(s![..split, ..]), ext_obs.slice(s![split.., ..]));
             let (d0, d1) = (dm.slice(s![..split, ..]), dm.slice(s![split.., ..]));
+            if mod_grads.is_empty() {
+                *mod_grads = actor.zeros_like();
+            }
             if split < bn {
                 if ext_grads.is_empty() {
                     *ext_grads = actor.zeros_like();
                 }
                 rayon::join(
-                    || actor.backward(x0, d0, actor_work, actor_grads),
+                    || actor.backward(x0, d0, actor_work, mod_grads),
                     || actor.backward(x1, d1, ext_work, ext_grads),
                 );
-                for (g, e) in actor_grads.iter_mut().zip(ext_grads.iter_mut()) {
+                for (g, e) in mod_grads.iter_mut().zip(ext_grads.iter_mut()) {
                     g.w += &e.w;
                     g.b += &e.b;
                 }
                 nn::zero_grads(ext_grads);
             } else {
-                actor.backward(x0, d0, actor_work, actor_grads);
+                actor.backward(x0, d0, actor_work, mod_grads);
             }
+            st.add(&format!("grad_norm_{}", module.name()), nn::global_norm(&nn::layer_tensors(mod_grads)));
+            for (g, e) in actor_grads.iter_mut().zip(mod_grads.iter_mut()) {
+                g.w += &e.w;
+                g.b += &e.b;
+            }
+            nn::zero_grads(mod_grads);
         }
         if let Some(dvm) = ml.d_value.as_ref().filter(|_| values.is_some()) {
             let dv2 = (dvm * weight as f32).insert_axis(ndarray::Axis(1));
@@ -465,7 +531,10 @@ mod tests {
     #[test]
     fn entropy_gradient_matches_finite_differences() {
         let mean = Array2::<f32>::zeros((3, 2));
-        fd_check_head(|m, ls| entropy_term(ls, m.nrows()), mean, [0.3, -0.6]);
+        fd_check_head(|m, ls| entropy_term(m.view(), ls, ActionSquash::Clip, 1.0), mean.clone(), [0.3, -0.6]);
+        // The squashed distribution's entropy depends on each sample's mean as well.
+        let big = Array2::from_shape_vec((3, 2), vec![0.5, -1.2, 2.0, 0.1, -0.3, 1.5]).unwrap();
+        fd_check_head(|m, ls| entropy_term(m.view(), ls, ActionSquash::Tanh, 1.0), big, [0.3, -0.6]);
     }
 
     #[test]

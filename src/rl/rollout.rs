@@ -24,7 +24,8 @@ pub struct RolloutBuffer {
     pub num_envs: usize,
     /// Normalised observations (as the policy saw them), `n × obs_dim`.
     pub obs: Array2<f32>,
-    /// Sampled (unclipped) actions, `n × 2`.
+    /// Sampled actions before the contract's squash (`u`, unclipped), `n × 2`: their Gaussian log-prob is
+    /// the policy's, and a saturated executed action keeps a finite one.
     pub actions: Array2<f32>,
     /// `log π_old(a|s)` of each action.
     pub logp: Vec<f32>,
@@ -280,9 +281,10 @@ impl Collector {
         let t = &mut self.trajs[e];
         t.clear();
         let mut o = vec![0.0f32; d];
+        let contract = self.base_cfg.contract;
         for a in actions.chunks_exact(2) {
             env.observe(&mut o);
-            let r = env.step([a[0], a[1]]);
+            let r = env.step(contract.squash([a[0], a[1]]));
             t.push(&o, a, r.reward, r.velocity);
         }
         env.observe(&mut self.obs[e * d..(e + 1) * d]);
@@ -293,6 +295,8 @@ impl Collector {
     fn step_all(&mut self, actions: &[f32]) -> Result<(), SimError> {
         let d = self.obs_dim;
         let (level, level_cfg) = (self.level, &self.level_cfg);
+        // The buffer keeps the policy's raw sample u; the robot executes the contract's squash of it.
+        let contract = self.base_cfg.contract;
         self.envs
             .par_iter_mut()
             .zip(self.obs.par_chunks_mut(d))
@@ -302,7 +306,7 @@ impl Collector {
             .zip(actions.par_chunks(2))
             .with_min_len(8)
             .for_each(|(((((env, obs), fin), slot), env_level), a)| {
-                let r = env.step([a[0], a[1]]);
+                let r = env.step(contract.squash([a[0], a[1]]));
                 *slot = Slot {
                     reward: r.reward,
                     terminated: r.terminated,

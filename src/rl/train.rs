@@ -20,7 +20,7 @@ use super::normalizer::{RunningNorm, NORM_EPS};
 use super::ppo::{update, Agent, UpdateStats, UpdateWork};
 use super::rollout::{Collector, RolloutBuffer};
 use crate::model::{ModelError, ModelInfo, PolicyModel};
-use crate::sim::{Outcome, SimError};
+use crate::sim::{Outcome, SimConfig, SimError};
 
 /// Training errors.
 #[derive(Debug, Error)]
@@ -170,6 +170,7 @@ impl Trainer {
             norm_eps: NORM_EPS,
             log_std: self.agent.log_std,
             contract: self.cfg.sim.contract,
+            symmetric: self.cfg.symmetric_actor,
             info: ModelInfo { config: self.cfg.to_toml(), env_steps: self.env_steps, git_commit: git_commit() },
         }
     }
@@ -459,6 +460,9 @@ fn metrics_header(modules: &[Box<dyn ExperienceModule>]) -> String {
     // (and `truncate_metrics` names them there).
     h.push("curriculum_level".to_string());
     h.extend(EVAL_COLUMNS.iter().map(|s| s.to_string()));
+    // Appended after the columns of older builds, for the same reason.
+    h.push("grad_norm_ppo".to_string());
+    h.extend(modules.iter().map(|m| format!("grad_norm_{}", m.name())));
     h.join(",")
 }
 
@@ -471,7 +475,8 @@ fn periodic_eval(t: &Trainer, policy: &PolicyModel) -> Result<crate::eval::Metri
         scenario: t.cfg.scenario,
         episodes: t.cfg.eval_episodes,
         seed: t.cfg.eval_seed,
-        sim: t.cfg.sim.clone(),
+        // Evaluation worlds are the paper's: no near-goal starts.
+        sim: SimConfig { near_goal_start_fraction: 0.0, ..t.cfg.sim.clone() },
         ..Default::default()
     };
     let r = crate::eval::evaluate(policy, &opts)
@@ -511,6 +516,8 @@ fn metrics_row(t: &Trainer, r: &IterationReport, eval: Option<&crate::eval::Metr
         Some(m) => v.extend([m.sr, m.cr, m.timeout, m.spl].iter().map(|x| format!("{x:.6}"))),
         None => v.extend(EVAL_COLUMNS.iter().map(|_| String::new())),
     }
+    v.push(format!("{:.6}", u.term("grad_norm_ppo").unwrap_or(f64::NAN)));
+    v.extend(t.modules.iter().map(|m| format!("{:.6}", u.term(&format!("grad_norm_{}", m.name())).unwrap_or(0.0))));
     v.join(",")
 }
 

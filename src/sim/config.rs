@@ -181,6 +181,13 @@ pub struct SimConfig {
     pub max_world_attempts: u32,
     /// Start/goal samples tried per world before the world is rejected.
     pub max_spawn_samples: u32,
+    /// Fraction of episodes (not in the paper; 0 = off, the paper's setting) whose goal is drawn only
+    /// `near_goal_start_distance` from the start, the robot at rest there. A sampled policy almost never rests
+    /// near the goal, so without these the mean action at rest beside the goal is never trained; the trainer
+    /// uses them, evaluations never do.
+    pub near_goal_start_fraction: f32,
+    /// Start–goal distance of those episodes, in metres (0.1–0.4).
+    pub near_goal_start_distance: Range<f32>,
     /// Beam count, LiDAR range, v_max, a_max and dt: the observation contract shared with the robot.
     pub contract: ObservationContract,
     /// The reward.
@@ -208,6 +215,8 @@ impl Default for SimConfig {
             grid_resolution: 0.05,
             max_world_attempts: 1000,
             max_spawn_samples: 200,
+            near_goal_start_fraction: 0.0,
+            near_goal_start_distance: Range::new(0.1, 0.4),
             contract: ObservationContract::default(),
             reward: RewardConfig::default(),
         }
@@ -241,6 +250,13 @@ impl SimConfig {
             }
         };
         self.contract.validate()?;
+        if !(0.0..=1.0).contains(&self.near_goal_start_fraction) {
+            return Err(format!("near_goal_start_fraction must be in [0, 1], got {}", self.near_goal_start_fraction));
+        }
+        let ng = self.near_goal_start_distance;
+        if !(ng.lo > 0.0 && ng.lo <= ng.hi && ng.hi.is_finite()) {
+            return Err(format!("near_goal_start_distance must be 0 < lo ≤ hi, got {}–{}", ng.lo, ng.hi));
+        }
         pos("map_half_size", h)?;
         pos("agent_radius", self.agent_radius)?;
         pos("trap_thickness", self.trap_thickness)?;

@@ -114,6 +114,10 @@ impl World {
     pub fn generate_counted(cfg: &SimConfig, scenario: Scenario, rng: &mut impl Rng) -> Result<(World, u32), SimError> {
         let h = cfg.map_half_size;
         let mut grid = OccupancyGrid::new(h, cfg.grid_resolution);
+        // A near-goal episode (training only): the goal a short way from the start in a random direction.
+        // Drawn once per episode, not per attempt, so rejected worlds do not skew the fraction; and only when
+        // the fraction is set, so the paper's worlds are unchanged draw for draw.
+        let near = cfg.near_goal_start_fraction > 0.0 && rng.random::<f32>() < cfg.near_goal_start_fraction;
         for attempt in 1..=cfg.max_world_attempts {
             let mut w = World {
                 half_size: h,
@@ -140,7 +144,18 @@ impl World {
                 (0..cfg.max_spawn_samples).map(|_| [uniform(rng, -h, h), uniform(rng, -h, h)]).find(|&p| ok(p))
             };
             let placed = sample_free(rng, &|p| free(&w, p)).and_then(|s| {
-                sample_free(rng, &|g| dist(s, g) >= cfg.min_start_goal_distance && free(&w, g)).map(|g| (s, g))
+                if near {
+                    let ng = cfg.near_goal_start_distance;
+                    (0..cfg.max_spawn_samples)
+                        .map(|_| {
+                            let (d, th) = (uniform(rng, ng.lo, ng.hi), uniform(rng, 0.0, std::f32::consts::TAU));
+                            [s[0] + d * th.cos(), s[1] + d * th.sin()]
+                        })
+                        .find(|&g| g[0].abs() <= h && g[1].abs() <= h && free(&w, g))
+                        .map(|g| (s, g))
+                } else {
+                    sample_free(rng, &|g| dist(s, g) >= cfg.min_start_goal_distance && free(&w, g)).map(|g| (s, g))
+                }
             });
             let Some((start, goal)) = placed else { continue };
             w.start = start;

@@ -36,6 +36,7 @@ pub fn goal_seeking_model(k_goal: f32, k_vel: f32) -> PolicyModel {
         norm_eps: 0.0,
         log_std: [0.0; 2],
         contract,
+        symmetric: false,
         info: ModelInfo::default(),
     }
 }
