@@ -193,6 +193,9 @@ pub struct UpdateWork {
     mod_grads: Vec<Layer>,
 }
 
+/// Rows of a minibatch whose entropy is computed when it is only logged (`ent_coef = 0`).
+const ENTROPY_LOG_ROWS: usize = 256;
+
 /// Module batches at least this large are split in two halves run on two threads (forward and backward);
 /// below it the thread hand-off costs more than it saves.
 const SPLIT_MIN_ROWS: usize = 2048;
@@ -318,12 +321,18 @@ fn minibatch_step(
             let (l_clip, g_clip, cs) =
                 ppo_clip_term(mean, log_std, mb_act.view(), mb_logp, mb_adv, cfg.clip_eps as f64);
             let c = &cfg.sim.contract;
-            let (l_ent, g_ent) = entropy_term(mean, log_std, c.action_squash, c.a_max);
             let mut d_mean = Array2::<f32>::zeros((m, 2));
             add_head(&mut d_mean, &mut d_ls, &g_clip, 1.0);
-            if cfg.ent_coef != 0.0 {
+            let l_ent = if cfg.ent_coef != 0.0 {
+                let (l_ent, g_ent) = entropy_term(mean, log_std, c.action_squash, c.a_max);
                 add_head(&mut d_mean, &mut d_ls, &g_ent, cfg.ent_coef);
-            }
+                l_ent
+            } else {
+                // Only logged: the squashed entropy's quadrature over a fixed slice of the (shuffled) minibatch
+                // estimates the mean as well, for a fraction of the cost.
+                let k = m.min(ENTROPY_LOG_ROWS);
+                entropy_term(mean.slice(s![..k, ..]), log_std, c.action_squash, c.a_max).0
+            };
             actor.backward(mb_obs.view(), d_mean.view(), actor_work, actor_grads);
             (l_clip, l_ent, cs)
         },
