@@ -746,13 +746,7 @@ fn run(cli: Cli) -> Result<(), String> {
             let trainer = rl::train::Trainer::from_checkpoint(ck, None, Vec::new()).map_err(|e| e.to_string())?;
             let mut model = trainer.policy_model();
             if let Some(sym) = a.symmetric {
-                if sym && !model.contract.supports_symmetry() {
-                    return Err(format!(
-                        "--symmetric true needs n_beams divisible by 4, got {}",
-                        model.contract.n_beams
-                    ));
-                }
-                model.symmetric = sym;
+                model.set_symmetric(sym).map_err(|e| format!("--symmetric: {e}"))?;
             }
             model.save(&a.out).map_err(|e| e.to_string())?;
             eprintln!("wrote {} ({} env steps)", a.out.display(), trainer.env_steps);
@@ -792,13 +786,7 @@ fn run(cli: Cli) -> Result<(), String> {
             let mut model =
                 dfps_nav::model::PolicyModel::load(&a.model).map_err(|e| format!("{}: {e}", a.model.display()))?;
             if let Some(sym) = a.symmetric {
-                if sym && !model.contract.supports_symmetry() {
-                    return Err(format!(
-                        "--symmetric true needs n_beams divisible by 4; this model has {}",
-                        model.contract.n_beams
-                    ));
-                }
-                model.symmetric = sym;
+                model.set_symmetric(sym).map_err(|e| format!("--symmetric: {e}"))?;
             }
             let r = dfps_nav::eval::evaluate(&model, &opts).map_err(|e| format!("{}: {e}", a.model.display()))?;
             if a.json {

@@ -200,6 +200,19 @@ impl PolicyModel {
         }
     }
 
+    /// Turn the symmetrised actor ([`PolicyModel::symmetric`]) on or off; on needs a beam count divisible by 4
+    /// (a quarter turn must be a whole number of beams).
+    pub fn set_symmetric(&mut self, on: bool) -> Result<(), String> {
+        if on && !self.contract.supports_symmetry() {
+            return Err(format!(
+                "the symmetrised actor needs n_beams divisible by 4; this model has {}",
+                self.contract.n_beams
+            ));
+        }
+        self.symmetric = on;
+        Ok(())
+    }
+
     /// Buffers for [`PolicyModel::act`].
     pub fn scratch(&self) -> ActScratch {
         let d = self.actor.inputs();
