@@ -465,7 +465,7 @@ impl PolicyModel {
             return Err(invalid("obs_norm.var has negative entries".into()));
         }
         let ls = read_tensor(&st, "log_std", &[ACT_DIM]).map_err(invalid)?;
-        let model = PolicyModel {
+        let mut model = PolicyModel {
             actor: Mlp { layers, activation },
             obs_mean,
             obs_var,
@@ -473,25 +473,19 @@ impl PolicyModel {
             norm_eps: num(keys::NORM_EPS, get(keys::NORM_EPS)?, path)?,
             log_std: [ls[0], ls[1]],
             contract,
-            symmetric: match meta.get(keys::SYMMETRIC).map(String::as_str) {
-                None | Some("false") => false,
-                Some("true") => true,
-                Some(v) => {
-                    return Err(invalid(format!("metadata `{}` = {v:?} is not `true` or `false`", keys::SYMMETRIC)))
-                }
-            },
+            symmetric: false,
             info: ModelInfo {
                 config: meta.get(keys::CONFIG).cloned().unwrap_or_default(),
                 env_steps: num(keys::ENV_STEPS, get(keys::ENV_STEPS)?, path)?,
                 git_commit: meta.get(keys::GIT_COMMIT).cloned().unwrap_or_default(),
             },
         };
-        if model.symmetric && !model.contract.supports_symmetry() {
-            return Err(invalid(format!(
-                "symmetric_actor needs n_beams divisible by 4 (a quarter turn is a whole number of beams), got {}",
-                model.contract.n_beams
-            )));
-        }
+        let symmetric = match meta.get(keys::SYMMETRIC).map(String::as_str) {
+            None | Some("false") => false,
+            Some("true") => true,
+            Some(v) => return Err(invalid(format!("metadata `{}` = {v:?} is not `true` or `false`", keys::SYMMETRIC))),
+        };
+        model.set_symmetric(symmetric).map_err(|e| invalid(format!("metadata `{}`: {e}", keys::SYMMETRIC)))?;
         Ok(model)
     }
 }
@@ -606,7 +600,7 @@ mod tests {
             plain.save(&p).unwrap();
             std::fs::read(&p).unwrap()
         };
-        let (n, header) = SafeTensors::read_metadata(&bytes).unwrap();
+        let (_, header) = SafeTensors::read_metadata(&bytes).unwrap();
         let mut meta = header.metadata().clone().unwrap();
         assert!(meta.remove(keys::ACTION_SQUASH).is_some() && meta.remove(keys::SYMMETRIC).is_some());
         let mut t = TensorWriter::default();
@@ -616,7 +610,6 @@ mod tests {
                 view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
             t.add(name, view.shape().to_vec(), &v);
         }
-        let _ = n;
         let old = PolicyModel::from_bytes(&t.serialize(meta).unwrap(), Path::new("old")).unwrap();
         assert_eq!(old, plain);
         assert_eq!((old.contract.action_squash, old.symmetric), (ActionSquash::Clip, false));

@@ -224,6 +224,14 @@ fn augment_by_symmetry(batch: &mut ExperienceBatch, contract: &ObservationContra
     }
 }
 
+/// `dst += src`, layer by layer (gradients of one network from two batches or two terms).
+fn add_grads(dst: &mut [Layer], src: &[Layer]) {
+    for (g, e) in dst.iter_mut().zip(src) {
+        g.w += &e.w;
+        g.b += &e.b;
+    }
+}
+
 /// Accumulates the weighted head gradient of all terms on one batch.
 fn add_head(dst_mean: &mut Array2<f32>, dst_ls: &mut [f64; 2], g: &HeadGrad, w: f64) {
     let wf = w as f32;
@@ -414,19 +422,13 @@ fn minibatch_step(
                     || actor.backward(x0, d0, actor_work, mod_grads),
                     || actor.backward(x1, d1, ext_work, ext_grads),
                 );
-                for (g, e) in mod_grads.iter_mut().zip(ext_grads.iter_mut()) {
-                    g.w += &e.w;
-                    g.b += &e.b;
-                }
+                add_grads(mod_grads, ext_grads);
                 nn::zero_grads(ext_grads);
             } else {
                 actor.backward(x0, d0, actor_work, mod_grads);
             }
             st.add(&format!("grad_norm_{}", module.name()), nn::global_norm(&nn::layer_tensors(mod_grads)));
-            for (g, e) in actor_grads.iter_mut().zip(mod_grads.iter_mut()) {
-                g.w += &e.w;
-                g.b += &e.b;
-            }
+            add_grads(actor_grads, mod_grads);
             nn::zero_grads(mod_grads);
         }
         if let Some(dvm) = ml.d_value.as_ref().filter(|_| values.is_some()) {
