@@ -76,8 +76,8 @@ for d in $share_dirs; do
     [ -d "$here/$d" ] || { echo "install.sh: install_to_share entry '$d' is not a directory of $here" >&2; exit 1; }
     cp -RL "$here/$d" "$share/"
 done
-[ -f "$share/models/dfps_nav.safetensors" ] \
-    || echo "install.sh: warning: no models/dfps_nav.safetensors installed; set model_path" >&2
+[ -f "$share/models/dfps_nav_plan.safetensors" ] \
+    || echo "install.sh: warning: no models/dfps_nav_plan.safetensors installed; set model_path" >&2
 cat > "$share/local_setup.sh" <<SETUP
 # Source to make dfps_nav visible to ros2 run / ros2 launch.
 export AMENT_PREFIX_PATH="$prefix\${AMENT_PREFIX_PATH:+:\$AMENT_PREFIX_PATH}"

@@ -19,6 +19,8 @@ pub mod eval;
 #[cfg(feature = "train")]
 pub mod experiment;
 #[cfg(feature = "train")]
+pub mod mppi;
+#[cfg(feature = "train")]
 pub mod rl;
 
 #[cfg(feature = "replay")]

@@ -95,7 +95,7 @@ struct SimRobotArgs {
 #[derive(clap::Args)]
 struct DemoArgs {
     /// Policy file (safetensors), or a training run's directory for its policy.safetensors.
-    #[arg(long, default_value = "models/dfps_nav.safetensors")]
+    #[arg(long, default_value = "models/dfps_nav_plan.safetensors")]
     model: PathBuf,
     /// Scenario families, comma-separated.
     #[arg(long, value_delimiter = ',', default_value = "static,dynamic")]
@@ -139,7 +139,7 @@ struct ReplayArgs {
     #[arg(required = true, num_args = 1.., value_name = "BAG")]
     bags: Vec<PathBuf>,
     /// Policy file (safetensors) exported by `dfps-nav train`, or a run directory for its policy.safetensors
-    /// [default: the node's `model_path` when the ROS arguments set it, else models/dfps_nav.safetensors].
+    /// [default: the node's `model_path` when the ROS arguments set it, else models/dfps_nav_plan.safetensors].
     #[arg(long)]
     model: Option<PathBuf>,
     /// Write commands.csv and report.json (and path.svg / replayed.mcap) here; with several bags, into
@@ -289,6 +289,24 @@ struct BenchTrainArgs {
 }
 
 #[derive(clap::Args)]
+struct BenchControllerArgs {
+    /// `policy` (the model), `mppi` or `oracle` (as `eval --controller`).
+    #[arg(long, default_value = "policy", value_parser = ["policy", "mppi", "oracle"])]
+    controller: String,
+    /// Policy file (its contract and goal protocol also size the baselines' worlds).
+    #[arg(long, default_value = "models/dfps_nav.safetensors")]
+    model: PathBuf,
+    /// Decisions timed per thread.
+    #[arg(long, default_value_t = 2000, value_parser = at_least_one::<usize>)]
+    decisions: usize,
+    #[command(flatten)]
+    mppi: MppiArgs,
+    /// Print one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+#[derive(clap::Args)]
 struct BenchInferArgs {
     /// Calls timed.
     #[arg(long, default_value_t = 20000, value_parser = at_least_one::<usize>)]
@@ -343,6 +361,66 @@ struct EvalArgs {
     /// says (its `symmetric_actor`); echoed in the JSON.
     #[arg(long)]
     symmetric: Option<bool>,
+    /// Goal protocol: `direct` (the episode's goal, the paper's tables) or `plan` (the carrot on the simulator's
+    /// A* plan at the model's lookahead_distance, as the node feeds it) [default: the model's own]. SR, SPL and
+    /// SCT are measured against the episode's goal either way; echoed in the JSON.
+    #[arg(long, value_parser = parse_goal_protocol)]
+    goal: Option<msg_bridge::GoalProtocol>,
+    /// Under `--goal plan`: the carrot's distance along the plan, m, as the node's `lookahead_distance`
+    /// [default: the model's own].
+    #[arg(long, value_parser = positive::<f32>)]
+    lookahead_distance: Option<f32>,
+    /// What drives: `policy` (the model), `mppi` (a sampling MPC on the policy's observation, Nav2 MPPI's way)
+    /// or `oracle` (the same optimiser with exact geometry and the moving discs' future; the ceiling of this
+    /// world). The baselines take the model's contract and goal protocol; echoed in the JSON.
+    #[arg(long, default_value = "policy", value_parser = ["policy", "mppi", "oracle"])]
+    controller: String,
+    #[command(flatten)]
+    mppi: MppiArgs,
+}
+
+/// The sampling MPC's size (`dfps-nav eval --controller mppi|oracle`, `bench controller`).
+#[derive(clap::Args, Clone, Copy)]
+struct MppiArgs {
+    /// Candidate acceleration sequences per decision (Nav2 MPPI: batch_size).
+    #[arg(long, default_value_t = dfps_nav::mppi::MppiConfig::default().samples)]
+    mppi_samples: usize,
+    /// Rollout steps of the contract's dt (Nav2 MPPI: time_steps).
+    #[arg(long, default_value_t = dfps_nav::mppi::MppiConfig::default().horizon)]
+    mppi_horizon: usize,
+    /// Temperature λ of the sample weights (Nav2 MPPI: temperature).
+    #[arg(long, default_value_t = dfps_nav::mppi::MppiConfig::default().temperature)]
+    mppi_temperature: f32,
+    /// Standard deviation of the acceleration noise as a fraction of a_max (Nav2 MPPI: ax_std, ay_std).
+    #[arg(long, default_value_t = dfps_nav::mppi::MppiConfig::default().noise)]
+    mppi_noise: f32,
+}
+
+impl MppiArgs {
+    fn config(&self) -> Result<dfps_nav::mppi::MppiConfig, String> {
+        let c = dfps_nav::mppi::MppiConfig {
+            samples: self.mppi_samples,
+            horizon: self.mppi_horizon,
+            temperature: self.mppi_temperature,
+            noise: self.mppi_noise,
+            ..Default::default()
+        };
+        c.validate()?;
+        Ok(c)
+    }
+
+    fn controller(&self, name: &str) -> Result<dfps_nav::eval::Controller, String> {
+        use dfps_nav::eval::Controller;
+        Ok(match name {
+            "mppi" => Controller::Mppi(self.config()?),
+            "oracle" => Controller::Oracle(self.config()?),
+            _ => Controller::Policy,
+        })
+    }
+}
+
+fn parse_goal_protocol(s: &str) -> Result<msg_bridge::GoalProtocol, String> {
+    msg_bridge::GoalProtocol::parse(s).ok_or_else(|| format!("`{s}` is not a goal protocol; use `direct` or `plan`"))
 }
 
 #[derive(Subcommand)]
@@ -353,6 +431,8 @@ enum BenchCommand {
     Train(BenchTrainArgs),
     /// Batch-1 latency of the paper's actor through `PolicyModel::act`.
     Infer(BenchInferArgs),
+    /// One decision of the policy, the MPPI baseline or the oracle: p50/p99 on one core and on all cores.
+    Controller(BenchControllerArgs),
     /// ROS node timing over DDS loopback: scan→cmd_vel latency, 10 Hz period jitter, CPU and RSS.
     #[cfg(feature = "node")]
     Node(BenchNodeArgs),
@@ -650,6 +730,31 @@ fn run(cli: Cli) -> Result<(), String> {
                 );
             }
         }
+        Command::Bench(BenchCommand::Controller(a)) => {
+            let model =
+                dfps_nav::model::PolicyModel::load(&a.model).map_err(|e| format!("{}: {e}", a.model.display()))?;
+            let sim = SimConfig { contract: model.contract, ..SimConfig::default() };
+            let r = dfps_nav::eval::controller_bench::bench_controller(
+                &model,
+                a.mppi.controller(&a.controller)?,
+                &sim,
+                a.decisions,
+            )?;
+            if a.json {
+                println!("{}", serde_json::to_string(&r).map_err(|e| e.to_string())?);
+            } else {
+                println!(
+                    "{}: one decision p50 {:.1} µs, p99 {:.1} µs on one core; p50 {:.1} µs, p99 {:.1} µs with all {} cores busy ({} decisions each)",
+                    r.controller,
+                    r.decision_us_p50,
+                    r.decision_us_p99,
+                    r.all_cores_decision_us_p50,
+                    r.all_cores_decision_us_p99,
+                    r.threads,
+                    r.decisions
+                );
+            }
+        }
         Command::Bench(BenchCommand::Infer(a)) => {
             let r = rl::bench::bench_infer(a.calls, a.symmetric);
             let s = dfps_nav::planner::bench::bench_step(rl::bench::bench_model(a.symmetric), a.calls, a.sleep_calls);
@@ -768,7 +873,7 @@ fn run(cli: Cli) -> Result<(), String> {
             eprintln!("wrote {}", a.out.display());
         }
         Command::Eval(a) => {
-            let opts = dfps_nav::eval::EvalOptions {
+            let mut opts = dfps_nav::eval::EvalOptions {
                 scenario: a.scenario,
                 episodes: a.episodes,
                 seed: a.seed,
@@ -778,6 +883,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 stochastic: a.stochastic,
                 stall_escape: a.stall_escape.then(dfps_nav::planner::escape::EscapeConfig::default),
                 goal_lookahead: a.goal_lookahead,
+                controller: a.mppi.controller(&a.controller)?,
                 ..Default::default()
             };
             if a.goal_lookahead.is_some_and(|l| !(l.is_finite() && l > 0.0)) {
@@ -788,7 +894,13 @@ fn run(cli: Cli) -> Result<(), String> {
             if let Some(sym) = a.symmetric {
                 model.set_symmetric(sym).map_err(|e| format!("--symmetric: {e}"))?;
             }
+            // The goal protocol is the model's own unless asked otherwise, whatever --sim-config says.
+            opts.sim.contract.goal = a.goal.unwrap_or(model.contract.goal);
+            opts.sim.contract.lookahead_distance = a.lookahead_distance.unwrap_or(model.contract.lookahead_distance);
             let r = dfps_nav::eval::evaluate(&model, &opts).map_err(|e| format!("{}: {e}", a.model.display()))?;
+            if let Some(w) = &r.goal_warning {
+                eprintln!("warning: {w}");
+            }
             if a.json {
                 println!("{}", serde_json::to_string(&r).map_err(|e| e.to_string())?);
             } else {
@@ -842,7 +954,7 @@ fn run(cli: Cli) -> Result<(), String> {
             let node = replay_from_node(&a.ros_args)?;
             #[cfg(not(feature = "node"))]
             let node = ReplayFromNode::default();
-            let model = a.model.or(node.model).unwrap_or_else(|| PathBuf::from("models/dfps_nav.safetensors"));
+            let model = a.model.or(node.model).unwrap_or_else(|| PathBuf::from("models/dfps_nav_plan.safetensors"));
             // Roles whose topic the ROS arguments chose (no flag), so an error can say where the name came from.
             let from_node: Vec<&str> = [
                 ("scan", a.scan_topic.is_none() && node.scan_topic.is_some()),

@@ -13,7 +13,7 @@ use std::collections::HashMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
 
-use msg_bridge::contract::{ActionSquash, ObservationContract, ACT_DIM, CONTRACT_VERSION};
+use msg_bridge::contract::{ActionSquash, GoalProtocol, ObservationContract, ACT_DIM, CONTRACT_VERSION};
 use ndarray::{Array1, Array2};
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use thiserror::Error;
@@ -72,6 +72,11 @@ pub mod keys {
     /// `true`: the deterministic action averages the actor over the square's 8 symmetries
     /// ([`super::PolicyModel::symmetric`]); files written before it existed lack the key and do not.
     pub const SYMMETRIC: &str = "symmetric_actor";
+    /// `direct` or `plan` (`msg_bridge::GoalProtocol`): what the observation's goal was in training; files
+    /// written before it existed lack the key and were trained on direct goals.
+    pub const GOAL_PROTOCOL: &str = "goal_protocol";
+    /// The plan protocol's carrot distance, m; files written before it existed lack the key (0.8 m).
+    pub const LOOKAHEAD_DISTANCE: &str = "lookahead_distance";
 }
 
 /// Why a model file could not be used. Messages say what to do.
@@ -292,13 +297,41 @@ impl PolicyModel {
     }
 
     /// Error unless this model was trained for `expected`.
-    /// The action squash is the model's own (the world does not depend on it), so it is not compared.
+    /// The action squash is the model's own (the world does not depend on it), so it is not compared; nor is
+    /// the goal protocol, which a caller may change on purpose (see [`goal_protocol_warning`](Self::goal_protocol_warning)).
     pub fn check_contract(&self, expected: &ObservationContract) -> Result<(), ModelError> {
-        let expected = ObservationContract { action_squash: self.contract.action_squash, ..*expected };
+        let expected = ObservationContract {
+            action_squash: self.contract.action_squash,
+            goal: self.contract.goal,
+            lookahead_distance: self.contract.lookahead_distance,
+            ..*expected
+        };
         if self.contract != expected {
             return Err(ModelError::ContractMismatch { model: self.contract, expected });
         }
         Ok(())
+    }
+
+    /// A warning when the policy is fed goals other than those it was trained on: the protocol `goal`, or
+    /// under the plan protocol a carrot `lookahead_distance` m ahead instead of the trained distance. `None`
+    /// when they match. The caller logs it and goes on: a user may evaluate across protocols on purpose.
+    pub fn goal_protocol_warning(&self, goal: GoalProtocol, lookahead_distance: f32) -> Option<String> {
+        let trained = (self.contract.goal, self.contract.lookahead_distance);
+        if goal != trained.0 {
+            return Some(format!(
+                "this model was trained with goal protocol `{}` but is fed `{goal}` goals, so its model card's figures do \
+                 not apply; use a model trained for `{goal}` goals (`dfps-nav eval --goal {}` measures this one as trained)",
+                trained.0, trained.0
+            ));
+        }
+        if goal == GoalProtocol::Plan && (lookahead_distance - trained.1).abs() > 1e-3 {
+            return Some(format!(
+                "this model was trained with the carrot {} m along the plan, but lookahead_distance is {lookahead_distance} \
+                 m; set lookahead_distance to {} to feed it what it was trained on",
+                trained.1, trained.1
+            ));
+        }
+        None
     }
 
     /// Write the model atomically (temp file, fsync, rename).
@@ -334,6 +367,8 @@ impl PolicyModel {
             (keys::GIT_COMMIT, self.info.git_commit.clone()),
             (keys::ACTION_SQUASH, c.action_squash.as_str().to_string()),
             (keys::SYMMETRIC, self.symmetric.to_string()),
+            (keys::GOAL_PROTOCOL, c.goal.as_str().to_string()),
+            (keys::LOOKAHEAD_DISTANCE, c.lookahead_distance.to_string()),
         ]
         .into_iter()
         .map(|(k, v)| (k.to_string(), v))
@@ -428,6 +463,18 @@ impl PolicyModel {
                     invalid(format!("metadata `{}` = {v:?} is not `clip` or `tanh`", keys::ACTION_SQUASH))
                 })?,
             },
+            // Optional: files from before it existed were trained on direct goals.
+            goal: match meta.get(keys::GOAL_PROTOCOL) {
+                None => GoalProtocol::Direct,
+                Some(v) => GoalProtocol::parse(v).ok_or_else(|| {
+                    invalid(format!("metadata `{}` = {v:?} is not `direct` or `plan`", keys::GOAL_PROTOCOL))
+                })?,
+            },
+            lookahead_distance: meta
+                .get(keys::LOOKAHEAD_DISTANCE)
+                .map(|v| num(keys::LOOKAHEAD_DISTANCE, v, path))
+                .transpose()?
+                .unwrap_or(msg_bridge::contract::DEFAULT_LOOKAHEAD_DISTANCE),
         };
         contract.validate().map_err(|e| invalid(format!("metadata: {e}")))?;
         let obs_dim: usize = num(keys::OBS_DIM, get(keys::OBS_DIM)?, path)?;
@@ -576,6 +623,52 @@ mod tests {
         }
     }
 
+    /// `m` saved, then read back from a file whose metadata lacks `drop` (as files written before those keys).
+    fn saved_without_keys(m: &PolicyModel, dir: &Path, drop: &[&str]) -> PolicyModel {
+        let p = dir.join("without.safetensors");
+        m.save(&p).unwrap();
+        let bytes = std::fs::read(&p).unwrap();
+        let (_, header) = SafeTensors::read_metadata(&bytes).unwrap();
+        let mut meta = header.metadata().clone().unwrap();
+        for k in drop {
+            assert!(meta.remove(*k).is_some(), "{k} is written");
+        }
+        let mut t = TensorWriter::default();
+        let st = SafeTensors::deserialize(&bytes).unwrap();
+        for (name, view) in st.tensors() {
+            let v: Vec<f32> =
+                view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+            t.add(name, view.shape().to_vec(), &v);
+        }
+        PolicyModel::from_bytes(&t.serialize(meta).unwrap(), Path::new("old")).unwrap()
+    }
+
+    #[test]
+    fn the_goal_protocol_is_recorded_and_read_back_old_files_are_direct_and_a_mismatch_warns() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("plan.safetensors");
+        let mut m = model();
+        m.contract.goal = GoalProtocol::Plan;
+        m.contract.lookahead_distance = 0.6;
+        m.save(&p).unwrap();
+        let back = PolicyModel::load(&p).unwrap();
+        assert_eq!((back.contract.goal, back.contract.lookahead_distance), (GoalProtocol::Plan, 0.6));
+        assert_eq!(back.goal_protocol_warning(GoalProtocol::Plan, 0.6), None);
+        let w = back.goal_protocol_warning(GoalProtocol::Plan, 0.8).expect("another carrot distance warns");
+        assert!(w.contains("0.6") && w.contains("lookahead_distance"), "{w}");
+        let w = back.goal_protocol_warning(GoalProtocol::Direct, 0.6).expect("direct goals on a plan model warn");
+        assert!(w.contains("`plan`") && w.contains("--goal plan"), "{w}");
+        // The protocol never stops a model from running in the other one (check_contract ignores it).
+        assert!(back.check_contract(&ObservationContract::default()).is_ok());
+
+        // A file from before the keys existed: direct goals, the planner's default distance.
+        let l = saved_without_keys(&model(), dir.path(), &[keys::GOAL_PROTOCOL, keys::LOOKAHEAD_DISTANCE]);
+        assert_eq!(l, model());
+        assert_eq!((l.contract.goal, l.contract.lookahead_distance), (GoalProtocol::Direct, 0.8));
+        assert!(l.goal_protocol_warning(GoalProtocol::Plan, 0.8).is_some());
+        assert_eq!(l.goal_protocol_warning(GoalProtocol::Direct, 0.3), None);
+    }
+
     #[test]
     fn squash_and_symmetry_are_recorded_and_read_back_and_old_files_clip() {
         let dir = tempfile::tempdir().unwrap();
@@ -595,22 +688,7 @@ mod tests {
         // A file without the keys (every export before them) loads as a clipped, plain Gaussian and acts as
         // before: the clip of the raw actor output.
         let plain = model();
-        let bytes = {
-            let p = dir.path().join("p.safetensors");
-            plain.save(&p).unwrap();
-            std::fs::read(&p).unwrap()
-        };
-        let (_, header) = SafeTensors::read_metadata(&bytes).unwrap();
-        let mut meta = header.metadata().clone().unwrap();
-        assert!(meta.remove(keys::ACTION_SQUASH).is_some() && meta.remove(keys::SYMMETRIC).is_some());
-        let mut t = TensorWriter::default();
-        let st = SafeTensors::deserialize(&bytes).unwrap();
-        for (name, view) in st.tensors() {
-            let v: Vec<f32> =
-                view.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
-            t.add(name, view.shape().to_vec(), &v);
-        }
-        let old = PolicyModel::from_bytes(&t.serialize(meta).unwrap(), Path::new("old")).unwrap();
+        let old = saved_without_keys(&plain, dir.path(), &[keys::ACTION_SQUASH, keys::SYMMETRIC]);
         assert_eq!(old, plain);
         assert_eq!((old.contract.action_squash, old.symmetric), (ActionSquash::Clip, false));
         let mut sc = old.scratch();

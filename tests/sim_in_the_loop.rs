@@ -64,15 +64,19 @@ fn closed_loop_over_dds_matches_in_process_runs() {
     let dds = &loops.dds.runs;
     let in_process = &loops.in_process;
 
-    // `dfps-nav eval` on the same seeds and episodes.
+    // `dfps-nav eval --goal plan` on the same seeds and episodes, at the node's look-ahead: the policy sees the
+    // carrot on the same A* plan, from the simulator's own 180-beam scan instead of the binned 360-beam one.
     let model = dfps_nav::model::PolicyModel::load(&model_path).unwrap();
+    let mut eval_sim = sim.clone();
+    eval_sim.contract.goal = msg_bridge::GoalProtocol::Plan;
+    eval_sim.contract.lookahead_distance = 0.3;
     let mut eval_records = Vec::new();
     for scenario in [Scenario::Static, Scenario::Dynamic] {
         let opts = dfps_nav::eval::EvalOptions {
             scenario,
             episodes: per_scenario,
             seed,
-            sim: sim.clone(),
+            sim: eval_sim.clone(),
             ..Default::default()
         };
         eval_records.extend(dfps_nav::eval::evaluate(&model, &opts).unwrap().records);
@@ -155,6 +159,9 @@ fn closed_loop_over_dds_matches_in_process_runs() {
         assert_eq!(a.trajectory, b.trajectory, "{job:?}: the DDS trajectory left the in-process one");
     }
     assert_eq!(loops.node.lockstep_incomplete, 0, "a step ran without its own sensors");
+    // And `eval --goal plan` is the deployment loop episode for episode, up to the scan's binning.
+    let agree = in_process.iter().zip(&eval_records).filter(|(a, b)| a.record.outcome == b.outcome).count();
+    assert!(agree * 10 >= jobs.len() * 9, "eval --goal plan agrees with the in-process loop on {agree}/{}", jobs.len());
     // The node stepped once per simulated step (lock-step on /clock), plus one for each cancel.
     let steps: u64 = dds.iter().map(|r| r.record.steps as u64).sum();
     assert!(loops.node.ticks >= steps, "node ran {} ticks for {steps} steps", loops.node.ticks);

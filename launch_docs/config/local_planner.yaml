@@ -3,7 +3,8 @@
 # Load with: ros2 run dfps_nav local_planner --ros-args --params-file <this file>
 dfps_nav_local_planner:
   ros__parameters:
-    # Policy model (.safetensors). Empty: share/dfps_nav/models/dfps_nav.safetensors of the install.
+    # Policy model (.safetensors). Empty: share/dfps_nav/models/dfps_nav_plan.safetensors of the install (the
+    # deployment model, trained on the carrot lookahead_distance along the plan; models/MODEL_CARD.md).
     model_path: ""
     # Control loop rate in Hz. The policy was trained at 10 Hz (dt = 0.1 s); other rates change its dynamics.
     control_frequency: 10.0

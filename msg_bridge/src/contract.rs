@@ -68,7 +68,58 @@ pub struct ObservationContract {
     /// How the policy's raw output (a Gaussian sample in training, its mean on the robot) becomes the executed
     /// acceleration ([`ActionSquash`]). Every model exported before this field existed uses `clip`.
     pub action_squash: ActionSquash,
+    /// Where the observation's goal comes from ([`GoalProtocol`]): the episode's goal itself (the paper's) or
+    /// the carrot on a global plan, as the robot's planner feeds it. Every model exported before this field
+    /// existed uses `direct`.
+    pub goal: GoalProtocol,
+    /// Under [`GoalProtocol::Plan`], how far along the plan the carrot is, m (the planner's
+    /// `lookahead_distance`). Unused under `direct`.
+    pub lookahead_distance: f32,
 }
+
+/// What the observation's goal is.
+///
+/// The paper trains and reports with the episode's goal (1–2.8 m away, often behind obstacles). On the robot
+/// the planner core never shows the policy that goal: it shows a carrot `lookahead_distance` along Nav2's
+/// global path ([`crate::path::local_goal`]). `plan` trains and evaluates on that input: the simulator plans
+/// the same way at each reset (A* on its static map) and computes the carrot with the very same function.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum GoalProtocol {
+    /// The episode's goal, relative to the robot (the paper).
+    #[default]
+    Direct,
+    /// The carrot on the global plan ([`crate::path::local_goal`] at `lookahead_distance`).
+    Plan,
+}
+
+impl GoalProtocol {
+    /// The name in config and model files and on the command line.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Self::Direct => "direct",
+            Self::Plan => "plan",
+        }
+    }
+
+    /// Parse [`as_str`](Self::as_str)'s names.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "direct" => Some(Self::Direct),
+            "plan" => Some(Self::Plan),
+            _ => None,
+        }
+    }
+}
+
+impl std::fmt::Display for GoalProtocol {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.as_str())
+    }
+}
+
+/// The planner core's default `lookahead_distance`, m, and the plan protocol's.
+pub const DEFAULT_LOOKAHEAD_DISTANCE: f32 = 0.8;
 
 /// The map from the actor's unbounded output `u` to the executed, bounded acceleration `a`.
 ///
@@ -119,6 +170,8 @@ impl Default for ObservationContract {
             drag: 0.0,
             scan_history: 1,
             action_squash: ActionSquash::Clip,
+            goal: GoalProtocol::Direct,
+            lookahead_distance: DEFAULT_LOOKAHEAD_DISTANCE,
         }
     }
 }
@@ -142,6 +195,13 @@ impl ObservationContract {
                 "contract.scan_history must be in 1..={MAX_SCAN_HISTORY} (LiDAR frames per observation; the paper: 1), \
                  got {}",
                 self.scan_history
+            ));
+        }
+        if !(self.lookahead_distance.is_finite() && self.lookahead_distance > 0.0) {
+            return Err(format!(
+                "contract.lookahead_distance must be > 0 m and finite (the plan protocol's carrot distance; the \
+                 planner's default: {DEFAULT_LOOKAHEAD_DISTANCE}), got {}",
+                self.lookahead_distance
             ));
         }
         if !DRAG_RANGE.contains(&self.drag) {

@@ -56,4 +56,4 @@ pub mod path;
 pub mod scan;
 pub mod tf;
 
-pub use contract::{ActionSquash, FrameStack, ObservationContract, Symmetry};
+pub use contract::{ActionSquash, FrameStack, GoalProtocol, ObservationContract, Symmetry};

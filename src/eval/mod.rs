@@ -4,13 +4,16 @@
 //! The policy is always loaded from its file and run through [`crate::model::PolicyModel::act`] — the same
 //! inference the robot node uses — never through the trainer's in-memory networks.
 
+pub mod controller_bench;
 pub mod metrics;
 
 use crate::model::{ModelError, PolicyModel};
+use crate::mppi::{CostToGo, Mppi, MppiConfig};
 use crate::planner::escape::{EscapeConfig, StallEscape};
 use crate::sim::render::{render_svg, SceneDrawing, Trace};
 use crate::sim::{Env, EpisodeRecord, Outcome, Scenario, SimConfig, SimError, World};
 use indicatif::{ProgressBar, ProgressStyle};
+use msg_bridge::GoalProtocol;
 use rayon::prelude::*;
 use serde::Serialize;
 use std::path::{Path, PathBuf};
@@ -50,6 +53,32 @@ pub struct EvalOptions {
     /// what the node feeds it with `accept_goal_pose` (no global plan, `lookahead_distance` along the line
     /// from the robot). `None`: the true goal, as in training and the paper.
     pub goal_lookahead: Option<f32>,
+    /// What drives: the model's policy (default), or a baseline in its place (`--controller`).
+    pub controller: Controller,
+}
+
+/// What `dfps-nav eval` runs in the loop (`--controller`).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum Controller {
+    /// The model's policy, as the robot runs it.
+    #[default]
+    Policy,
+    /// A sampling MPC on the policy's own observation (`crate::mppi`, Nav2 MPPI's way).
+    Mppi(MppiConfig),
+    /// The same optimiser with privileged information: exact static geometry, the moving discs' future
+    /// positions and the static map's geodesic distance to the goal. Its SR bounds what this world allows.
+    Oracle(MppiConfig),
+}
+
+impl Controller {
+    /// The name on the command line and in the JSON.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Self::Policy => "policy",
+            Self::Mppi(_) => "mppi",
+            Self::Oracle(_) => "oracle",
+        }
+    }
 }
 
 impl Default for EvalOptions {
@@ -65,6 +94,7 @@ impl Default for EvalOptions {
             stochastic: false,
             stall_escape: None,
             goal_lookahead: None,
+            controller: Controller::Policy,
         }
     }
 }
@@ -118,6 +148,18 @@ pub struct EvalReport {
     pub symmetric_actor: bool,
     /// How the executed action is bounded: `clip` or `tanh` (the model's `action_squash`).
     pub action_squash: &'static str,
+    /// What drove: `policy` (the model), `mppi` or `oracle` (baselines in its place, `crate::mppi`).
+    pub controller: &'static str,
+    /// What the policy was shown as its goal: `direct` or `plan` (`msg_bridge::GoalProtocol`); SR, SPL and SCT
+    /// are measured against the episode's goal either way.
+    pub goal: &'static str,
+    /// Under `plan`, the carrot's distance along the plan, m.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub lookahead_distance: Option<f32>,
+    /// Set when the policy was fed goals other than those it was trained on
+    /// ([`PolicyModel::goal_protocol_warning`]).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub goal_warning: Option<String>,
     /// How the timeouts ended: parked, confined (circling or dithering) or wandering.
     pub timeouts: TimeoutBreakdown,
     /// What the collisions were with: wall, static disc, trap bar, or a moving disc (driven into, or run down).
@@ -154,6 +196,15 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
     let mut obs = vec![0.0; opts.sim.contract.obs_dim()];
     let mut agent = vec![env.position()];
     let mut dynamic: Vec<Vec<[f32; 2]>> = world.dynamic.iter().map(|d| vec![[d.disc.x, d.disc.y]]).collect();
+    let r_safe = opts.sim.reward.r_safe;
+    let mut baseline = match opts.controller {
+        Controller::Policy => None,
+        Controller::Mppi(c) | Controller::Oracle(c) => {
+            Some(Mppi::new(c, opts.sim.contract, r_safe, episode_seed).map_err(EvalError::Options)?)
+        }
+    };
+    let field = matches!(opts.controller, Controller::Oracle(_))
+        .then(|| CostToGo::new(&world, opts.sim.agent_radius, opts.sim.grid_resolution, opts.sim.plan_clearance));
     loop {
         env.observe(&mut obs);
         if let Some(l) = opts.goal_lookahead {
@@ -165,13 +216,21 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
         // What the planner does at each tick: the position before the action, at the tick's time.
         let p = env.position();
         let escape_noise = escape.as_mut().and_then(|e| e.noise(env.steps() as f64 * dt, [p[0] as f64, p[1] as f64]));
-        let a = match (rng.as_mut(), escape_noise) {
-            (Some(rng), _) => {
-                let (z0, z1) = crate::rl::rollout::standard_normal_pair(rng);
-                model.act_sampled(&obs, &mut scratch, [z0, z1])?
+        let a = match (baseline.as_mut(), &field) {
+            (Some(m), Some(f)) => m.decide_oracle(env.world(), f, p, env.velocity()),
+            (Some(m), None) => {
+                // Under the plan protocol the MPPI follows the plan itself, as Nav2's does with its path critics.
+                let path: Vec<[f64; 2]> = env.plan().iter().map(|q| [q[0] - p[0] as f64, q[1] - p[1] as f64]).collect();
+                m.decide_from_observation(&obs, (!path.is_empty()).then_some(path.as_slice()))
             }
-            (None, Some(z)) => model.act_sampled(&obs, &mut scratch, z)?,
-            (None, None) => model.act(&obs, &mut scratch)?,
+            (None, _) => match (rng.as_mut(), escape_noise) {
+                (Some(rng), _) => {
+                    let (z0, z1) = crate::rl::rollout::standard_normal_pair(rng);
+                    model.act_sampled(&obs, &mut scratch, [z0, z1])?
+                }
+                (None, Some(z)) => model.act_sampled(&obs, &mut scratch, z)?,
+                (None, None) => model.act(&obs, &mut scratch)?,
+            },
         };
         let r = env.step(a);
         // The agent's path is always kept (≤ horizon points): it classifies a timeout.
@@ -232,6 +291,14 @@ pub fn evaluate(model: &PolicyModel, opts: &EvalOptions) -> Result<EvalReport, E
         },
         symmetric_actor: model.symmetric,
         action_squash: model.contract.action_squash.as_str(),
+        controller: opts.controller.name(),
+        goal: opts.sim.contract.goal.as_str(),
+        lookahead_distance: (opts.sim.contract.goal == GoalProtocol::Plan)
+            .then_some(opts.sim.contract.lookahead_distance),
+        // Only the model's own policy cares what goals it was trained on.
+        goal_warning: (opts.controller == Controller::Policy)
+            .then(|| model.goal_protocol_warning(opts.sim.contract.goal, opts.sim.contract.lookahead_distance))
+            .flatten(),
         timeouts: metrics::timeout_breakdown(&timeouts, records.len()),
         collisions: metrics::collision_breakdown(&collisions, records.len()),
         records,

@@ -16,8 +16,10 @@ use std::path::PathBuf;
 /// Hard speed limit of the policy (paper: v_max = 0.5 m/s); `max_speed` may only lower it.
 pub const POLICY_MAX_SPEED: f64 = 0.5;
 
-/// Name of the model file the package installs under `share/dfps_nav/models/`.
-pub const SHIPPED_MODEL_FILE: &str = "dfps_nav.safetensors";
+/// Name of the model file the node loads by default, installed under `share/dfps_nav/models/`: the deployment
+/// model, trained on the carrot the node shows it (`goal_protocol = plan`). `dfps_nav.safetensors`, trained on
+/// the paper's direct goals for its tables, is installed beside it.
+pub const SHIPPED_MODEL_FILE: &str = "dfps_nav_plan.safetensors";
 
 /// Typed values of all parameters.
 #[derive(Debug, Clone, PartialEq)]

@@ -102,5 +102,8 @@ pub fn load_planner(setup: &NodeSetup) -> Result<Planner, String> {
         ));
     }
     log::info!("loaded policy model {}", path.display());
+    if let Some(w) = planner.goal_protocol_warning() {
+        log::warn!("{}: {w}", path.display());
+    }
     Ok(planner)
 }

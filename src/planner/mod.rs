@@ -15,7 +15,7 @@ pub mod escape;
 use crate::model::{ActScratch, ModelError, PolicyModel};
 use escape::{EscapeConfig, StallEscape};
 use msg_bridge::command::{next_velocity, SpeedLimit};
-use msg_bridge::contract::{FrameStack, ObservationContract};
+use msg_bridge::contract::{FrameStack, GoalProtocol, ObservationContract};
 use msg_bridge::msgs::{LaserScan, Odometry, Path, SpeedLimit as SpeedLimitMsg, TFMessage, Time};
 use msg_bridge::odom::velocity_in_base_tf;
 use msg_bridge::path::{local_goal_from_path, LocalGoalConfig, PathError};
@@ -322,6 +322,13 @@ impl Planner {
             escape: cfg.stall_escape.then(|| StallEscape::new(cfg.escape_config(), cfg.escape_seed)),
             cfg,
         })
+    }
+
+    /// A warning when the model was not trained on what this planner shows it: the planner always feeds the
+    /// carrot `lookahead_distance` along the path (the plan goal protocol), so a model trained on direct goals,
+    /// or on a carrot at another distance, drives worse than its model card says. Nothing is refused.
+    pub fn goal_protocol_warning(&self) -> Option<String> {
+        self.model.goal_protocol_warning(GoalProtocol::Plan, self.cfg.lookahead_distance as f32)
     }
 
     /// Load the model file at `path` and build a planner.

@@ -320,9 +320,17 @@ fn warm_start(path: &Path, cfg: &TrainConfig, agent: &mut Agent, norm: &mut Runn
     // `drag` may change: every input keeps its meaning, only the dynamics the policy acts on change, which is
     // what a fine-tune can adapt to (e.g. moving a model to VMAS's damping). `scan_history` may grow: the
     // older LiDAR frames are new inputs, which start with zero weights, so the warm-started networks compute
-    // exactly what the checkpoint's did until training finds a use for them.
+    // exactly what the checkpoint's did until training finds a use for them. The goal protocol may change:
+    // the goal inputs stay a relative position, only which point they show changes (a direct-goal model
+    // fine-tuned on plan carrots).
     let (c_from, c_to) = (&from.sim.contract, &cfg.sim.contract);
-    let same_inputs = ObservationContract { drag: c_to.drag, scan_history: c_to.scan_history, ..*c_from };
+    let same_inputs = ObservationContract {
+        drag: c_to.drag,
+        scan_history: c_to.scan_history,
+        goal: c_to.goal,
+        lookahead_distance: c_to.lookahead_distance,
+        ..*c_from
+    };
     if same_inputs != *c_to || c_to.scan_history < c_from.scan_history {
         return fail(format!("its observation contract {c_from:?} differs from this config's {c_to:?}"));
     }

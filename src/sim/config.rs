@@ -188,6 +188,14 @@ pub struct SimConfig {
     pub near_goal_start_fraction: f32,
     /// Start–goal distance of those episodes, in metres (0.1–0.4).
     pub near_goal_start_distance: Range<f32>,
+    /// The global planner ([`super::global_plan`]) charges cells closer than this to a static surface more, as
+    /// a Nav2 costmap's inflation layer does, m (0.25). Used by the plan goal protocol and the sim-robot.
+    pub plan_clearance: f32,
+    /// The global planner keeps the plan's cells this much further from every static surface than the agent
+    /// radius when it can (Nav2's inscribed radius with a safety margin), m (0 = the cells the agent fits in,
+    /// the reachability grid). A plan through a gap only the cell centres clear is one neither the policy nor
+    /// a sampling controller can follow; when no path keeps the margin, the plan falls back to none.
+    pub plan_margin: f32,
     /// Beam count, LiDAR range, v_max, a_max and dt: the observation contract shared with the robot.
     pub contract: ObservationContract,
     /// The reward.
@@ -217,6 +225,8 @@ impl Default for SimConfig {
             max_spawn_samples: 200,
             near_goal_start_fraction: 0.0,
             near_goal_start_distance: Range::new(0.1, 0.4),
+            plan_clearance: 0.25,
+            plan_margin: 0.0,
             contract: ObservationContract::default(),
             reward: RewardConfig::default(),
         }
@@ -262,6 +272,12 @@ impl SimConfig {
         pos("trap_thickness", self.trap_thickness)?;
         pos("dynamic_radius", self.dynamic_radius)?;
         pos("grid_resolution", self.grid_resolution)?;
+        if !(self.plan_clearance.is_finite() && self.plan_clearance >= 0.0) {
+            return Err(format!("plan_clearance must be >= 0 m, got {}", self.plan_clearance));
+        }
+        if !(self.plan_margin.is_finite() && self.plan_margin >= 0.0) {
+            return Err(format!("plan_margin must be >= 0 m, got {}", self.plan_margin));
+        }
         pos("reward.delta_max", self.reward.delta_max)?;
         pos("reward.r_safe", self.reward.r_safe)?;
         pos("reward.n_r", self.reward.n_r)?;

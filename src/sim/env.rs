@@ -7,7 +7,8 @@ use super::lidar::Lidar;
 use super::reward::{heading_error, reward_terms, RewardState, RewardTerms, Terminal};
 use super::world::{SimError, World};
 use super::Outcome;
-use msg_bridge::contract::FrameStack;
+use msg_bridge::contract::{FrameStack, GoalProtocol};
+use msg_bridge::path::{local_goal, LocalGoal, LocalGoalConfig};
 use rand::SeedableRng;
 use rand_xoshiro::Xoshiro256PlusPlus;
 use serde::{Deserialize, Serialize};
@@ -85,6 +86,13 @@ pub struct Env {
     frames: FrameStack,
     /// The step count at which the newest frame was scanned, if it still shows the agent's position.
     scanned_at: Option<u32>,
+    /// Under the plan goal protocol: the episode's global plan in the world frame (planned at reset), and a
+    /// buffer for it relative to the agent. Empty under `direct`.
+    plan: Vec<[f64; 2]>,
+    plan_rel: Vec<[f64; 2]>,
+    /// The local goal at the agent's current position, once computed (the reward's measure after a step and
+    /// the next observation both need it).
+    plan_goal_cache: Option<LocalGoal>,
 }
 
 impl Env {
@@ -128,6 +136,9 @@ impl Env {
             state,
             frames,
             scanned_at: None,
+            plan: Vec::new(),
+            plan_rel: Vec::new(),
+            plan_goal_cache: None,
         };
         env.reset_to(0)?;
         Ok(env)
@@ -159,20 +170,66 @@ impl Env {
         self.reset_to(self.episode + 1)
     }
 
-    fn measure(&self) -> RewardState {
-        let to_goal = [self.world.goal[0] - self.pos[0], self.world.goal[1] - self.pos[1]];
+    /// The reward's view of the state. Under the plan protocol the goal distance is the distance still to go
+    /// along the plan (remaining length plus cross-track error, a potential the progress term telescopes) and
+    /// the heading error is measured against the carrot, so the reward pays for following what the policy is
+    /// shown; success is always the episode's goal (see [`Env::step`]).
+    fn measure(&mut self) -> RewardState {
+        let (goal_distance, to_goal) = match self.plan_goal() {
+            Some(lg) => ((lg.remaining_length + lg.cross_track) as f32, [lg.goal[0] as f32, lg.goal[1] as f32]),
+            None => {
+                let to_goal = self.direct_goal();
+                ((to_goal[0] * to_goal[0] + to_goal[1] * to_goal[1]).sqrt(), to_goal)
+            }
+        };
         RewardState {
-            goal_distance: (to_goal[0] * to_goal[0] + to_goal[1] * to_goal[1]).sqrt(),
+            goal_distance,
             obstacle_distance: self.world.surface_distance(self.pos[0], self.pos[1]),
             heading_error: heading_error(self.vel, to_goal),
             speed: (self.vel[0] * self.vel[0] + self.vel[1] * self.vel[1]).sqrt(),
         }
     }
 
+    /// The episode's goal relative to the agent.
+    fn direct_goal(&self) -> [f32; 2] {
+        [self.world.goal[0] - self.pos[0], self.world.goal[1] - self.pos[1]]
+    }
+
+    /// Under the plan protocol, the planner core's local goal on this episode's plan from where the agent
+    /// stands: the same function ([`msg_bridge::path::local_goal`]) on the plan relative to the agent (the
+    /// simulator's world and body axes coincide). `None` under `direct`.
+    pub fn plan_goal(&mut self) -> Option<LocalGoal> {
+        if self.plan.is_empty() {
+            return None;
+        }
+        if let Some(lg) = self.plan_goal_cache {
+            return Some(lg);
+        }
+        let p = [self.pos[0] as f64, self.pos[1] as f64];
+        self.plan_rel.clear();
+        self.plan_rel.extend(self.plan.iter().map(|q| [q[0] - p[0], q[1] - p[1]]));
+        let cfg = LocalGoalConfig {
+            lookahead_distance: self.cfg.contract.lookahead_distance as f64,
+            xy_goal_tolerance: self.cfg.reward.r_safe as f64,
+        };
+        // The plan is finite and has a start distinct from its goal (min_start_goal_distance, spawn
+        // clearances), so local_goal cannot fail; a degenerate one falls back to the direct goal.
+        self.plan_goal_cache = local_goal(&self.plan_rel, &cfg).ok();
+        self.plan_goal_cache
+    }
+
+    /// This episode's global plan in the world frame (empty under the direct goal protocol).
+    pub fn plan(&self) -> &[[f64; 2]] {
+        &self.plan
+    }
+
     /// Write the current observation (layout: `msg_bridge::contract`) into `out`.
     pub fn observe(&mut self, out: &mut [f32]) {
         self.scan_now();
-        let goal_rel = [self.world.goal[0] - self.pos[0], self.world.goal[1] - self.pos[1]];
+        let goal_rel = match self.plan_goal() {
+            Some(lg) => [lg.goal[0] as f32, lg.goal[1] as f32],
+            None => self.direct_goal(),
+        };
         self.cfg.contract.write_observation(goal_rel, self.vel, self.frames.frames(), out);
     }
 
@@ -203,19 +260,21 @@ impl Env {
     pub fn step(&mut self, action: [f32; 2]) -> StepResult {
         let a = [sanitize(action[0]), sanitize(action[1])];
         self.age_frames();
-        let c = &self.cfg.contract;
+        let c = self.cfg.contract;
         self.vel = c.integrate_velocity(self.vel, a, c.v_max);
         let old = self.pos;
         self.pos = [old[0] + self.vel[0] * c.dt, old[1] + self.vel[1] * c.dt];
+        self.plan_goal_cache = None;
         self.path_length += ((self.pos[0] - old[0]).powi(2) + (self.pos[1] - old[1]).powi(2)).sqrt();
         self.world.step_dynamic(c.dt);
         self.steps += 1;
 
         let now = self.measure();
         let r_safe = self.cfg.reward.r_safe;
+        let g = self.direct_goal();
         let terminal = if now.obstacle_distance < r_safe {
             Terminal::Collision
-        } else if now.goal_distance < r_safe {
+        } else if (g[0] * g[0] + g[1] * g[1]).sqrt() < r_safe {
             Terminal::Success
         } else {
             Terminal::None
@@ -290,12 +349,19 @@ impl Env {
         self.pos = pos;
         self.vel = vel;
         self.scanned_at = None;
+        self.plan_goal_cache = None;
         self.state = self.measure();
     }
 
     /// Replace the world (for scripted tests); the agent is put at its start at rest.
     pub fn set_world(&mut self, world: World) {
+        self.plan.clear();
+        if self.cfg.contract.goal == GoalProtocol::Plan {
+            let plan = super::global_plan::episode_plan(&world, &self.cfg);
+            self.plan.extend(plan.iter().map(|q| [q[0] as f64, q[1] as f64]));
+        }
         self.world = world;
+        self.plan_goal_cache = None;
         self.pos = self.world.start;
         self.vel = [0.0; 2];
         self.steps = 0;

@@ -5,6 +5,7 @@
 pub mod config;
 pub mod env;
 pub mod geometry;
+pub mod global_plan;
 pub mod grid;
 pub mod lidar;
 pub mod reward;

@@ -19,6 +19,7 @@ use crate::node::run::{block_on_local, run, NodeError, NodeSetup, RunOptions, Ru
 use crate::planner::{Planner, PlannerConfig};
 use crate::sim::{Scenario, SimConfig};
 use indicatif::{ProgressBar, ProgressStyle};
+use msg_bridge::GoalProtocol;
 use serde::Serialize;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
@@ -53,7 +54,7 @@ pub struct DemoOptions {
 impl Default for DemoOptions {
     fn default() -> Self {
         Self {
-            model: PathBuf::from("models/dfps_nav.safetensors"),
+            model: PathBuf::from("models/dfps_nav_plan.safetensors"),
             scenarios: vec![Scenario::Static, Scenario::Dynamic],
             episodes: 20,
             seed: 777,
@@ -306,13 +307,20 @@ pub fn run_demo(opts: &DemoOptions) -> Result<DemoReport, DemoError> {
     let mut scenarios = Vec::new();
     for &scenario in &opts.scenarios {
         let pick = |runs: &[EpisodeRun]| runs.iter().filter(|r| r.scenario == scenario).cloned().collect::<Vec<_>>();
+        // Like for like: following a plan, the node shows the policy the carrot at its lookahead_distance on
+        // the sim-robot's A* plan, which is `eval`'s plan goal protocol on the same plan.
+        let mut sim = opts.sim.clone();
+        if opts.goal != GoalSource::GoalPose {
+            sim.contract.goal = GoalProtocol::Plan;
+            sim.contract.lookahead_distance = loops.planner.lookahead_distance as f32;
+        }
         let eval_opts = EvalOptions {
             scenario,
             episodes: opts.episodes,
             seed: opts.seed,
-            sim: opts.sim.clone(),
-            // Like for like: with the node's stall escape on, `eval` runs the same escape; given only the
-            // goal pose, the node steers at a point `lookahead_distance` along the straight line to it.
+            sim,
+            // With the node's stall escape on, `eval` runs the same escape; given only the goal pose, the node
+            // steers at a point `lookahead_distance` along the straight line to it.
             stall_escape: loops.planner.stall_escape.then(|| loops.planner.escape_config()),
             goal_lookahead: (opts.goal == GoalSource::GoalPose).then_some(loops.planner.lookahead_distance as f32),
             ..Default::default()

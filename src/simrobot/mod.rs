@@ -2,14 +2,13 @@
 //! the node drives the Mecanum robot (`dfps-nav sim-robot`, `dfps-nav demo`; see `docs/sim_in_the_loop.md`).
 //!
 //! - [`robot`]: one evaluation episode as a robot — 360-beam `/scan`, `/odom`, `/tf`, `/tf_static`, the
-//!   global `/plan` from [`astar`], and a base controller for `cmd_vel`. No DDS.
+//!   global `/plan` from [`crate::sim::global_plan`], and a base controller for `cmd_vel`. No DDS.
 //! - [`dds`]: that robot on DDS in lock-step with the node (publish a step, wait for its `cmd_vel`).
 //! - [`inprocess`]: the same loop with the node's control logic called directly — the reference the DDS run
 //!   must reproduce.
 //! - [`demo`]: the node and the sim-robot in one process, against `dfps-nav eval` on the same episodes.
 //! - [`report`]: metrics (the eval module's), JSON and the trajectory drawing.
 
-pub mod astar;
 pub mod dds;
 pub mod demo;
 pub mod inprocess;

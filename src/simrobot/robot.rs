@@ -6,9 +6,9 @@
 //! Episode `k` of a set seeded `s` is the evaluation world `dfps-nav eval --seed s` runs as its episode `k`
 //! (environment index [`EVAL_ENV_INDEX`]), so the three ways of running a policy see identical worlds.
 
-use super::astar;
 use crate::eval::EVAL_ENV_INDEX;
 use crate::sim::geometry::boundary_ray_cast;
+use crate::sim::global_plan;
 use crate::sim::{Env, EpisodeRecord, Scenario, SimConfig, SimError, World};
 use msg_bridge::msgs::{
     Header, LaserScan, Odometry, Path, Point, Pose, PoseStamped, Quaternion, TFMessage, Time, Transform,
@@ -33,8 +33,6 @@ pub struct SimRobotConfig {
     /// The `map → odom` transform `[x, y, yaw]` (m, m, rad): a localisation offset, so the node has to
     /// chain `map → odom → base_link` to place the plan (identity would hide a frame mix-up).
     pub map_to_odom: [f64; 3],
-    /// The global planner penalises cells closer than this to a static surface (Nav2's inflation), m.
-    pub plan_clearance: f32,
 }
 
 impl Default for SimRobotConfig {
@@ -45,7 +43,6 @@ impl Default for SimRobotConfig {
             laser_range_min: 0.02,
             laser_range_max: 1.5,
             map_to_odom: [0.3, -0.2, 0.4],
-            plan_clearance: 0.25,
         }
     }
 }
@@ -67,9 +64,6 @@ impl SimRobotConfig {
         }
         if !(self.laser_mount_yaw.is_finite() && self.map_to_odom.iter().all(|v| v.is_finite())) {
             return Err("laser_mount_yaw and map_to_odom must be finite".into());
-        }
-        if !(self.plan_clearance.is_finite() && self.plan_clearance >= 0.0) {
-            return Err(format!("plan_clearance must be >= 0 m, got {}", self.plan_clearance));
         }
         Ok(())
     }
@@ -155,8 +149,11 @@ impl SimRobot {
         let mut env = Env::new(sim, scenario, seed, EVAL_ENV_INDEX)?;
         env.reset_to(episode)?;
         let world0 = env.world().clone();
-        let plan = astar::plan_path(&world0, sim.agent_radius, sim.grid_resolution, cfg.plan_clearance)
-            .ok_or(RobotError::NoPath { episode, start: world0.start, goal: world0.goal })?;
+        let plan = global_plan::plan_for(&world0, sim).ok_or(RobotError::NoPath {
+            episode,
+            start: world0.start,
+            goal: world0.goal,
+        })?;
         let inc = std::f64::consts::TAU / cfg.laser_beams as f64;
         let beams = (0..cfg.laser_beams)
             .map(|j| {

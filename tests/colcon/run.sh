@@ -193,11 +193,11 @@ fp="$ws/build/dfps_nav/release/.fingerprint"
 extra=$(ls "$fp" 2>/dev/null | grep -E '^(rayon|indicatif|plotters|toml|rusqlite|mcap)-' | sed 's/-[^-]*$//' | sort -u | tr '\n' ' ')
 if [ -d "$fp" ] && [ -z "$extra" ]; then ok "release build without the workstation's crates (rayon, indicatif, plotters, toml, rusqlite, mcap)"
 else bad "the release build (${fp}) has workstation crates: ${extra:-no .fingerprint}"; fi
-for f in package.xml launch/local_planner.launch.py config/local_planner.yaml models/dfps_nav.safetensors; do
+for f in package.xml launch/local_planner.launch.py config/local_planner.yaml models/dfps_nav.safetensors models/dfps_nav_plan.safetensors; do
     if [ -f "$share/$f" ]; then ok "share/dfps_nav/$f"; else bad "missing share/dfps_nav/$f"; fi
 done
-if cmp -s "$share/models/dfps_nav.safetensors" "$root/models/dfps_nav.safetensors"; then ok "the installed model is models/dfps_nav.safetensors"
-else bad "share/dfps_nav/models/dfps_nav.safetensors differs from models/dfps_nav.safetensors"; fi
+if cmp -s "$share/models/dfps_nav_plan.safetensors" "$root/models/dfps_nav_plan.safetensors"; then ok "the installed default model is models/dfps_nav_plan.safetensors"
+else bad "share/dfps_nav/models/dfps_nav_plan.safetensors differs from models/dfps_nav_plan.safetensors"; fi
 if [ -f "$prefix/share/ament_index/resource_index/packages/dfps_nav" ]; then ok "ament index marker"
 else bad "no share/ament_index/resource_index/packages/dfps_nav"; fi
 
@@ -264,7 +264,7 @@ PY
 ); then ok "the launch file's default params_file is the installed ${out#"$ws"/}"; else bad "launch file: $out"; fi
 
 # The installed node, started as `ros2 run` would and from a directory without models/: it must find
-# share/dfps_nav/models/dfps_nav.safetensors by itself and come up (DDS on loopback only), then stop on SIGINT.
+# share/dfps_nav/models/dfps_nav_plan.safetensors by itself and come up (DDS on loopback only), then stop on SIGINT.
 node_run=(env AMENT_PREFIX_PATH="$amp" ROS_LOCALHOST_ONLY=1 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST ROS_DOMAIN_ID=79
     timeout --preserve-status -s INT -k 5 6 "${found:-$exe}")
 if command -v unshare >/dev/null 2>&1 && command -v ip >/dev/null 2>&1 \
