@@ -30,6 +30,10 @@ fn empty_counts_and_non_rates_are_refused_by_name() {
         (&["bench", "train", "--iterations", "0"], "--iterations"),
         (&["bench", "infer", "--calls", "0"], "--calls"),
         (&["bench", "infer", "--sleep-calls", "0"], "--sleep-calls"),
+        (&["eval", "--goal", "carrot"], "--goal"),
+        (&["eval", "--lookahead-distance", "0"], "--lookahead-distance"),
+        (&["eval", "--controller", "mppi", "--mppi-samples", "1"], "samples"),
+        (&["bench", "controller", "--decisions", "0"], "--decisions"),
     ];
     if cfg!(feature = "replay") {
         cases.push((&["replay", "tests/fixtures/bags/corridor_mcap", "--rate", "0"], "--rate"));
@@ -115,4 +119,31 @@ fn train_refuses_sizes_that_cannot_fit_before_it_allocates() {
         assert!(!out.join("checkpoint.safetensors").exists(), "train --set {set} wrote a checkpoint");
     }
     let _ = std::fs::remove_dir_all(&out);
+}
+
+/// `eval` runs a model in its own goal protocol, says which one and which controller in the JSON, and warns
+/// (without refusing) when told to feed the other protocol's goals.
+#[test]
+fn eval_echoes_goal_protocol_and_controller_and_warns_across_protocols() {
+    let run = |args: &[&str]| {
+        let out = Command::new(env!("CARGO_BIN_EXE_dfps-nav"))
+            .args(["eval", "--scenario", "static-noh", "--episodes", "2", "--json"])
+            .args(args)
+            .current_dir(env!("CARGO_MANIFEST_DIR"))
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        (v, String::from_utf8_lossy(&out.stderr).into_owned())
+    };
+    let (v, err) = run(&["--model", "models/dfps_nav_plan.safetensors"]);
+    assert_eq!((v["goal"].as_str(), v["controller"].as_str()), (Some("plan"), Some("policy")));
+    assert!((v["lookahead_distance"].as_f64().unwrap() - 0.8).abs() < 1e-6, "{v}");
+    assert!(!err.contains("warning"), "{err}");
+    let (v, err) = run(&["--model", "models/dfps_nav.safetensors", "--goal", "plan"]);
+    assert_eq!(v["goal"].as_str(), Some("plan"));
+    assert!(err.contains("warning") && err.contains("trained with goal protocol `direct`"), "{err}");
+    let (v, err) = run(&["--model", "models/dfps_nav.safetensors", "--controller", "mppi", "--goal", "plan"]);
+    assert_eq!(v["controller"].as_str(), Some("mppi"));
+    assert!(!err.contains("warning"), "a baseline does not care what the model was trained on: {err}");
 }

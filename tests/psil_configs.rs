@@ -193,3 +193,20 @@ fn drag_configs_train_in_vmas_dynamics_and_warm_start_across_the_change() {
     assert_eq!(t.agent.actor, ck.agent.actor);
     assert_eq!(t.policy_model().contract.drag, 0.25, "the fine-tuned policy carries the new dynamics");
 }
+
+/// The deployment model's two stages (results/plan/README.md) train on plan goals and warm-start across the
+/// protocol change: stage 1 from the direct-goal shipped checkpoint, stage 2 from stage 1's committed one.
+#[test]
+fn plan_configs_train_on_plan_goals_and_warm_start_across_the_protocol() {
+    for (file, from_goal) in [("plan_finetune.toml", "direct"), ("plan_finetune_near_goal.toml", "plan")] {
+        let cfg = load(file, &["num_envs=4"]);
+        assert_eq!(cfg.sim.contract.goal, msg_bridge::GoalProtocol::Plan, "{file}");
+        let ck = dfps_nav::rl::checkpoint::Checkpoint::load(cfg.init_from.as_ref().unwrap()).unwrap();
+        assert_eq!(ck.config().unwrap().sim.contract.goal.as_str(), from_goal, "{file}");
+        let t = Trainer::new(cfg.clone(), experience_modules(&cfg).unwrap()).unwrap();
+        assert_eq!(t.agent.actor, ck.agent.actor, "{file}");
+        let m = t.policy_model();
+        assert_eq!((m.contract.goal, m.contract.lookahead_distance), (msg_bridge::GoalProtocol::Plan, 0.8));
+    }
+    assert_eq!(load("plan_finetune_near_goal.toml", &[]).sim.near_goal_start_fraction, 0.2);
+}
