@@ -458,11 +458,48 @@ fn diagnostics_markdown(results: &[RunResult], diags: &BTreeMap<String, TrainDia
     md
 }
 
+/// A controller evaluated beside the study's methods (`results/baselines/`, issue #33): its metrics per
+/// scenario name, as `dfps-nav eval --json` wrote them.
+#[derive(Debug, Clone, PartialEq)]
+pub struct BaselineRow {
+    /// The row's label in Tables II/III.
+    pub label: String,
+    /// Metrics by scenario name (`static`, `static-noh`, …).
+    pub metrics: BTreeMap<String, Metrics>,
+}
+
+/// The episode sets a baseline is evaluated on: the four scenario families and the empty map
+/// (`configs/sim/empty.toml`).
+const BASELINE_SETS: [&str; 5] = ["static", "dynamic", "static-noh", "dynamic-noh", "empty"];
+
+/// The baseline rows of `OUT/baselines/json/` (written by `results/baselines/run.sh`); rows without files are
+/// left out.
+pub fn load_baselines(out: &Path) -> Vec<BaselineRow> {
+    let rows = [
+        ("oracle", "oracle (privileged baseline: exact geometry, discs' future)"),
+        ("mppi-direct", "MPPI (baseline on the policy's inputs)"),
+        ("mppi-plan", "MPPI, plan goals (baseline following the A* plan)"),
+    ];
+    rows.iter()
+        .filter_map(|(file, label)| {
+            let metrics: BTreeMap<String, Metrics> = BASELINE_SETS
+                .iter()
+                .filter_map(|sc| {
+                    let text = std::fs::read_to_string(out.join(format!("baselines/json/{file}.{sc}.json"))).ok()?;
+                    Some((sc.to_string(), serde_json::from_str(&text).ok()?))
+                })
+                .collect();
+            (!metrics.is_empty()).then(|| BaselineRow { label: label.to_string(), metrics })
+        })
+        .collect()
+}
+
 /// The report's Markdown, from the results and training diagnostics on disk (pure; used by tests).
 pub fn report_markdown(
     spec: &Spec,
     results: &[RunResult],
     diags: &BTreeMap<String, TrainDiag>,
+    baselines: &[BaselineRow],
     machine: &str,
 ) -> String {
     let mut md = String::new();
@@ -531,7 +568,60 @@ pub fn report_markdown(
                 cell_pct(mean(&rs, noh, |m| m.cr)),
             );
         }
+        // Baselines go beside the methods of Tables II and III only (the ablation tables compare variants).
+        let tables_2_3 = matches!(t.id, "II" | "III");
+        for b in baselines.iter().filter(|_| tables_2_3) {
+            let (m, m_noh) = (b.metrics.get(sc), b.metrics.get(noh));
+            let episodes = m.map_or(0, |m| m.episodes);
+            let _ = writeln!(
+                md,
+                "| {} | {episodes} episodes, seed 777 | {} | {} | {} | {} | {} | {} | — | — | — | — |",
+                b.label,
+                cell_pct(m.map(|m| m.sr)),
+                cell_pct(m.map(|m| m.cr)),
+                cell_3(m.map(|m| m.spl)),
+                cell_3(m.map(|m| m.sct)),
+                cell_pct(m_noh.map(|m| m.sr)),
+                cell_pct(m_noh.map(|m| m.cr)),
+            );
+        }
         let _ = writeln!(md, "\nSR/CR/SPL/SCT: mean over the seeds listed (each seed's SR in brackets).\n");
+        if tables_2_3 && !baselines.is_empty() {
+            let _ = writeln!(
+                md,
+                "The baseline rows are not trained: `dfps-nav eval --controller oracle|mppi` on the episodes named \
+                 (`results/baselines/README.md`, `docs/baselines.md`).\n"
+            );
+        }
+    }
+    if !baselines.is_empty() {
+        let _ = writeln!(md, "## Baselines: SR and CR with 95 % Wilson intervals\n");
+        let _ = writeln!(md, "| baseline | {} |", BASELINE_SETS.join(" | "));
+        let _ = writeln!(md, "|---{}|", "|---".repeat(BASELINE_SETS.len()));
+        for b in baselines {
+            let cells: Vec<String> = BASELINE_SETS
+                .iter()
+                .map(|sc| {
+                    b.metrics.get(*sc).map_or("—".into(), |m| {
+                        format!(
+                            "{:.1}% [{:.1}, {:.1}] / {:.1}% [{:.1}, {:.1}]",
+                            100.0 * m.sr,
+                            100.0 * m.sr_ci[0],
+                            100.0 * m.sr_ci[1],
+                            100.0 * m.cr,
+                            100.0 * m.cr_ci[0],
+                            100.0 * m.cr_ci[1]
+                        )
+                    })
+                })
+                .collect();
+            let _ = writeln!(md, "| {} | {} |", b.label, cells.join(" | "));
+        }
+        let _ = writeln!(
+            md,
+            "\nSR / CR over the episodes of Tables II/III's baseline rows; `empty` is `configs/sim/empty.toml`. The \
+             figure of SR against a decision's cost: `baselines/sr_vs_decision.svg`.\n"
+        );
     }
     md.push_str(&comparison_markdown(results));
     md.push('\n');
@@ -582,7 +672,7 @@ pub fn write_report(spec: &Spec) -> Result<(), String> {
             Some((r.run.name.clone(), TrainDiag::parse(&csv)?))
         })
         .collect();
-    let mut md = report_markdown(spec, &results, &diags, &machine());
+    let mut md = report_markdown(spec, &results, &diags, &load_baselines(&spec.out), &machine());
     if spec.out.join("FINDINGS.md").exists() {
         md.push_str("\nWhat these numbers show, and why (written by hand): [FINDINGS.md](FINDINGS.md).\n");
     }
@@ -675,7 +765,7 @@ mod tests {
         assert_eq!(diag.first["entropy"], 0.8);
         assert_eq!(diag.last["success_rate"], 0.3);
         let diags = [("d5".to_string(), diag)].into();
-        let md = report_markdown(&s, &[res(0, 0.5), res(1, 0.7), res(2, 0.9)], &diags, "test machine");
+        let md = report_markdown(&s, &[res(0, 0.5), res(1, 0.7), res(2, 0.9)], &diags, &[], "test machine");
         // PPO in Table II: mean of 50 % and 70 %, seeds listed, † column from static-noh, paper beside it.
         assert!(
             md.contains("| PPO | 1 (50.0%), 2 (70.0%) | 60.0% | 40.0% | 0.300 | 0.240 | 30.0% | 70.0% | 57% | 15.5% |"),
@@ -689,6 +779,17 @@ mod tests {
         assert!(md.contains("| d5 | 30.0% | — | 90.0% | 0.80 → 0.70 | — | — | 25.0% / 75.0% | — |"), "{md}");
         // No main DFPS-Nav run on static: no verdict yet; PPO pooled over its two seeds (100 + 140 of 400).
         assert!(md.contains("| static | 60.0% [55.1, 64.7] (240/400) | not run yet | — |"), "{md}");
+
+        // A baseline row sits in the table of its scenario, its † column from the no-trap family, no paper figure.
+        let oracle = BaselineRow {
+            label: "oracle".into(),
+            metrics: [("static".to_string(), metrics(0.99)), ("static-noh".to_string(), metrics(0.995))].into(),
+        };
+        let md = report_markdown(&s, &[res(0, 0.5)], &diags, &[oracle], "test machine");
+        assert!(md.contains("| oracle | 200 episodes, seed 777 | 99.0% | 1.0% |"), "{md}");
+        assert!(md.contains("| 99.5% | 0.5% | — | — | — | — |"), "{md}");
+        assert!(md.contains("The baseline rows are not trained"), "{md}");
+        assert!(md.contains("| oracle | 99.0% [0.0, 100.0] / 1.0% [0.0, 100.0] | — |"), "{md}");
     }
 
     #[test]

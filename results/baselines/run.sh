@@ -5,6 +5,7 @@
 # results/baselines/README.md.
 #   bash results/baselines/run.sh            # all rows (about 20 minutes on 2 cores)
 #   ROWS="oracle" bash results/baselines/run.sh   # only some rows; the page is rebuilt from every JSON present
+#   (the decision costs, json/bench.*.json, are re-measured on a full run or with BENCH=1)
 set -euo pipefail
 cd "$(dirname "$0")/../.."
 bin=target/release/dfps-nav
@@ -29,5 +30,10 @@ for row in $rows; do
     echo "$row $sc: $(python3 -c "import json,sys; d=json.load(open('$out/$row.$sc.json')); print(d['sr'], d['cr'])")"
   done
 done
+if [ -z "${ROWS:-}" ] || [ -n "${BENCH:-}" ]; then
+  for c in policy mppi oracle; do
+    "$bin" bench controller --controller "$c" --model models/dfps_nav_plan.safetensors --decisions 2000 --json > "$out/bench.$c.json"
+  done
+fi
 python3 results/baselines/report.py "$out" > results/baselines/README.md
 echo "wrote results/baselines/README.md"
