@@ -255,7 +255,7 @@ impl CostToGo {
     }
 }
 
-/// The optimiser with its warm start and noise stream. One per episode (or per robot).
+/// The optimiser with its warm start and noise stream. One per episode: a new one starts cold.
 pub struct Mppi {
     cfg: MppiConfig,
     contract: ObservationContract,
@@ -336,16 +336,6 @@ impl Mppi {
         (t >= 1 && t <= self.cfg.horizon && disc < n).then(|| self.future[(t - 1) * n + disc])
     }
 
-    /// Each candidate's cost `S_k` in the last decision (sample 0 the warm start, 1 the hardest brake).
-    pub fn last_costs(&self) -> &[f32] {
-        &self.costs
-    }
-
-    /// Forget the warm start (a new episode).
-    pub fn reset(&mut self) {
-        self.nominal.iter_mut().for_each(|u| *u = [0.0; 2]);
-    }
-
     fn optimise(&mut self, scene: &dyn Scene, p0: [f32; 2], v0: [f32; 2]) -> [f32; 2] {
         let (k_n, h) = (self.cfg.samples, self.cfg.horizon);
         let a_max = self.contract.a_max;
@@ -358,9 +348,8 @@ impl Mppi {
                     0 => self.nominal[t],
                     1 => {
                         let a = self.contract.acceleration_to_reach(v, [0.0; 2]);
-                        let nv = self.contract.integrate_velocity(v, a, self.contract.v_max);
-                        v = nv;
-                        [a[0].clamp(-a_max, a_max), a[1].clamp(-a_max, a_max)]
+                        v = self.contract.integrate_velocity(v, a, self.contract.v_max);
+                        a
                     }
                     _ => {
                         let (z0, z1) = crate::rl::rollout::standard_normal_pair(&mut self.rng);
@@ -389,10 +378,8 @@ impl Mppi {
             *dst = [(n[0] / total) as f32, (n[1] / total) as f32];
         }
         let a = self.nominal[0];
-        // Warm start: shift by one step, repeating the last.
-        self.nominal.rotate_left(1);
-        let last = self.nominal[h.saturating_sub(2).min(h - 1)];
-        self.nominal[h - 1] = last;
+        // Warm start: shift by one step; the last step stays, repeated.
+        self.nominal.copy_within(1.., 0);
         [a[0].clamp(-a_max, a_max), a[1].clamp(-a_max, a_max)]
     }
 
