@@ -30,6 +30,9 @@ enum Command {
     Train(TrainArgs),
     /// Overlay the Fig. 4 training curves of one or more runs.
     Plot(PlotArgs),
+    /// Distil the privileged oracle (`eval --controller oracle`) into the actor by DAgger, a warm start not in the
+    /// paper (`rl::distill`, docs/training.md): writes OUT/policy.safetensors and OUT/distill.csv.
+    Distill(DistillArgs),
     /// Export the policy of a run's latest checkpoint as a model file, without stopping or resuming the run.
     Export(ExportArgs),
     /// Evaluate a policy file on fixed-seed episodes: SR, CR, SPL, SCT with 95% intervals.
@@ -249,6 +252,19 @@ struct ExperimentArgs {
 }
 
 #[derive(clap::Args)]
+struct DistillArgs {
+    /// Distillation config (TOML, `rl::distill::DistillConfig`), e.g. configs/distill/dagger.toml.
+    #[arg(long)]
+    config: PathBuf,
+    /// Override a config key, e.g. `--set iterations=4 --set 'sim.contract.goal="plan"'` (repeatable).
+    #[arg(long = "set", value_name = "KEY=VALUE")]
+    set: Vec<String>,
+    /// Output directory (config.toml, distill.csv, policy.safetensors after every iteration).
+    #[arg(long)]
+    out: PathBuf,
+}
+
+#[derive(clap::Args)]
 struct ExportArgs {
     /// Run directory holding checkpoint.safetensors.
     run: PathBuf,
@@ -377,6 +393,26 @@ struct EvalArgs {
     controller: String,
     #[command(flatten)]
     mppi: MppiArgs,
+    /// Put the planner's collision guard after the controller, as the node's `collision_guard: true`: each
+    /// velocity is cut to what can still stop short of every beam's obstacle; echoed in the JSON with the
+    /// fraction of decisions it cut.
+    #[arg(long)]
+    collision_guard: bool,
+    /// The guard's clearance beyond the robot's radius, m [default: 0.01].
+    #[arg(long, requires = "collision_guard", value_parser = non_negative_f32)]
+    guard_margin: Option<f32>,
+    /// The deceleration the guard's braking distance assumes, m/s² [default: 1, the contract's a_max].
+    #[arg(long, requires = "collision_guard", value_parser = positive::<f32>)]
+    guard_decel: Option<f32>,
+}
+
+/// A finite number ≥ 0 (`--guard-margin`).
+fn non_negative_f32(s: &str) -> Result<f32, String> {
+    let x: f32 = s.parse().map_err(|e: std::num::ParseFloatError| e.to_string())?;
+    if !(x.is_finite() && x >= 0.0) {
+        return Err("must be a finite number >= 0".into());
+    }
+    Ok(x)
 }
 
 /// The sampling MPC's size (`dfps-nav eval --controller mppi|oracle`, `bench controller`).
@@ -394,6 +430,13 @@ struct MppiArgs {
     /// Standard deviation of the acceleration noise as a fraction of a_max (Nav2 MPPI: ax_std, ay_std).
     #[arg(long, default_value_t = dfps_nav::mppi::MppiConfig::default().noise)]
     mppi_noise: f32,
+    /// The oracle knows only the moving discs within this distance of the robot, m (e.g. the LiDAR's 1 m);
+    /// unset: all of them.
+    #[arg(long)]
+    oracle_sensing_range: Option<f32>,
+    /// The oracle treats moving discs as this much larger, m (a margin for the moving discs only).
+    #[arg(long, default_value_t = 0.0)]
+    oracle_dynamic_margin: f32,
 }
 
 impl MppiArgs {
@@ -403,6 +446,8 @@ impl MppiArgs {
             horizon: self.mppi_horizon,
             temperature: self.mppi_temperature,
             noise: self.mppi_noise,
+            sensing_range: self.oracle_sensing_range,
+            dynamic_margin: self.oracle_dynamic_margin,
             ..Default::default()
         };
         c.validate()?;
@@ -845,6 +890,28 @@ fn run(cli: Cli) -> Result<(), String> {
                 spec.out.join("README.md").display()
             );
         }
+        Command::Distill(a) => {
+            let cfg = rl::distill::DistillConfig::load(&a.config, &a.set).map_err(|e| e.to_string())?;
+            let model = cfg.initial_model().map_err(|e| e.to_string())?;
+            let started = std::time::Instant::now();
+            rl::distill::distill(model, &cfg, &a.out, true, |s| {
+                eprintln!(
+                    "distill {}/{} β {:.2}: {}/{} successes, {} collisions, {} labels ({} in all), loss {:.4}, {:.0} s",
+                    s.iteration + 1,
+                    cfg.iterations,
+                    s.beta,
+                    s.successes,
+                    s.episodes,
+                    s.collisions,
+                    s.labels,
+                    s.dataset,
+                    s.loss,
+                    started.elapsed().as_secs_f64()
+                )
+            })
+            .map_err(|e| e.to_string())?;
+            eprintln!("wrote {}", a.out.join("policy.safetensors").display());
+        }
         Command::Export(a) => {
             let ck_path = a.run.join(rl::train::files::CHECKPOINT);
             let ck = rl::checkpoint::Checkpoint::load(&ck_path).map_err(|e| format!("{}: {e}", ck_path.display()))?;
@@ -884,6 +951,13 @@ fn run(cli: Cli) -> Result<(), String> {
                 stall_escape: a.stall_escape.then(dfps_nav::planner::escape::EscapeConfig::default),
                 goal_lookahead: a.goal_lookahead,
                 controller: a.mppi.controller(&a.controller)?,
+                collision_guard: a.collision_guard.then(|| {
+                    let d = dfps_nav::planner::guard::GuardConfig::default();
+                    dfps_nav::planner::guard::GuardConfig {
+                        margin: a.guard_margin.unwrap_or(d.margin),
+                        decel: a.guard_decel.unwrap_or(d.decel),
+                    }
+                }),
                 ..Default::default()
             };
             if a.goal_lookahead.is_some_and(|l| !(l.is_finite() && l > 0.0)) {

@@ -283,7 +283,7 @@ impl PolicyModel {
     }
 
     /// The normaliser: `clip((x − mean)/√(var + eps), ±obs_clip)`.
-    fn normalize_into(&self, obs: &[f32], out: &mut [f32]) {
+    pub(crate) fn normalize_into(&self, obs: &[f32], out: &mut [f32]) {
         for (dst, (&x, (&m, &v))) in out.iter_mut().zip(obs.iter().zip(self.obs_mean.iter().zip(&self.obs_var))) {
             *dst = ((x - m) / (v + self.norm_eps).sqrt()).clamp(-self.obs_clip, self.obs_clip);
         }

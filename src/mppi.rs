@@ -62,6 +62,15 @@ pub struct MppiConfig {
     pub obstacle_weight: f32,
     /// Weight of the squared acceleration change, per (m/s²)².
     pub smooth_weight: f32,
+    /// The oracle only: moving discs farther than this from the agent's surface at decision time are ignored,
+    /// m (`None`: all are known). With the LiDAR's range it knows only the discs the robot can see, whose
+    /// motion a policy with a scan history can infer: a teacher whose decisions the student's input can
+    /// determine (`rl::distill`).
+    pub sensing_range: Option<f32>,
+    /// The oracle only: moving discs count this much larger, m, so it passes them with room to spare. A
+    /// teacher's margin (`rl::distill`): a student that estimates a disc's motion from two scans cannot copy
+    /// the near misses that exact foresight allows.
+    pub dynamic_margin: f32,
 }
 
 impl Default for MppiConfig {
@@ -77,6 +86,8 @@ impl Default for MppiConfig {
             inflation: 0.1,
             obstacle_weight: 5.0,
             smooth_weight: 0.01,
+            sensing_range: None,
+            dynamic_margin: 0.0,
         }
     }
 }
@@ -106,6 +117,14 @@ impl MppiConfig {
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(format!("mppi {name} must be >= 0, got {v}"));
+            }
+        }
+        if !(self.dynamic_margin.is_finite() && self.dynamic_margin >= 0.0) {
+            return Err(format!("mppi dynamic_margin must be >= 0 m, got {}", self.dynamic_margin));
+        }
+        if let Some(r) = self.sensing_range {
+            if !(r.is_finite() && r >= 0.0) {
+                return Err(format!("mppi sensing_range must be >= 0 m, got {r}"));
             }
         }
         Ok(())
@@ -317,20 +336,28 @@ impl Mppi {
     /// static map's cost-to-go `field`.
     pub fn decide_oracle(&mut self, world: &World, field: &CostToGo, pos: [f32; 2], vel: [f32; 2]) -> [f32; 2] {
         let mut ahead = world.clone();
+        if let Some(range) = self.cfg.sensing_range {
+            ahead.dynamic.retain(|d| (d.disc.x - pos[0]).hypot(d.disc.y - pos[1]) - d.disc.r <= range);
+        }
         self.future.clear();
         for _ in 0..self.cfg.horizon {
             ahead.step_dynamic(self.contract.dt);
             self.future.extend(ahead.dynamic.iter().map(|d| [d.disc.x, d.disc.y]));
         }
         let future = std::mem::take(&mut self.future);
-        let scene =
-            OracleScene { world, future: &future, radii: world.dynamic.iter().map(|d| d.disc.r).collect(), field };
+        let scene = OracleScene {
+            world,
+            future: &future,
+            radii: ahead.dynamic.iter().map(|d| d.disc.r + self.cfg.dynamic_margin).collect(),
+            field,
+        };
         let a = self.optimise(&scene, pos, vel);
         self.future = future;
         a
     }
 
-    /// The moving discs' positions the last oracle decision predicted, after `t = 1..=horizon` steps.
+    /// The moving discs' positions the last oracle decision predicted, after `t = 1..=horizon` steps (with a
+    /// `sensing_range`, `disc` counts only the discs it knew, in the world's order).
     pub fn predicted(&self, t: usize, disc: usize) -> Option<[f32; 2]> {
         let n = self.future.len() / self.cfg.horizon.max(1);
         (t >= 1 && t <= self.cfg.horizon && disc < n).then(|| self.future[(t - 1) * n + disc])
@@ -494,6 +521,31 @@ mod tests {
             }
             assert_eq!(outcome, Some(crate::sim::Outcome::Success), "from {v0} m/s toward the disc");
         }
+    }
+
+    /// With a sensing range the oracle predicts only the discs within it of the agent's position, and those
+    /// exactly as without one.
+    #[test]
+    fn a_sensing_range_hides_only_the_far_discs() {
+        let sim = SimConfig::default();
+        let mut w = empty_world([0.8, 0.5]);
+        w.dynamic = vec![
+            DynamicDisc { disc: Disc { x: 0.8, y: 0.8, r: 0.1 }, vx: 0.2, vy: -0.3 },
+            DynamicDisc { disc: Disc { x: -0.3, y: 0.0, r: 0.1 }, vx: -0.1, vy: 0.4 },
+        ];
+        let field = CostToGo::new(&w, sim.agent_radius, sim.grid_resolution, sim.plan_clearance);
+        let cfg = MppiConfig { sensing_range: Some(1.0), ..MppiConfig::default() };
+        let mut near = Mppi::new(cfg, sim.contract, sim.reward.r_safe, 1).unwrap();
+        let mut all = Mppi::new(MppiConfig::default(), sim.contract, sim.reward.r_safe, 1).unwrap();
+        // The agent at the start (-0.7, 0): disc 1 is 0.3 m from it, disc 0 about 1.6 m.
+        near.decide_oracle(&w, &field, w.start, [0.0; 2]);
+        all.decide_oracle(&w, &field, w.start, [0.0; 2]);
+        for t in 1..=cfg.horizon {
+            assert_eq!(near.predicted(t, 0), all.predicted(t, 1), "the near disc after {t} steps");
+            assert_eq!(near.predicted(t, 1), None, "the far disc is unknown");
+        }
+        let bad = MppiConfig { sensing_range: Some(f32::NAN), ..MppiConfig::default() };
+        assert!(bad.validate().is_err());
     }
 
     /// The oracle's prediction of the moving discs is the simulator's trajectory, exactly, over its horizon

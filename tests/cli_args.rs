@@ -34,6 +34,9 @@ fn empty_counts_and_non_rates_are_refused_by_name() {
         (&["eval", "--lookahead-distance", "0"], "--lookahead-distance"),
         (&["eval", "--controller", "mppi", "--mppi-samples", "1"], "samples"),
         (&["bench", "controller", "--decisions", "0"], "--decisions"),
+        (&["eval", "--guard-margin", "0.1"], "--collision-guard"),
+        (&["eval", "--collision-guard", "--guard-margin=-0.1"], "--guard-margin"),
+        (&["eval", "--collision-guard", "--guard-decel", "0"], "--guard-decel"),
     ];
     if cfg!(feature = "replay") {
         cases.push((&["replay", "tests/fixtures/bags/corridor_mcap", "--rate", "0"], "--rate"));

@@ -82,6 +82,7 @@ impl PlannerCore for StandIn {
             action: [0.0, 0.0],
             min_clearance: 1.0,
             escaping: false,
+            guard_limited: false,
         })
     }
 }

@@ -1,13 +1,17 @@
 //! The shipped params files are valid for the node: `launch_docs/config/local_planner.yaml` documents the
 //! node's defaults exactly (so editing one value changes only that value; `nav2_distro`, whose default is
-//! the build's distribution, is documented in a comment and left unset), and the Nav2 overlay's section
-//! for the node loads without unknown keys.
+//! the build's distribution, is documented in a comment and left unset), except the values it recommends
+//! on a robot (`RECOMMENDED`), and the Nav2 overlay's section for the node loads without unknown keys.
 
 use dfps_nav::node::args::RosArgs;
 use dfps_nav::node::params::NodeParams;
 
 /// Parameters whose default depends on the cargo features the node was built with.
 const BUILD_DEPENDENT: [&str; 1] = ["nav2_distro"];
+
+/// Parameters the file sets away from the built-in default, on purpose: the collision guard is off unless
+/// asked for (the policy's command as is), and the file asks for it (models/MODEL_CARD.md, "Collision guard").
+const RECOMMENDED: [&str; 1] = ["collision_guard"];
 
 #[test]
 fn node_params_yaml_matches_defaults_and_overlay_loads() {
@@ -29,7 +33,12 @@ fn node_params_yaml_matches_defaults_and_overlay_loads() {
     }
     let (p, warnings) = NodeParams::from_values(&values).unwrap();
     assert!(warnings.is_empty(), "{warnings:?}");
+    assert!(p.collision_guard && !NodeParams::default().collision_guard, "see RECOMMENDED");
+    let p = NodeParams { collision_guard: NodeParams::default().collision_guard, ..p };
     assert_eq!(p, NodeParams::default(), "local_planner.yaml drifted from the built-in defaults");
+    for name in RECOMMENDED {
+        assert!(text.contains(&format!("    {name}:")), "{name} is recommended in the file");
+    }
 
     // Overlay: only the node's own section applies to it; a renamed node does not pick it up.
     let overlay = format!("{root}/launch_docs/config/nav2_dfps_overlay.yaml");

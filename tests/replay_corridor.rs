@@ -7,7 +7,7 @@
 mod common;
 
 use common::dir_contents as files;
-use dfps_nav::planner::StopReason;
+use dfps_nav::planner::{PlannerConfig, StopReason};
 use dfps_nav::replay::bag::{Bag, TopicSelection};
 use dfps_nav::replay::{run, run_file, run_with, ReplayError, ReplayOptions, Report};
 use msg_bridge::msgs::{decode, LaserScan, Path as PathMsg};
@@ -325,6 +325,36 @@ fn sqlite3_and_mcap_give_byte_identical_outputs_and_reruns_are_identical() {
     let json: serde_json::Value = serde_json::from_slice(&m[3].1).unwrap();
     assert_eq!(json["ticks"], 169);
     assert!(json.get("timing").is_none(), "wall-clock figures would break determinism");
+}
+
+/// `commands.csv` says on which ticks the collision guard cut the command, and `report.json` counts them.
+#[test]
+fn commands_csv_marks_the_ticks_the_collision_guard_cut() {
+    let dir = tempfile::tempdir().unwrap();
+    let csv_and_report = |name: &str, planner: PlannerConfig| {
+        let out = dir.path().join(name);
+        let r = replay("corridor_mcap", &ReplayOptions { out_dir: Some(out.clone()), planner, ..Default::default() });
+        (fs::read_to_string(out.join("commands.csv")).unwrap(), r)
+    };
+    let flags = |csv: &str| -> Vec<(String, u8)> {
+        let mut lines = csv.lines();
+        assert!(lines.next().unwrap().ends_with(",recorded_v_y,guard_limited"));
+        lines
+            .map(|l| {
+                let cells: Vec<&str> = l.split(',').collect();
+                (cells[3].to_string(), cells.last().unwrap().parse().unwrap())
+            })
+            .collect()
+    };
+    let (csv, r) = csv_and_report("off", PlannerConfig::default());
+    assert!(flags(&csv).iter().all(|(_, g)| *g == 0) && r.guard_ticks == 0);
+    // A 0.6 m margin in a corridor: the walls bind whenever the robot drifts toward one.
+    let on = PlannerConfig { collision_guard: true, guard_margin: 0.6, ..Default::default() };
+    let (csv, r) = csv_and_report("on", on);
+    let f = flags(&csv);
+    let cut = f.iter().filter(|(_, g)| *g == 1).count() as u64;
+    assert!(cut > 0 && cut == r.guard_ticks, "{cut} rows marked, report says {}", r.guard_ticks);
+    assert!(f.iter().all(|(d, g)| *g == 0 || d == "drive"), "only a driving tick can be cut");
 }
 
 #[test]

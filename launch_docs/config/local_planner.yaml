@@ -74,3 +74,20 @@ dfps_nav_local_planner:
     # clearance, measured control rate). A change of state (a stop and why) is reported at once, as an
     # ERROR for a stale input, TF or an unusable plan. 0 = no /diagnostics.
     diagnostic_period: 1.0
+    # Collision guard (src/planner/guard.rs), after the policy: each command is cut to the nearest velocity
+    # that can still stop, braking at guard_decel, guard_margin short of every obstacle the scan shows
+    # (v . u_i <= sqrt(h^2 + 2 guard_decel g_i) - h for every beam direction u_i, g_i = max(0, r_i -
+    # robot_radius - guard_margin), h = guard_decel dt / 2 for the model's control period dt;
+    # with footprint_inflation the ranges are measured from the sim-sized disc). Only the component toward
+    # an obstacle is cut, so sliding along a wall survives. /diagnostics reports collision_guard: limiting,
+    # clear or off. Nav2's collision_monitor can still follow the node (launch_docs/README.md).
+    # On here (the node's own default is off): in simulation it cut the deployment model's collisions on
+    # `static` from 3.3 % to 0 and lost no success (models/MODEL_CARD.md, "Collision guard").
+    collision_guard: true
+    # Clearance the guard keeps beyond robot_radius, m: 5 mm of braking overshoot within a control period,
+    # the rest for range noise. Wider closes gaps the global plan goes through (the robot parks there):
+    # 2 cm cost 5 points of SR on static-noh in simulation. Pad robot_radius for the real footprint.
+    guard_margin: 0.01
+    # Deceleration the guard's braking distance assumes, m/s^2: at most what the base can brake with
+    # (the model's a_max, 1.0, by default).
+    guard_decel: 1.0

@@ -10,6 +10,7 @@ pub mod metrics;
 use crate::model::{ModelError, PolicyModel};
 use crate::mppi::{CostToGo, Mppi, MppiConfig};
 use crate::planner::escape::{EscapeConfig, StallEscape};
+use crate::planner::guard::{CollisionGuard, GuardConfig};
 use crate::sim::render::{render_svg, SceneDrawing, Trace};
 use crate::sim::{Env, EpisodeRecord, Outcome, Scenario, SimConfig, SimError, World};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -55,6 +56,11 @@ pub struct EvalOptions {
     pub goal_lookahead: Option<f32>,
     /// What drives: the model's policy (default), or a baseline in its place (`--controller`).
     pub controller: Controller,
+    /// Put the planner's collision guard (`planner::guard`) after whatever drives (`--collision-guard`): the
+    /// velocity the action would give is guarded against the current scan around a disc of the simulator's
+    /// `agent_radius`, and a cut one is turned back into the acceleration that reaches it. That acceleration
+    /// is still clipped to `a_max`, so a cut bigger than `a_max·dt` takes more than one step, as on a robot.
+    pub collision_guard: Option<GuardConfig>,
 }
 
 /// What `dfps-nav eval` runs in the loop (`--controller`).
@@ -95,6 +101,7 @@ impl Default for EvalOptions {
             stall_escape: None,
             goal_lookahead: None,
             controller: Controller::Policy,
+            collision_guard: None,
         }
     }
 }
@@ -109,6 +116,9 @@ impl EvalOptions {
             if !(d.is_finite() && d > 0.0) {
                 return Err(EvalError::Options(format!("goal_lookahead must be a distance > 0 m, got {d}")));
             }
+        }
+        if let Some(Err((name, value, rule))) = self.collision_guard.map(|g| g.validate()) {
+            return Err(EvalError::Options(format!("collision guard: {name} {rule}, got {value}")));
         }
         Ok(())
     }
@@ -164,6 +174,10 @@ pub struct EvalReport {
     pub timeouts: TimeoutBreakdown,
     /// What the collisions were with: wall, static disc, trap bar, or a moving disc (driven into, or run down).
     pub collisions: CollisionBreakdown,
+    /// The collision guard's parameters (`--collision-guard`), `null` without it.
+    pub collision_guard: Option<GuardConfig>,
+    /// With the guard: the fraction of all decisions whose action it cut; `null` without it.
+    pub guard_limited_fraction: Option<f64>,
     /// Per-episode records, in episode order.
     #[serde(skip)]
     pub records: Vec<EpisodeRecord>,
@@ -179,6 +193,8 @@ struct Rollout {
     world: World,
     agent: Vec<[f32; 2]>,
     dynamic: Vec<Vec<[f32; 2]>>,
+    /// Decisions whose action the collision guard cut.
+    guard_limited: u64,
 }
 
 /// Run episode `i` of the set to its end with the deterministic policy (or a sampled one, `opts.stochastic`).
@@ -205,6 +221,9 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
     };
     let field = matches!(opts.controller, Controller::Oracle(_))
         .then(|| CostToGo::new(&world, opts.sim.agent_radius, opts.sim.grid_resolution, opts.sim.plan_clearance));
+    let contract = opts.sim.contract;
+    let mut guard = opts.collision_guard.map(|g| CollisionGuard::new(g, &contract, opts.sim.agent_radius));
+    let mut guard_limited = 0u64;
     loop {
         env.observe(&mut obs);
         if let Some(l) = opts.goal_lookahead {
@@ -232,6 +251,19 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
                 (None, None) => model.act(&obs, &mut scratch)?,
             },
         };
+        let a = match guard.as_mut() {
+            Some(g) => {
+                let v = env.velocity();
+                let out = g.guard_bins(contract.integrate_velocity(v, a, contract.v_max), env.last_scan());
+                guard_limited += u64::from(out.limited);
+                if out.limited {
+                    contract.acceleration_to_reach(v, out.velocity)
+                } else {
+                    a
+                }
+            }
+            None => a,
+        };
         let r = env.step(a);
         // The agent's path is always kept (≤ horizon points): it classifies a timeout.
         agent.push(env.position());
@@ -248,7 +280,7 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
             });
             let collision = (record.outcome == Outcome::Collision)
                 .then(|| metrics::classify_collision(env.world(), env.position(), env.velocity()));
-            return Ok(Rollout { record, timeout, collision, world, agent, dynamic });
+            return Ok(Rollout { record, timeout, collision, world, agent, dynamic, guard_limited });
         }
     }
 }
@@ -301,6 +333,11 @@ pub fn evaluate(model: &PolicyModel, opts: &EvalOptions) -> Result<EvalReport, E
             .flatten(),
         timeouts: metrics::timeout_breakdown(&timeouts, records.len()),
         collisions: metrics::collision_breakdown(&collisions, records.len()),
+        collision_guard: opts.collision_guard,
+        guard_limited_fraction: opts.collision_guard.map(|_| {
+            let decisions: u64 = records.iter().map(|r| r.steps as u64).sum();
+            rollouts.iter().map(|r| r.guard_limited).sum::<u64>() as f64 / decisions.max(1) as f64
+        }),
         records,
     })
 }

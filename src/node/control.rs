@@ -77,6 +77,8 @@ pub struct DriveSummary {
     pub distance_to_goal: f64,
     /// Smallest range in the downsampled scan, m.
     pub min_clearance: f32,
+    /// The collision guard cut the command (`planner::guard`).
+    pub guard_limited: bool,
 }
 
 #[derive(Debug, Clone)]
@@ -426,6 +428,7 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                     speed: cmd.speed,
                     distance_to_goal: cmd.distance_to_goal,
                     min_clearance: cmd.min_clearance,
+                    guard_limited: cmd.guard_limited,
                 });
                 if cmd.escaping {
                     self.status(&mut out, "escaping", || {
@@ -587,6 +590,7 @@ mod tests {
             speed: v,
             min_clearance: 1.0,
             escaping: false,
+            guard_limited: false,
         })
     }
 

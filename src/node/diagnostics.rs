@@ -36,6 +36,8 @@ pub struct Diagnostics {
     last_window: Option<(f64, u64)>,
     /// `(level, state)` of the last report.
     reported: Option<(u8, String)>,
+    /// `collision_guard` is on: the report says whether it is cutting the command.
+    guard: bool,
 }
 
 /// The control loop's counters, read at each report.
@@ -62,7 +64,14 @@ impl Diagnostics {
             missed_at_window: 0,
             last_window: None,
             reported: None,
+            guard: false,
         }
+    }
+
+    /// Report the collision guard's state (`collision_guard`: `limiting`, `clear`; `off` unless set here).
+    pub fn with_collision_guard(mut self, on: bool) -> Self {
+        self.guard = on;
+        self
     }
 
     /// After a control tick: the report to publish, if `period` has passed since the last periodic one
@@ -120,6 +129,13 @@ impl Diagnostics {
             values.push(kv("distance_to_goal", format!("{:.3}", d.distance_to_goal)));
             values.push(kv("min_clearance", format!("{:.3}", d.min_clearance)));
         }
+        // Limiting is a state of the last driving tick; a stopped robot has nothing to cut.
+        let guard = match (self.guard, h.drive) {
+            (false, _) => "off",
+            (true, Some(d)) if d.guard_limited => "limiting",
+            (true, _) => "clear",
+        };
+        values.push(kv("collision_guard", guard.to_string()));
         if let Some((hz, missed)) = self.last_window {
             values.push(kv("control_rate_hz", format!("{hz:.2}")));
             values.push(kv("ticks_missed_last_period", missed.to_string()));
@@ -155,7 +171,12 @@ mod tests {
             state,
             message,
             fault: false,
-            drive: drive.then_some(DriveSummary { speed: 0.3, distance_to_goal: 1.25, min_clearance: 0.5 }),
+            drive: drive.then_some(DriveSummary {
+                speed: 0.3,
+                distance_to_goal: 1.25,
+                min_clearance: 0.5,
+                guard_limited: false,
+            }),
         }
     }
 
@@ -234,5 +255,20 @@ mod tests {
         assert_eq!(level_of(&health(GAVE_UP, "", false)), DiagnosticStatus::WARN);
         let r = Diagnostics::new("p", "/p", 1.0).shutdown(counters(3, 0), Time::default());
         assert_eq!((r.status[0].level, r.status[0].value("state")), (DiagnosticStatus::OK, Some("shutdown")));
+    }
+
+    #[test]
+    fn the_collision_guard_state_is_reported() {
+        let driving = health("driving", "driving", true);
+        let value = |d: &mut Diagnostics, h: &Health<'_>, mono: f64| {
+            let r = d.after_tick(h, counters(1, 0), mono, Time::default()).expect("periodic report");
+            r.status[0].value("collision_guard").map(str::to_owned)
+        };
+        assert_eq!(value(&mut Diagnostics::new("p", "/p", 1.0), &driving, 0.0).as_deref(), Some("off"));
+        let mut d = Diagnostics::new("p", "/p", 1.0).with_collision_guard(true);
+        assert_eq!(value(&mut d, &driving, 0.0).as_deref(), Some("clear"));
+        let cut = DriveSummary { guard_limited: true, ..driving.drive.unwrap() };
+        assert_eq!(value(&mut d, &Health { drive: Some(cut), ..driving }, 1.0).as_deref(), Some("limiting"));
+        assert_eq!(value(&mut d, &health("idle", "", false), 2.0).as_deref(), Some("clear"));
     }
 }

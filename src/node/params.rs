@@ -87,6 +87,13 @@ pub struct NodeParams {
     pub accept_goal_pose: bool,
     /// Seconds between `/diagnostics` reports (a change of state is reported at once); 0 turns them off.
     pub diagnostic_period: f64,
+    /// Collision guard (`planner::guard`): cut each command to the nearest velocity that can still stop,
+    /// at `guard_decel`, `guard_margin` short of every obstacle the scan shows.
+    pub collision_guard: bool,
+    /// Clearance the guard keeps beyond `robot_radius`, m.
+    pub guard_margin: f64,
+    /// Deceleration the guard's braking distance assumes, m/s².
+    pub guard_decel: f64,
 }
 
 impl Default for NodeParams {
@@ -123,6 +130,9 @@ impl Default for NodeParams {
             escape_seed: pc.escape_seed,
             accept_goal_pose: false,
             diagnostic_period: 1.0,
+            collision_guard: pc.collision_guard,
+            guard_margin: f32_decimal(pc.guard_margin),
+            guard_decel: f32_decimal(pc.guard_decel),
         }
     }
 }
@@ -311,6 +321,23 @@ impl NodeParams {
                       at once (0 = no /diagnostics), s",
                 default: f(d.diagnostic_period),
             },
+            ParamSpec {
+                name: "collision_guard",
+                doc: "cut each command to the nearest velocity that can still stop, at guard_decel, guard_margin \
+                      short of every obstacle the scan shows (sideways motion along a wall survives)",
+                default: ParamValue::Bool(d.collision_guard),
+            },
+            ParamSpec {
+                name: "guard_margin",
+                doc: "clearance the collision guard keeps beyond robot_radius, m",
+                default: f(d.guard_margin),
+            },
+            ParamSpec {
+                name: "guard_decel",
+                doc: "deceleration the collision guard's braking distance assumes (at most what the base can \
+                      brake with), m/s^2",
+                default: f(d.guard_decel),
+            },
         ]
     }
 
@@ -372,6 +399,9 @@ impl NodeParams {
                 "stall_radius" => p.stall_radius = as_f64()?,
                 "escape_time" => p.escape_time = as_f64()?,
                 "diagnostic_period" => p.diagnostic_period = as_f64()?,
+                "collision_guard" => p.collision_guard = as_bool()?,
+                "guard_margin" => p.guard_margin = as_f64()?,
+                "guard_decel" => p.guard_decel = as_f64()?,
                 "escape_seed" => {
                     p.escape_seed = match v {
                         ParamValue::Int(i) if *i >= 0 => *i as u64,
@@ -430,6 +460,9 @@ impl NodeParams {
         nonneg("progress_timeout", self.progress_timeout, 3_600.0, "s")?;
         pos("progress_distance", self.progress_distance, 10.0, "m")?;
         nonneg("diagnostic_period", self.diagnostic_period, 3_600.0, "s")?;
+        // Below the model's 1 m LiDAR range, or every obstacle in sight would stop the robot.
+        nonneg("guard_margin", self.guard_margin, 0.5, "m")?;
+        pos("guard_decel", self.guard_decel, 10.0, "m/s^2")?;
         // The escape's bounds are the planner's own (`EscapeConfig::validate`); here they gain the value's source.
         if let Err((name, value, rule)) = crate::node::planner_api::planner_config(self).escape_config().validate() {
             return Err(bad(name, value.to_string(), &rule));
@@ -536,6 +569,24 @@ mod tests {
         assert!(c.stall_escape && c.escape_seed == 42);
         assert_eq!((c.stall_time, c.stall_radius, c.escape_time), (4.0, 0.2, 2.0));
         assert!(!NodeParams::default().stall_escape, "off unless asked for");
+    }
+
+    #[test]
+    fn collision_guard_parameters_reach_the_planner() {
+        let (p, w) = NodeParams::from_values(&vals(&[
+            ("collision_guard", ParamValue::Bool(true)),
+            ("guard_margin", ParamValue::Double(0.1)),
+            ("guard_decel", ParamValue::Int(2)),
+        ]))
+        .unwrap();
+        assert!(w.is_empty(), "{w:?}");
+        let c = crate::node::planner_api::planner_config(&p);
+        assert!(c.collision_guard);
+        assert_eq!((c.guard_margin, c.guard_decel), (0.1, 2.0));
+        for (name, v) in [("guard_margin", -0.01), ("guard_margin", 0.8), ("guard_decel", 0.0)] {
+            let e = NodeParams::from_values(&vals(&[(name, ParamValue::Double(v))])).unwrap_err();
+            assert!(e.to_string().contains(name), "{e}");
+        }
     }
 
     #[test]

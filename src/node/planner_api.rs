@@ -84,6 +84,9 @@ pub fn planner_config(p: &NodeParams) -> PlannerConfig {
         stall_radius: p.stall_radius,
         escape_time: p.escape_time,
         escape_seed: p.escape_seed,
+        collision_guard: p.collision_guard,
+        guard_margin: p.guard_margin as f32,
+        guard_decel: p.guard_decel as f32,
     }
 }
 

@@ -410,6 +410,9 @@ fn current_values(p: &NodeParams) -> BTreeMap<String, ParameterValue> {
         ("escape_seed", ParameterValue::Integer(p.escape_seed as i64)),
         ("accept_goal_pose", B(p.accept_goal_pose)),
         ("diagnostic_period", D(p.diagnostic_period)),
+        ("collision_guard", B(p.collision_guard)),
+        ("guard_margin", D(p.guard_margin)),
+        ("guard_decel", D(p.guard_decel)),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
@@ -583,11 +586,14 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout, S: Future<Output = ()>>(
     let diag = match p.diagnostic_period > 0.0 {
         true => Some((
             publisher::<msgs::DiagnosticArray>(&mut node, &tp.diagnostics, qos::DIAGNOSTICS)?,
-            RefCell::new(Diagnostics::new(
-                &setup.name,
-                &args::fully_qualified(&setup.name, &setup.namespace),
-                p.diagnostic_period,
-            )),
+            RefCell::new(
+                Diagnostics::new(
+                    &setup.name,
+                    &args::fully_qualified(&setup.name, &setup.namespace),
+                    p.diagnostic_period,
+                )
+                .with_collision_guard(p.collision_guard),
+            ),
         )),
         false => None,
     };

@@ -11,9 +11,11 @@
 
 pub mod bench;
 pub mod escape;
+pub mod guard;
 
 use crate::model::{ActScratch, ModelError, PolicyModel};
 use escape::{EscapeConfig, StallEscape};
+use guard::{CollisionGuard, GuardConfig};
 use msg_bridge::command::{next_velocity, SpeedLimit};
 use msg_bridge::contract::{FrameStack, GoalProtocol, ObservationContract};
 use msg_bridge::msgs::{LaserScan, Odometry, Path, SpeedLimit as SpeedLimitMsg, TFMessage, Time};
@@ -63,6 +65,13 @@ pub struct PlannerConfig {
     pub escape_time: f64,
     /// Seed of the escape's noise (same seed and inputs, same commands).
     pub escape_seed: u64,
+    /// Collision guard ([`guard`]): cut the command to the nearest velocity that can still stop, at
+    /// `guard_decel`, `guard_margin` short of every obstacle the scan shows. Off: the policy's command as is.
+    pub collision_guard: bool,
+    /// Clearance the guard keeps beyond `robot_radius`, m.
+    pub guard_margin: f32,
+    /// Deceleration the guard's braking distance assumes, m/s² (at most what the base can brake with).
+    pub guard_decel: f32,
 }
 
 impl Default for PlannerConfig {
@@ -84,6 +93,9 @@ impl Default for PlannerConfig {
             stall_radius: EscapeConfig::default().stall_radius,
             escape_time: EscapeConfig::default().escape_time,
             escape_seed: 0,
+            collision_guard: false,
+            guard_margin: GuardConfig::default().margin,
+            guard_decel: GuardConfig::default().decel,
         }
     }
 }
@@ -92,6 +104,11 @@ impl PlannerConfig {
     /// The stall-escape timing.
     pub fn escape_config(&self) -> EscapeConfig {
         EscapeConfig { stall_time: self.stall_time, stall_radius: self.stall_radius, escape_time: self.escape_time }
+    }
+
+    /// The collision guard's parameters.
+    pub fn guard_config(&self) -> GuardConfig {
+        GuardConfig { margin: self.guard_margin, decel: self.guard_decel }
     }
 
     /// Check every parameter against `contract`; the message names the parameter and what to do.
@@ -130,6 +147,18 @@ impl PlannerConfig {
         }
         if !(self.robot_radius.is_finite() && self.robot_radius > 0.0) {
             return bad("robot_radius", format!("must be > 0 m, got {}", self.robot_radius));
+        }
+        if let Err((name, value, rule)) = self.guard_config().validate() {
+            return bad(name, format!("{rule}, got {value}"));
+        }
+        if self.guard_margin >= contract.lidar_range {
+            return bad(
+                "guard_margin",
+                format!(
+                    "{} m is beyond the model's LiDAR range {} m: every obstacle in sight would stop the robot",
+                    self.guard_margin, contract.lidar_range
+                ),
+            );
         }
         for (name, v) in
             [("base_frame", &self.base_frame), ("odom_frame", &self.odom_frame), ("global_frame", &self.global_frame)]
@@ -241,6 +270,9 @@ pub struct Command {
     pub min_clearance: f32,
     /// The action is a sample of the policy (a stall escape is in progress), not its mean.
     pub escaping: bool,
+    /// The collision guard cut the velocity the policy's action gave (`velocity` is the guarded one;
+    /// `action` stays the policy's).
+    pub guard_limited: bool,
 }
 
 /// The outcome of one control tick.
@@ -287,6 +319,7 @@ pub struct Planner {
     path_scratch: Vec<[f64; 2]>,
     tf_errors: Vec<String>,
     escape: Option<StallEscape>,
+    guard: Option<CollisionGuard>,
 }
 
 impl Planner {
@@ -320,6 +353,10 @@ impl Planner {
             path_scratch: Vec::new(),
             tf_errors: Vec::new(),
             escape: cfg.stall_escape.then(|| StallEscape::new(cfg.escape_config(), cfg.escape_seed)),
+            // The ranges are measured against what footprint inflation leaves of the robot's radius.
+            guard: cfg.collision_guard.then(|| {
+                CollisionGuard::new(cfg.guard_config(), &contract, cfg.robot_radius - scan_cfg.footprint_inflation)
+            }),
             cfg,
         })
     }
@@ -529,6 +566,15 @@ impl Planner {
             Ok(v) => v,
             Err(e) => return Decision::Stop(StopReason::InvalidInput(e.to_string())),
         };
+        // After the speed limit: the guard's projection never lengthens a command (0 is feasible), so both
+        // bounds hold. `step` then keeps the guarded velocity as `v_cmd`, what the robot was told.
+        let (velocity, guard_limited) = match &mut self.guard {
+            Some(g) => {
+                let out = g.guard_bins(velocity, &self.ranges);
+                (out.velocity, out.limited)
+            }
+            None => (velocity, false),
+        };
         let speed = (velocity[0] * velocity[0] + velocity[1] * velocity[1]).sqrt();
         let min_clearance = self.ranges.iter().copied().fold(f32::INFINITY, f32::min);
         Decision::Drive(Command {
@@ -539,6 +585,7 @@ impl Planner {
             speed,
             min_clearance,
             escaping: noise.is_some(),
+            guard_limited,
         })
     }
 

@@ -214,6 +214,8 @@ pub struct TickRecord {
     pub recorded_cmd: Option<[f64; 2]>,
     /// The command came from the planner's stall escape (sampled policy), not the mean.
     pub escaping: bool,
+    /// The collision guard cut the command (`collision_guard`).
+    pub guard_limited: bool,
 }
 
 /// The topics the harness used for each input.
@@ -297,6 +299,8 @@ pub struct Report {
     pub driving_ticks: u64,
     /// Driving ticks whose command came from the stall escape (`stall_escape`; 0 when off).
     pub escape_ticks: u64,
+    /// Driving ticks whose command the collision guard cut (`collision_guard`; 0 when off).
+    pub guard_ticks: u64,
     /// Ticks stopped, by [`StopReason::label`].
     pub stopped: BTreeMap<String, u64>,
     /// The first full message of each stop reason (what to fix).
@@ -569,6 +573,7 @@ pub fn run_with(
                 robot_pose,
                 recorded_cmd: recorded,
                 escaping: c.escaping,
+                guard_limited: c.guard_limited,
             },
             Decision::Stop(r) => TickRecord {
                 t: (time_ns - start) as f64 * 1e-9,
@@ -580,6 +585,7 @@ pub fn run_with(
                 robot_pose,
                 recorded_cmd: recorded,
                 escaping: false,
+                guard_limited: false,
             },
         };
         if let Some(m) = mcap {
@@ -766,6 +772,7 @@ fn summarise(ticks: &[TickRecord], control_rate_hz: f64, roles: TopicRoles) -> R
         roles: roles.clone(),
         driving_ticks: driving,
         escape_ticks: ticks.iter().filter(|t| t.escaping).count() as u64,
+        guard_ticks: ticks.iter().filter(|t| t.guard_limited).count() as u64,
         stopped,
         first_stop_message,
         final_decision: ticks
@@ -878,6 +885,9 @@ impl Report {
         );
         if self.escape_ticks > 0 {
             let _ = writeln!(s, "    of which {} drove the stall escape's samples", self.escape_ticks);
+        }
+        if self.guard_ticks > 0 {
+            let _ = writeln!(s, "    of which {} had their command cut by the collision guard", self.guard_ticks);
         }
         for (label, n) in &self.stopped {
             let _ =

@@ -7,11 +7,13 @@ use std::path::Path;
 
 /// Header of `commands.csv`.
 pub const CSV_HEADER: &str =
-    "t,v_x,v_y,decision,local_goal_x,local_goal_y,min_clearance,robot_x,robot_y,robot_yaw,recorded_v_x,recorded_v_y";
+    "t,v_x,v_y,decision,local_goal_x,local_goal_y,min_clearance,robot_x,robot_y,robot_yaw,recorded_v_x,recorded_v_y,\
+guard_limited";
 
-/// Write one row per tick. `decision` is `drive` or the stop label; empty cells mean "not available at this
-/// tick" (no local goal on a stop, no pose without fresh TF, no recorded command yet). Floats use Rust's
-/// shortest round-trip formatting, so the file is a deterministic function of the ticks.
+/// Write one row per tick. `decision` is `drive` or the stop label, `guard_limited` 1 when the collision guard
+/// cut the command; empty cells mean "not available at this tick" (no local goal on a stop, no pose without
+/// fresh TF, no recorded command yet). Floats use Rust's shortest round-trip formatting, so the file is a
+/// deterministic function of the ticks.
 pub fn write_commands_csv(path: &Path, ticks: &[TickRecord]) -> Result<(), ReplayError> {
     let err = |source| ReplayError::Output { path: path.to_owned(), source };
     let f = std::fs::File::create(path).map_err(err)?;
@@ -22,7 +24,7 @@ pub fn write_commands_csv(path: &Path, ticks: &[TickRecord]) -> Result<(), Repla
         let decision = t.stop.as_ref().map_or("drive", |r| r.label());
         writeln!(
             w,
-            "{:.3},{},{},{},{},{},{},{},{},{},{},{}",
+            "{:.3},{},{},{},{},{},{},{},{},{},{},{},{}",
             t.t,
             t.velocity[0],
             t.velocity[1],
@@ -35,6 +37,7 @@ pub fn write_commands_csv(path: &Path, ticks: &[TickRecord]) -> Result<(), Repla
             opt(t.robot_pose.map(|p| p[2])),
             opt(t.recorded_cmd.map(|c| c[0])),
             opt(t.recorded_cmd.map(|c| c[1])),
+            u8::from(t.guard_limited),
         )
         .map_err(err)?;
     }

@@ -284,26 +284,7 @@ impl TrainConfig {
 
     /// Parse TOML text and apply overrides (`origin` names the source in errors).
     pub fn from_toml_str(text: &str, overrides: &[String], origin: &str) -> Result<Self, ConfigError> {
-        let mut table: toml::Table = text
-            .parse()
-            .map_err(|e: toml::de::Error| ConfigError::Parse { path: origin.into(), message: e.to_string() })?;
-        for o in overrides {
-            let (k, v) = o.split_once('=').ok_or_else(|| ConfigError::BadOverride(o.clone()))?;
-            let value: toml::Value = match format!("x = {v}").parse::<toml::Table>() {
-                Ok(mut t) => t.remove("x").unwrap_or(toml::Value::String(v.into())),
-                Err(_) => toml::Value::String(v.into()),
-            };
-            let mut cur = &mut table;
-            let parts: Vec<&str> = k.trim().split('.').collect();
-            for p in &parts[..parts.len() - 1] {
-                cur = cur
-                    .entry(p.to_string())
-                    .or_insert_with(|| toml::Value::Table(toml::Table::new()))
-                    .as_table_mut()
-                    .ok_or_else(|| ConfigError::Invalid(format!("--set {k}: `{p}` is not a table")))?;
-            }
-            cur.insert(parts[parts.len() - 1].to_string(), value);
-        }
+        let table = toml_with_overrides(text, overrides, origin)?;
         let cfg: TrainConfig = table
             .try_into()
             .map_err(|e: toml::de::Error| ConfigError::Parse { path: origin.into(), message: e.to_string() })?;
@@ -410,6 +391,32 @@ pub struct ExperienceModuleOn {
     pub buffer_size: usize,
     /// Samples it draws per minibatch update.
     pub batch_size: usize,
+}
+
+/// Parse TOML `text` and apply `--set` overrides (`key=value`, dotted keys for nested tables, the value parsed
+/// as TOML and otherwise taken as a string): the config loading of `train` and `distill`.
+pub fn toml_with_overrides(text: &str, overrides: &[String], origin: &str) -> Result<toml::Table, ConfigError> {
+    let mut table: toml::Table = text
+        .parse()
+        .map_err(|e: toml::de::Error| ConfigError::Parse { path: origin.into(), message: e.to_string() })?;
+    for o in overrides {
+        let (k, v) = o.split_once('=').ok_or_else(|| ConfigError::BadOverride(o.clone()))?;
+        let value: toml::Value = match format!("x = {v}").parse::<toml::Table>() {
+            Ok(mut t) => t.remove("x").unwrap_or(toml::Value::String(v.into())),
+            Err(_) => toml::Value::String(v.into()),
+        };
+        let mut cur = &mut table;
+        let parts: Vec<&str> = k.trim().split('.').collect();
+        for p in &parts[..parts.len() - 1] {
+            cur = cur
+                .entry(p.to_string())
+                .or_insert_with(|| toml::Value::Table(toml::Table::new()))
+                .as_table_mut()
+                .ok_or_else(|| ConfigError::Invalid(format!("--set {k}: `{p}` is not a table")))?;
+        }
+        cur.insert(parts[parts.len() - 1].to_string(), value);
+    }
+    Ok(table)
 }
 
 #[cfg(test)]

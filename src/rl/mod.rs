@@ -5,6 +5,7 @@ pub mod bench;
 pub mod buffer;
 pub mod checkpoint;
 pub mod config;
+pub mod distill;
 pub mod experience;
 pub mod experience_state;
 pub mod fal;
