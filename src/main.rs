@@ -249,11 +249,40 @@ struct ExperimentArgs {
     /// No progress bars.
     #[arg(long)]
     quiet: bool,
+    /// Train and evaluate this one run alone (by name) and write no report: one task of a cluster job.
+    #[arg(long, conflicts_with_all = ["only", "max_runs", "report_only", "run_index", "emit"])]
+    run: Option<String>,
+    /// The same as `--run`, the run given by its 0-based position in the spec (`$SLURM_ARRAY_TASK_ID`).
+    #[arg(long, conflicts_with_all = ["only", "max_runs", "report_only", "emit"])]
+    run_index: Option<usize>,
+    /// Print a job script instead of training: `slurm`, a job array with one task per run (the report is
+    /// gathered afterwards with `--report-only`; see the script's comments).
+    #[arg(long, value_enum, conflicts_with_all = ["only", "max_runs", "report_only"])]
+    emit: Option<EmitKind>,
+    /// With `--emit slurm`: CPUs per task (`--cpus-per-task`).
+    #[arg(long, default_value_t = 2, requires = "emit", value_parser = clap::value_parser!(u16).range(1..))]
+    slurm_cpus: u16,
+    /// With `--emit slurm`: time limit per task, `[D-]HH:MM:SS`.
+    #[arg(long, default_value = "24:00:00", requires = "emit")]
+    slurm_time: String,
+    /// With `--emit slurm`: the partition to queue in (the cluster's default if unset).
+    #[arg(long, requires = "emit")]
+    slurm_partition: Option<String>,
+    /// With `--emit slurm`: memory per task, e.g. `8G` (the cluster's default if unset).
+    #[arg(long, requires = "emit")]
+    slurm_mem: Option<String>,
+}
+
+/// What `dfps-nav experiment --emit` writes.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum EmitKind {
+    /// A Slurm job-array script (`sbatch`).
+    Slurm,
 }
 
 #[derive(clap::Args)]
 struct DistillArgs {
-    /// Distillation config (TOML, `rl::distill::DistillConfig`), e.g. configs/distill/dagger.toml.
+    /// Distillation config (TOML, `rl::distill::DistillConfig`), e.g. configs/distill/plan.toml.
     #[arg(long)]
     config: PathBuf,
     /// Override a config key, e.g. `--set iterations=4 --set 'sim.contract.goal="plan"'` (repeatable).
@@ -824,6 +853,14 @@ fn run(cli: Cli) -> Result<(), String> {
                     "Planner::step after a 100 ms sleep (as in the node): p50 {:.2} µs, p99 {:.2} µs over {} calls",
                     s.step_after_sleep_us_p50, s.step_after_sleep_us_p99, s.step_after_sleep_calls
                 );
+                println!(
+                    "Planner::rollout(10), the local_plan preview: p50 {:.2} µs, p99 {:.2} µs",
+                    s.rollout10_us_p50, s.rollout10_us_p99
+                );
+                println!(
+                    "collision guard (180 bins, a command it cuts): p50 {:.2} µs, p99 {:.2} µs",
+                    s.guard_us_p50, s.guard_us_p99
+                );
             }
         }
         Command::Train(a) => {
@@ -874,14 +911,42 @@ fn run(cli: Cli) -> Result<(), String> {
             }
         }
         Command::Experiment(a) => {
-            let spec = dfps_nav::experiment::Spec::load(&a.spec)?;
-            let opts = dfps_nav::experiment::StudyOptions {
-                only: a.only,
-                max_runs: a.max_runs,
-                report_only: a.report_only,
-                progress: !a.quiet,
+            use dfps_nav::experiment as ex;
+            let spec = ex::Spec::load(&a.spec)?;
+            if let Some(EmitKind::Slurm) = a.emit {
+                let exe = std::env::current_exe().map_err(|e| format!("where is this binary? {e}"))?;
+                let workdir = std::env::current_dir().map_err(|e| e.to_string())?;
+                let opts = ex::slurm::SlurmOptions {
+                    cpus_per_task: a.slurm_cpus as usize,
+                    time: a.slurm_time,
+                    partition: a.slurm_partition,
+                    mem: a.slurm_mem,
+                };
+                // Slurm does not create the log directory, and a task without it fails before it starts.
+                let logs = spec.out.join("slurm");
+                std::fs::create_dir_all(&logs).map_err(|e| format!("{}: {e}", logs.display()))?;
+                print!("{}", ex::slurm::job_array_script(&spec, &a.spec, &exe, &workdir, &opts));
+                return Ok(());
+            }
+            let selector = match (a.run, a.run_index) {
+                (Some(name), _) => Some(ex::RunSelector::Name(name)),
+                (None, Some(i)) => Some(ex::RunSelector::Index(i)),
+                (None, None) => None,
             };
-            let (results, complete) = dfps_nav::experiment::run_study(&spec, &opts)?;
+            if let Some(sel) = selector {
+                let r = ex::run_single(&spec, &sel, !a.quiet).map_err(|e| e.to_string())?;
+                eprintln!(
+                    "run {} finished: {} env steps; {}; gather the report with `dfps-nav experiment {} --report-only`",
+                    r.run.name,
+                    r.env_steps,
+                    spec.run_dir(&r.run).join("result.json").display(),
+                    a.spec.display()
+                );
+                return Ok(());
+            }
+            let opts =
+                ex::StudyOptions { only: a.only, max_runs: a.max_runs, report_only: a.report_only, progress: !a.quiet };
+            let (results, complete) = ex::run_study(&spec, &opts)?;
             eprintln!(
                 "{} of {} runs finished{}; report: {}",
                 results.len(),

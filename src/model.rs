@@ -244,6 +244,20 @@ impl PolicyModel {
         Ok(self.contract.squash(m))
     }
 
+    /// [`PolicyModel::act`] with the plain actor even when the model is [`symmetric`](Self::symmetric): one
+    /// forward pass instead of 8. The node's `local_plan` preview uses it past its first step.
+    pub fn act_plain(&self, obs: &[f32], scratch: &mut ActScratch) -> Result<[f32; 2], ModelError> {
+        let d = self.actor.inputs();
+        if obs.len() != d {
+            return Err(ModelError::ObsLen { got: obs.len(), expected: d });
+        }
+        if let Some((i, &x)) = obs.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+            return Err(ModelError::NonFinite { index: i, value: x });
+        }
+        let m = self.raw_mean(obs, &mut scratch.input, &mut scratch.mlp);
+        Ok(self.contract.squash(m))
+    }
+
     /// A sample of the Gaussian policy, `mean + σ·z` for standard-normal `z`, clipped like [`PolicyModel::act`]:
     /// the actions the trainer explores with. Used by the planner's stall escape (`planner::escape`) and by
     /// `dfps-nav eval --stochastic`; everywhere else the node and the reported evaluations use

@@ -36,6 +36,11 @@ fn bench_node_runs_both_phases_and_reports_every_figure() {
     assert!(num("scans_published") >= 60.0, "{r}");
     let (p50, p99, max) = (num("tick_latency_us_p50"), num("tick_latency_us_p99"), num("tick_latency_us_max"));
     assert!(0.0 < p50 && p50 <= p99 && p99 <= max, "{r}");
+    // The whole tick, with the default 10-step local_plan rollout after the command.
+    assert_eq!(num("local_plan_steps"), 10.0, "{r}");
+    let (w50, w99, wmax) =
+        (num("tick_with_views_us_p50"), num("tick_with_views_us_p99"), num("tick_with_views_us_max"));
+    assert!(p50 <= w50 && w50 <= w99 && w99 <= wmax, "{r}");
 
     // Phase 2: the node process at 10 Hz (3 s of it), measured from outside, then stopped cleanly.
     assert_eq!(r["clean_shutdown"], true, "the node did not exit 0 with a final zero twist: {r}\n{stderr}");

@@ -91,3 +91,9 @@ dfps_nav_local_planner:
     # Deceleration the guard's braking distance assumes, m/s^2: at most what the base can brake with
     # (the model's a_max, 1.0, by default).
     guard_decel: 1.0
+    # local_plan (nav_msgs/Path in odom_frame), as Nav2 controllers publish it: the policy rolled out this
+    # many control periods ahead from the robot's pose and velocity, in the model's own dynamics (dt, v_max,
+    # a_max) with the current scan held static and the carrot recomputed along the plan at each step
+    # (src/planner/rollout.rs). 0..=100; 0 = no local_plan. received_global_plan and ~/policy_scan are
+    # always published (launch_docs/README.md, "Views").
+    local_plan_steps: 10

@@ -6,7 +6,10 @@
 //! 1. **Latency, in-process.** The node runs on its own thread in scan-triggered mode
 //!    ([`RunOptions::tick_on_scan`]) while the harness publishes 360-beam scans at `scan_hz`; for each
 //!    scan the node records the time from taking the sample off the DDS reader to `cmd_vel` having been
-//!    written (decode → `on_scan` → `step` → CDR encode → DDS write). The node's own 10 Hz timer keeps
+//!    written (decode → `on_scan` → `step` → CDR encode → DDS write), and to the tick's views having been
+//!    written after it (the rollout of `local_plan_steps` policy steps for `local_plan`, and
+//!    `~/policy_scan`: the whole tick). The node runs with its default parameters, so with
+//!    `local_plan_steps` = 10; the report says how many. The node's own 10 Hz timer keeps
 //!    running alongside and its tick times give the in-process period jitter under that load.
 //! 2. **10 Hz, separate process.** The node runs as a child process (`dfps-nav node`, the code
 //!    `local_planner` runs) with scans at 10 Hz; the harness timestamps every `cmd_vel` on arrival (period
@@ -78,6 +81,15 @@ pub struct BenchResult {
     pub tick_latency_us_p99: f64,
     /// Maximum, µs.
     pub tick_latency_us_max: f64,
+    /// `local_plan_steps` of the phase-1 node: control periods rolled out per tick for `local_plan` (0: none).
+    pub local_plan_steps: u32,
+    /// Median scan-taken → views-written, µs: the whole tick, `cmd_vel`, then the rollout for `local_plan`
+    /// and `~/policy_scan`.
+    pub tick_with_views_us_p50: f64,
+    /// 99th percentile of the same, µs (target with the rollout on ≤ 1,000).
+    pub tick_with_views_us_p99: f64,
+    /// Maximum of the same, µs.
+    pub tick_with_views_us_max: f64,
     /// Timer ticks in phase 1.
     pub inprocess_timer_ticks: usize,
     /// Timer periods that passed without a tick in phase 1 (a late tick skips them, never bunches).
@@ -147,7 +159,8 @@ impl BenchResult {
     /// One-paragraph human summary.
     pub fn summary(&self) -> String {
         format!(
-            "scan→cmd_vel latency over {} ticks: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; in-process 10 Hz timer \
+            "scan→cmd_vel latency over {} ticks: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; whole tick with the \
+             {}-step local_plan rollout and policy_scan: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; in-process 10 Hz timer \
              jitter p99 {:.2} ms, {} ticks missed; node process at 10 Hz: cmd_vel {:.2} Hz, period jitter p50 {:.2} / p99 {:.2} / max {:.2} ms \
              (source stamps p99 {:.2} ms; a bare sleep loop p99 {:.2} ms), RSS {:.1} MB \
              (peak {:.1}), CPU {:.2}% of one core ({:.2}% the node's thread, {:.2}% RustDDS's; {:.2}% idle), {:.1} wake-ups/s ({:.1} idle; a bare wake-up costs \
@@ -156,6 +169,10 @@ impl BenchResult {
             self.tick_latency_us_p50,
             self.tick_latency_us_p99,
             self.tick_latency_us_max,
+            self.local_plan_steps,
+            self.tick_with_views_us_p50,
+            self.tick_with_views_us_p99,
+            self.tick_with_views_us_max,
             self.inprocess_period_jitter_ms_p99,
             self.inprocess_ticks_missed,
             self.cmd_vel_hz,
@@ -223,6 +240,7 @@ where
     let model_arg = format!("model_path:={}", model.display());
     let setup = NodeSetup::from_args_and_env(["--ros-args", "-p", model_arg.as_str()], harness::dds(cfg.domain))?;
     let planner = make(&setup).map_err(NodeError::Planner)?;
+    let local_plan_steps = setup.params.local_plan_steps;
 
     // ---- phase 1: in-process latency ----
     let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
@@ -245,6 +263,7 @@ where
             cfg.ticks
         )));
     }
+    let whole = &stats.scan_to_views_us[stats.scan_to_views_us.len().saturating_sub(cfg.ticks)..];
     let timer_jitter = jitter_ms(&stats.tick_times_s, 0.1);
 
     // ---- phase 2: node process at 10 Hz ----
@@ -256,6 +275,10 @@ where
         tick_latency_us_p50: quantile(lat, 0.5),
         tick_latency_us_p99: quantile(lat, 0.99),
         tick_latency_us_max: quantile(lat, 1.0),
+        local_plan_steps,
+        tick_with_views_us_p50: quantile(whole, 0.5),
+        tick_with_views_us_p99: quantile(whole, 0.99),
+        tick_with_views_us_max: quantile(whole, 1.0),
         inprocess_timer_ticks: stats.tick_times_s.len(),
         inprocess_ticks_missed: stats.ticks_missed,
         inprocess_period_jitter_ms_p99: quantile(&timer_jitter, 0.99),

@@ -11,6 +11,7 @@
 //! - [`qos`]: the QoS of every topic, chosen to match Nav2's and the usual drivers' endpoints.
 //! - [`control`]: goal handling and the per-tick safety rules, free of I/O.
 //! - [`diagnostics`]: the `/diagnostics` report (state, stop reason, loop rate), free of I/O.
+//! - [`views`]: publishes `local_plan`, `received_global_plan` and `~/policy_scan` (computed by the planner core).
 //! - [`run`]: the async node itself (subscriptions, 10 Hz loop, `follow_path` action server, signals).
 
 #[cfg(not(any(feature = "jazzy", feature = "humble")))]
@@ -42,6 +43,7 @@ pub mod planner_api;
 pub mod qos;
 pub mod run;
 pub mod ticker;
+pub mod views;
 
 use serde::{Deserialize, Serialize};
 

@@ -94,7 +94,13 @@ pub struct NodeParams {
     pub guard_margin: f64,
     /// Deceleration the guard's braking distance assumes, m/s².
     pub guard_decel: f64,
+    /// Control periods the policy is rolled out ahead for `local_plan` (`planner::rollout`), 0..=100; 0
+    /// publishes no `local_plan`.
+    pub local_plan_steps: u32,
 }
+
+/// Default of `local_plan_steps`: one second ahead at 10 Hz.
+pub const DEFAULT_LOCAL_PLAN_STEPS: u32 = 10;
 
 impl Default for NodeParams {
     /// The planner core's defaults, except `scan_timeout`: 0.2 s (planner: 0.3 s) so that, with a 10 Hz
@@ -133,6 +139,7 @@ impl Default for NodeParams {
             collision_guard: pc.collision_guard,
             guard_margin: f32_decimal(pc.guard_margin),
             guard_decel: f32_decimal(pc.guard_decel),
+            local_plan_steps: DEFAULT_LOCAL_PLAN_STEPS,
         }
     }
 }
@@ -338,6 +345,12 @@ impl NodeParams {
                       brake with), m/s^2",
                 default: f(d.guard_decel),
             },
+            ParamSpec {
+                name: "local_plan_steps",
+                doc: "control periods the policy is rolled out ahead (scan held static) for local_plan, 0..=100 \
+                      (0 = no local_plan)",
+                default: ParamValue::Int(d.local_plan_steps as i64),
+            },
         ]
     }
 
@@ -402,6 +415,25 @@ impl NodeParams {
                 "collision_guard" => p.collision_guard = as_bool()?,
                 "guard_margin" => p.guard_margin = as_f64()?,
                 "guard_decel" => p.guard_decel = as_f64()?,
+                "local_plan_steps" => {
+                    p.local_plan_steps = match v {
+                        ParamValue::Int(i) if (0..=crate::planner::rollout::MAX_ROLLOUT_STEPS as i64).contains(i) => {
+                            *i as u32
+                        }
+                        ParamValue::Int(i) => {
+                            return Err(ParamError::Invalid {
+                                name: name.clone(),
+                                value: i.to_string(),
+                                reason: format!(
+                                    "must be in 0..={} control periods (0 = no local_plan)",
+                                    crate::planner::rollout::MAX_ROLLOUT_STEPS
+                                ),
+                                source_: src.clone(),
+                            })
+                        }
+                        _ => return Err(wrong("integer")),
+                    }
+                }
                 "escape_seed" => {
                     p.escape_seed = match v {
                         ParamValue::Int(i) if *i >= 0 => *i as u64,
@@ -587,6 +619,22 @@ mod tests {
             let e = NodeParams::from_values(&vals(&[(name, ParamValue::Double(v))])).unwrap_err();
             assert!(e.to_string().contains(name), "{e}");
         }
+    }
+
+    #[test]
+    fn local_plan_steps_is_an_integer_in_0_to_100() {
+        assert_eq!(NodeParams::default().local_plan_steps, 10);
+        for n in [0, 1, 100] {
+            let (p, w) = NodeParams::from_values(&vals(&[("local_plan_steps", ParamValue::Int(n))])).unwrap();
+            assert!(w.is_empty(), "{w:?}");
+            assert_eq!(p.local_plan_steps as i64, n);
+        }
+        for n in [-1, 101] {
+            let e = NodeParams::from_values(&vals(&[("local_plan_steps", ParamValue::Int(n))])).unwrap_err();
+            assert!(e.to_string().contains("local_plan_steps") && e.to_string().contains("0..=100"), "{e}");
+        }
+        let e = NodeParams::from_values(&vals(&[("local_plan_steps", ParamValue::Double(2.5))])).unwrap_err();
+        assert!(matches!(e, ParamError::WrongType { .. }), "{e}");
     }
 
     #[test]

@@ -32,6 +32,22 @@ pub trait PlannerCore {
     }
     /// One control step at ROS time `now` (Nav2 `computeVelocityCommands`).
     fn step(&mut self, now: f64) -> Decision;
+    /// After a step that drove: the policy rolled out `steps` control periods ahead, as a path in the
+    /// odometry frame written into `out` (`local_plan`; see `planner::rollout`). `false`: nothing to show
+    /// (the step stopped, or the planner has no rollout). Must not change what the next `step` returns.
+    fn local_plan(&mut self, _steps: usize, _out: &mut msgs::Path) -> bool {
+        false
+    }
+    /// After a step that drove: the scan bins the policy saw, as a LaserScan in the base frame written into
+    /// `out` (`~/policy_scan`). `false`: nothing to show.
+    fn policy_scan(&self, _out: &mut msgs::LaserScan) -> bool {
+        false
+    }
+    /// The path being followed with a number that changes whenever a new one is accepted
+    /// (`received_global_plan`); `None` when none is, or the planner does not say.
+    fn followed_plan(&self) -> Option<(u64, &msgs::Path)> {
+        None
+    }
 }
 
 fn ros_time(now: f64) -> msgs::Time {
@@ -62,6 +78,15 @@ impl PlannerCore for Planner {
     }
     fn step(&mut self, now: f64) -> Decision {
         Planner::step(self, ros_time(now))
+    }
+    fn local_plan(&mut self, steps: usize, out: &mut msgs::Path) -> bool {
+        Planner::local_plan(self, steps, out)
+    }
+    fn policy_scan(&self, out: &mut msgs::LaserScan) -> bool {
+        Planner::policy_scan(self, out)
+    }
+    fn followed_plan(&self) -> Option<(u64, &msgs::Path)> {
+        Planner::plan(self).map(|p| (self.plan_seq(), p))
     }
 }
 

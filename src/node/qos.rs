@@ -14,6 +14,8 @@
 //! | `/clock` (reader, use_sim_time) | best effort | volatile | last 1 | rclcpp ClockQoS; Gazebo/ros_gz bridges |
 //! | `cmd_vel` (writer)  | reliable    | volatile        | last 1  | base controllers (default reliable readers) and best-effort readers |
 //! | `local_goal` (writer)| reliable   | volatile        | last 1  | RViz (either reliability)                 |
+//! | `local_plan`, `~/policy_scan` (writers) | reliable | volatile | last 1 | RViz, Foxglove (either reliability) |
+//! | `received_global_plan` (writer) | reliable | transient local | last 1 | RViz, Foxglove: a view opened later still gets the plan (volatile readers match too) |
 //! | `/diagnostics` (writer)| reliable | volatile        | last 10 | diagnostic_aggregator, rqt_robot_monitor (as diagnostic_updater publishes) |
 //! | services (parameters, `follow_path`) | reliable | volatile | last 10 | rclcpp's service clients (`ServicesQoS`) |
 
@@ -56,6 +58,12 @@ pub const CLOCK: QosProfile = reader(false, Durability::Volatile, 1);
 /// `cmd_vel` and `local_goal`: reliable (base controllers subscribe reliable, which a best-effort writer
 /// would not match), volatile, keep last 1.
 pub const COMMAND: QosProfile = reader(true, Durability::Volatile, 1);
+
+/// `local_plan` and `~/policy_scan`: as `cmd_vel` (a reliable writer matches readers of either reliability).
+pub const VIEW: QosProfile = reader(true, Durability::Volatile, 1);
+/// `received_global_plan`: published only when a plan is accepted, so latched (transient local, last 1)
+/// for a view that subscribes later; volatile readers match it too.
+pub const PLAN_VIEW: QosProfile = reader(true, Durability::TransientLocal, 1);
 
 /// `/diagnostics`: reliable volatile, as `diagnostic_updater` publishes; keep last 10 so a reader that
 /// lags one report behind still gets the stop report that came right after it.

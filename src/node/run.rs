@@ -15,6 +15,7 @@ use super::diagnostics::{Diagnostics, LoopCounters};
 use super::param_services::{ParamServices, ParamTable};
 use super::params::{NodeParams, ParamError};
 use super::planner_api::PlannerCore;
+use super::views::Views;
 use super::{qos, Wire};
 use futures::{FutureExt, StreamExt};
 use log::{debug, error, info, warn};
@@ -92,6 +93,12 @@ pub struct Topics {
     pub diagnostics: String,
     /// The `follow_path` action.
     pub follow_path: String,
+    /// `local_plan` (with `local_plan_steps` > 0).
+    pub local_plan: String,
+    /// `received_global_plan`.
+    pub received_global_plan: String,
+    /// `~/policy_scan`: `<node>/policy_scan`.
+    pub policy_scan: String,
 }
 
 /// Everything the node needs to start, resolved from the command line, params files and environment.
@@ -151,6 +158,9 @@ impl NodeSetup {
             local_goal: t("local_goal"),
             diagnostics: t("/diagnostics"),
             follow_path: t("follow_path"),
+            local_plan: t("local_plan"),
+            received_global_plan: t("received_global_plan"),
+            policy_scan: t("~/policy_scan"),
         };
         let mut warnings = ra.warnings.clone();
         warnings.extend(pwarn);
@@ -196,6 +206,10 @@ pub struct RunStats {
     /// With `record_timing`: for every scan-triggered tick, microseconds from the scan sample being taken
     /// from the DDS reader to `cmd_vel` having been written.
     pub scan_to_cmd_us: Vec<f64>,
+    /// With `record_timing`: for the same ticks, microseconds from the scan sample being taken to the
+    /// tick's views (`local_plan` with its rollout, `~/policy_scan`) having been written after `cmd_vel`:
+    /// the whole tick.
+    pub scan_to_views_us: Vec<f64>,
     /// Polls that held the node's thread longer than [`SLOW_POLL`], per task: (count, longest in ms). The
     /// 10 Hz timer can only fire late when something blocks the one thread, so this names the culprit.
     pub slow_polls: BTreeMap<&'static str, (u64, f64)>,
@@ -413,6 +427,7 @@ fn current_values(p: &NodeParams) -> BTreeMap<String, ParameterValue> {
         ("collision_guard", B(p.collision_guard)),
         ("guard_margin", D(p.guard_margin)),
         ("guard_decel", D(p.guard_decel)),
+        ("local_plan_steps", ParameterValue::Integer(p.local_plan_steps as i64)),
     ]
     .into_iter()
     .map(|(k, v)| (k.to_string(), v))
@@ -583,6 +598,16 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout, S: Future<Output = ()>>(
         CmdVelPub::Plain(publisher::<msgs::Twist>(&mut node, &tp.cmd_vel, qos::COMMAND)?)
     };
     let goal_pub = publisher::<msgs::PoseStamped>(&mut node, &tp.local_goal, qos::COMMAND)?;
+    let mut views = Views::new(
+        match p.local_plan_steps > 0 {
+            true => Some(publisher::<msgs::Path>(&mut node, &tp.local_plan, qos::VIEW)?),
+            false => None,
+        },
+        publisher::<msgs::Path>(&mut node, &tp.received_global_plan, qos::PLAN_VIEW)?,
+        publisher::<msgs::LaserScan>(&mut node, &tp.policy_scan, qos::VIEW)?,
+        p.local_plan_steps as usize,
+        &p.odom_frame,
+    );
     let diag = match p.diagnostic_period > 0.0 {
         true => Some((
             publisher::<msgs::DiagnosticArray>(&mut node, &tp.diagnostics, qos::DIAGNOSTICS)?,
@@ -910,6 +935,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout, S: Future<Output = ()>>(
                         let now = now_s(&node);
                         let out = ctl.tick(&mut *planner, now);
                         apply(out, &mut goals, &mut *stats, now);
+                        views.after_tick(&mut *planner);
                         publish.diagnostics(&ctl.health(), stats, start.elapsed().as_secs_f64(), now);
                     }
                 }
@@ -954,6 +980,7 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout, S: Future<Output = ()>>(
             stats.ticks += 1;
             let out = ctl.tick(&mut *planner, now);
             let fb = apply(out, &mut goals, &mut *stats, now);
+            views.after_tick(&mut *planner);
             publish.diagnostics(&ctl.health(), stats, start.elapsed().as_secs_f64(), now);
             if let Some((h, d, s)) = fb.filter(|(h, ..)| !canceling.borrow().contains(&h.goal_id())) {
                 let fb = Wire(msgs::FollowPathFeedback { distance_to_goal: d, speed: s });
@@ -971,9 +998,15 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout, S: Future<Output = ()>>(
             if opts.record_timing {
                 stats.scan_to_cmd_us.push(taken.elapsed().as_secs_f64() * 1e6);
             }
+            views.after_tick(&mut *planner);
+            if opts.record_timing {
+                stats.scan_to_views_us.push(taken.elapsed().as_secs_f64() * 1e6);
+            }
             // After the command is out (and out of the benchmark's scan → cmd_vel span).
             publish.diagnostics(&ctl.health(), stats, start.elapsed().as_secs_f64(), now);
         }
+        // A plan accepted in this turn (an input drain or a goal): `received_global_plan`.
+        views.after_inputs(&*planner);
     }
 
     let ending = match lost {
@@ -1387,7 +1420,8 @@ pub fn usage() -> String {
          in:  scan (sensor_msgs/LaserScan), odom (nav_msgs/Odometry), plan (nav_msgs/Path), /tf, /tf_static,\n       \
          speed_limit (nav2_msgs/SpeedLimit), goal_pose (geometry_msgs/PoseStamped, with accept_goal_pose)\n  \
          out: cmd_vel (geometry_msgs/Twist, or TwistStamped), local_goal (geometry_msgs/PoseStamped),\n       \
-         /diagnostics (diagnostic_msgs/DiagnosticArray)\n  \
+         /diagnostics (diagnostic_msgs/DiagnosticArray), local_plan and received_global_plan (nav_msgs/Path),\n       \
+         ~/policy_scan (sensor_msgs/LaserScan: the bins the policy sees)\n  \
          action server: follow_path (nav2_msgs/action/FollowPath)\n\n\
          Parameters (-p NAME:=VALUE or a params file; launch_docs/config/local_planner.yaml lists them all):\n",
     );
@@ -1438,7 +1472,19 @@ mod tests {
         for s in NodeParams::specs() {
             assert!(u.contains(&format!("  {} (", s.name)), "`{}` missing from --help", s.name);
         }
-        for t in ["scan", "odom", "plan", "/tf_static", "goal_pose", "cmd_vel", "/diagnostics", "follow_path"] {
+        for t in [
+            "scan",
+            "odom",
+            "plan",
+            "/tf_static",
+            "goal_pose",
+            "cmd_vel",
+            "/diagnostics",
+            "follow_path",
+            "local_plan",
+            "received_global_plan",
+            "~/policy_scan",
+        ] {
             assert!(u.contains(t), "{t}");
         }
         assert!(u.contains("max_speed (double, default 0.5)"), "{u}");

@@ -28,6 +28,16 @@ pub struct StepBench {
     pub step_after_sleep_us_p99: f64,
     /// Steps timed after a sleep.
     pub step_after_sleep_calls: usize,
+    /// Median of [`Planner::rollout`] with 10 steps after a step that drove (the node's default
+    /// `local_plan_steps`), µs: what `local_plan` adds to a tick before it is published.
+    pub rollout10_us_p50: f64,
+    /// 99th percentile of that, µs.
+    pub rollout10_us_p99: f64,
+    /// Median of the collision guard alone ([`super::guard::CollisionGuard::guard_bins`]) on a cluttered
+    /// 180-bin scan with a command it must cut, µs: what `collision_guard: true` adds to a step.
+    pub guard_us_p50: f64,
+    /// 99th percentile of that, µs.
+    pub guard_us_p99: f64,
 }
 
 fn tf(stamp: Time, parent: &str, child: &str, x: f64, y: f64, yaw: f64) -> TransformStamped {
@@ -41,6 +51,7 @@ fn tf(stamp: Time, parent: &str, child: &str, x: f64, y: f64, yaw: f64) -> Trans
 /// Time `calls` planner steps with `model` back to back, then `sleep_calls` steps each after a 100 ms sleep,
 /// feeding a fresh 360-beam scan, odometry and TF before each.
 pub fn bench_step(model: PolicyModel, calls: usize, sleep_calls: usize) -> StepBench {
+    let contract = model.contract;
     let mut p = Planner::new(model, PlannerConfig::default()).expect("default config is valid");
     p.on_tf(
         &TFMessage { transforms: vec![tf(Time::default(), "base_link", "laser", 0.05, 0.0, std::f64::consts::PI)] },
@@ -81,6 +92,7 @@ pub fn bench_step(model: PolicyModel, calls: usize, sleep_calls: usize) -> StepB
     let mut us = Vec::with_capacity(calls);
     let mut slept = Vec::with_capacity(sleep_calls);
     let mut drives = 0usize;
+    let mut rollout_us = Vec::with_capacity(calls);
     for k in 0..calls + 100 + sleep_calls {
         if k >= calls + 100 {
             std::thread::sleep(std::time::Duration::from_millis(100));
@@ -106,6 +118,9 @@ pub fn bench_step(model: PolicyModel, calls: usize, sleep_calls: usize) -> StepB
         } else if k >= 100 {
             us.push(dt);
             drives += matches!(d, super::Decision::Drive(_)) as usize;
+            let t0 = Instant::now();
+            std::hint::black_box(p.rollout(10).len());
+            rollout_us.push(t0.elapsed().as_secs_f64() * 1e6);
         }
         std::hint::black_box(d);
     }
@@ -113,7 +128,25 @@ pub fn bench_step(model: PolicyModel, calls: usize, sleep_calls: usize) -> StepB
         v.sort_by(|a, b| a.total_cmp(b));
         v.get(((v.len() as f64 - 1.0) * f).round() as usize).copied().unwrap_or(f64::NAN)
     }
+    // The guard's worst case is many binding beams: obstacles 0.1–0.5 m away all round, a fast diagonal command.
+    let mut guard = super::guard::CollisionGuard::new(super::guard::GuardConfig::default(), &contract, 0.05);
+    let bins: Vec<f32> = (0..contract.n_beams).map(|i| 0.1 + 0.4 * (i as f32 * 0.05).sin().abs()).collect();
+    let mut guard_us = Vec::with_capacity(calls);
+    for k in 0..calls + 100 {
+        let v = [0.5 * (k as f32 * 0.1).cos(), 0.5 * (k as f32 * 0.1).sin()];
+        let t0 = Instant::now();
+        let out = guard.guard_bins(std::hint::black_box(v), &bins);
+        let dt = t0.elapsed().as_secs_f64() * 1e6;
+        std::hint::black_box(out);
+        if k >= 100 {
+            guard_us.push(dt);
+        }
+    }
     StepBench {
+        rollout10_us_p50: q(&mut rollout_us, 0.5),
+        rollout10_us_p99: q(&mut rollout_us, 0.99),
+        guard_us_p50: q(&mut guard_us, 0.5),
+        guard_us_p99: q(&mut guard_us, 0.99),
         step_us_p50: q(&mut us, 0.5),
         step_us_p99: q(&mut us, 0.99),
         step_calls: us.len(),

@@ -12,6 +12,7 @@
 pub mod bench;
 pub mod escape;
 pub mod guard;
+pub mod rollout;
 
 use crate::model::{ActScratch, ModelError, PolicyModel};
 use escape::{EscapeConfig, StallEscape};
@@ -23,6 +24,7 @@ use msg_bridge::odom::velocity_in_base_tf;
 use msg_bridge::path::{local_goal_from_path, LocalGoalConfig, PathError};
 use msg_bridge::scan::{downsample_scan, LaserMount, ScanConfig};
 use msg_bridge::tf::TfBuffer;
+use rollout::{DriveState, RolloutScratch};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 
@@ -320,6 +322,12 @@ pub struct Planner {
     tf_errors: Vec<String>,
     escape: Option<StallEscape>,
     guard: Option<CollisionGuard>,
+    /// What the last step read, when it drove (for [`Planner::rollout`] and the views); `None` after a
+    /// stop or a cleared plan.
+    drive: Option<DriveState>,
+    rollout: RolloutScratch,
+    /// Plans accepted so far ([`Planner::plan_seq`]).
+    plan_seq: u64,
 }
 
 impl Planner {
@@ -336,7 +344,14 @@ impl Planner {
         }
         let goal_cfg =
             LocalGoalConfig { lookahead_distance: cfg.lookahead_distance, xy_goal_tolerance: cfg.xy_goal_tolerance };
+        // The ranges are measured against what footprint inflation leaves of the robot's radius.
+        let guard = cfg.collision_guard.then(|| {
+            CollisionGuard::new(cfg.guard_config(), &contract, cfg.robot_radius - scan_cfg.footprint_inflation)
+        });
         Ok(Self {
+            rollout: RolloutScratch::new(model.scratch(), contract.obs_dim(), contract.scan_len(), guard.clone()),
+            drive: None,
+            plan_seq: 0,
             act_scratch: model.scratch(),
             ranges: vec![0.0; contract.n_beams],
             frames: FrameStack::new(&contract),
@@ -353,10 +368,7 @@ impl Planner {
             path_scratch: Vec::new(),
             tf_errors: Vec::new(),
             escape: cfg.stall_escape.then(|| StallEscape::new(cfg.escape_config(), cfg.escape_seed)),
-            // The ranges are measured against what footprint inflation leaves of the robot's radius.
-            guard: cfg.collision_guard.then(|| {
-                CollisionGuard::new(cfg.guard_config(), &contract, cfg.robot_radius - scan_cfg.footprint_inflation)
-            }),
+            guard,
             cfg,
         })
     }
@@ -407,7 +419,19 @@ impl Planner {
             return Err(PathError::Degenerate(path.poses.len()).into());
         }
         self.plan = Some(path);
+        self.plan_seq += 1;
         Ok(())
+    }
+
+    /// The plan being followed (what [`set_plan`](Self::set_plan) accepted last), if any.
+    pub fn plan(&self) -> Option<&Path> {
+        self.plan.as_ref()
+    }
+
+    /// How many plans [`set_plan`](Self::set_plan) has accepted: it changes exactly when a new one is
+    /// followed (the node republishes it as `received_global_plan` then).
+    pub fn plan_seq(&self) -> u64 {
+        self.plan_seq
     }
 
     /// Forget the plan (the robot stops with [`StopReason::NoPlan`]). The next plan's first command
@@ -415,6 +439,7 @@ impl Planner {
     /// finished goal the robot has been told to stop, and a new goal must not start at the old speed.
     pub fn clear_plan(&mut self) {
         self.plan = None;
+        self.drive = None;
         self.v_cmd = None;
         self.frames.clear();
         if let Some(e) = &mut self.escape {
@@ -474,6 +499,7 @@ impl Planner {
 
     /// Nav2 `computeVelocityCommands`: decide the command for time `now` from the freshest inputs.
     pub fn step(&mut self, now: Time) -> Decision {
+        self.drive = None;
         let d = self.decide(now);
         match &d {
             Decision::Drive(c) => self.v_cmd = Some(c.velocity),
@@ -575,6 +601,9 @@ impl Planner {
             }
             None => (velocity, false),
         };
+        // The rollout starts from this decision when it is the policy's mean (not a stall escape's sample).
+        let first = noise.is_none().then_some(velocity);
+        self.drive = Some(DriveState { now, vel, v_prev, limit: limit.effective(contract.v_max), first });
         let speed = (velocity[0] * velocity[0] + velocity[1] * velocity[1]).sqrt();
         let min_clearance = self.ranges.iter().copied().fold(f32::INFINITY, f32::min);
         Decision::Drive(Command {
