@@ -13,7 +13,7 @@
 #   DIR/lib/dfps_nav/local_planner
 #   DIR/share/ament_index/resource_index/packages/dfps_nav
 #   DIR/share/dfps_nav/package.xml
-#   DIR/share/dfps_nav/{launch/,config/,models/}   the directories of install_to_share in Cargo.toml
+#   DIR/share/dfps_nav/{launch/,config/,rviz/,foxglove/,models/}   the directories of install_to_share in Cargo.toml
 #   DIR/share/dfps_nav/local_setup.sh   (adds DIR to AMENT_PREFIX_PATH)
 # then: . DIR/share/dfps_nav/local_setup.sh && ros2 run dfps_nav local_planner
 set -eu

@@ -61,9 +61,20 @@ fn one_run_alone_then_skipped_and_bad_selectors_name_the_runs() {
     assert!(!ok && err.contains("index 2") && err.contains("0..=1"), "{err}");
     let (ok, _, err) = experiment(&[&spec, "--run", "ppo-a", "--max-runs", "1"]);
     assert!(!ok && err.contains("cannot be used with"), "{err}");
-    // The report gathers what the tasks left.
+    // The report gathers what the tasks left, naming the machine the run recorded, not the one reporting.
     let (ok, _, err) = experiment(&[&spec, "--report-only", "--quiet"]);
     assert!(ok && err.contains("1 of 2 runs finished"), "{err}");
+    let machine = result["machine"].as_str().expect("a run records its machine").to_string();
+    assert!(machine.contains("cores of"), "{machine}");
+    let readme = std::fs::read_to_string(study.join("README.md")).unwrap();
+    assert!(readme.contains(&format!("on {machine}.")), "{readme}");
+    let mut edited = result.clone();
+    edited["machine"] = "64 cores of a cluster node, no GPU".into();
+    std::fs::write(study.join("runs/ppo-b/result.json"), serde_json::to_string_pretty(&edited).unwrap()).unwrap();
+    let (ok, _, err) = experiment(&[&spec, "--report-only", "--quiet"]);
+    assert!(ok, "{err}");
+    let readme = std::fs::read_to_string(study.join("README.md")).unwrap();
+    assert!(readme.contains("on 64 cores of a cluster node, no GPU."), "{readme}");
 }
 
 #[test]

@@ -32,6 +32,7 @@ fn node_install_script_lays_out_ament_index() {
         assert!(p.is_file(), "missing {}", p.display());
     }
     assert!(share.join("models").is_dir());
+    assert!(share.join("rviz/dfps_nav.rviz").is_file() && share.join("foxglove/dfps_nav_layout.json").is_file());
     #[cfg(unix)]
     {
         use std::os::unix::fs::PermissionsExt;

@@ -152,6 +152,10 @@ pub struct RunResult {
     pub wall_s: f64,
     /// Evaluation per scenario name (`static` and `static-noh`, or `dynamic` and `dynamic-noh`).
     pub eval: BTreeMap<String, Metrics>,
+    /// The machine that trained it (`N cores of CPU, no GPU`), for the report: so `--report-only` on another
+    /// machine, or a cluster's, writes the same report. Absent in results written before it was recorded.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub machine: Option<String>,
 }
 
 /// How much of a study to do now.
@@ -306,7 +310,8 @@ fn run_one(spec: &Spec, r: &RunSpec, progress: bool) -> Result<RunResult, RunErr
             .map_err(|e| RunError::Failed(format!("run {}: {e}", r.name)))?;
         eval.insert(sc.name().to_string(), rep.metrics);
     }
-    let res = RunResult { run: r.clone(), env_steps: t.env_steps, wall_s: t.wall_s, eval };
+    let res =
+        RunResult { run: r.clone(), env_steps: t.env_steps, wall_s: t.wall_s, eval, machine: Some(report::machine()) };
     let json = serde_json::to_string_pretty(&res).map_err(|e| RunError::Failed(e.to_string()))?;
     crate::model::atomic_write(&dir.join("result.json"), json.as_bytes())
         .map_err(|e| RunError::Failed(format!("{}: {e}", dir.display())))?;

@@ -405,7 +405,8 @@ pub fn report_markdown(
     md
 }
 
-fn machine() -> String {
+/// This machine, as a run records it (`RunResult::machine`).
+pub(crate) fn machine() -> String {
     let cpu = std::fs::read_to_string("/proc/cpuinfo")
         .ok()
         .and_then(|s| {
@@ -416,6 +417,22 @@ fn machine() -> String {
         .unwrap_or_else(|| "unknown CPU".into());
     let n = std::thread::available_parallelism().map_or(0, |n| n.get());
     format!("{n} cores of {cpu}, no GPU")
+}
+
+/// The machines the runs were trained on, as they recorded them (distinct, in run order), never the machine
+/// writing the report.
+fn machines(results: &[RunResult]) -> String {
+    let mut seen: Vec<&str> = Vec::new();
+    for m in results.iter().map(|r| r.machine.as_deref().unwrap_or("a machine the result does not name")) {
+        if !seen.contains(&m) {
+            seen.push(m);
+        }
+    }
+    if seen.is_empty() {
+        "no machine yet".into()
+    } else {
+        seen.join("; ")
+    }
 }
 
 /// Rewrite `OUT/README.md`, Fig. 4 and Fig. 5 from the results on disk.
@@ -429,7 +446,7 @@ pub fn write_report(spec: &Spec) -> Result<(), String> {
             Some((r.run.name.clone(), TrainDiag::parse(&csv)?))
         })
         .collect();
-    let mut md = report_markdown(spec, &results, &diags, &load_baselines(&spec.out), &machine());
+    let mut md = report_markdown(spec, &results, &diags, &load_baselines(&spec.out), &machines(&results));
     if spec.out.join("FINDINGS.md").exists() {
         md.push_str("\nWhat these numbers show, and why (written by hand): [FINDINGS.md](FINDINGS.md).\n");
     }
@@ -495,6 +512,7 @@ mod tests {
             env_steps: 10,
             wall_s: 1800.0,
             eval: [("static".to_string(), metrics(sr)), ("static-noh".to_string(), metrics(sr / 2.0))].into(),
+            machine: None,
         };
         let diag = TrainDiag::parse(
             "iteration,entropy,success_rate,fal_imitate_frac,fal_avoid_frac\n1,0.8,0.1,0.2,0.8\n2,0.7,0.3,0.25,0.75\n",
@@ -541,6 +559,7 @@ mod tests {
             env_steps: 10,
             wall_s: 1.0,
             eval: [("static".to_string(), Metrics { episodes: 200, ..metrics(sr) })].into(),
+            machine: None,
         };
         // 20 % vs 30 % of 200: intervals [15.1, 26.0] and [24.1, 36.7] overlap.
         assert!(comparison_markdown(&[res(0, 0.2), res(1, 0.3)]).contains("the intervals overlap"));

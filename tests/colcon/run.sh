@@ -193,7 +193,7 @@ fp="$ws/build/dfps_nav/release/.fingerprint"
 extra=$(ls "$fp" 2>/dev/null | grep -E '^(rayon|indicatif|plotters|toml|rusqlite|mcap)-' | sed 's/-[^-]*$//' | sort -u | tr '\n' ' ')
 if [ -d "$fp" ] && [ -z "$extra" ]; then ok "release build without the workstation's crates (rayon, indicatif, plotters, toml, rusqlite, mcap)"
 else bad "the release build (${fp}) has workstation crates: ${extra:-no .fingerprint}"; fi
-for f in package.xml launch/local_planner.launch.py config/local_planner.yaml models/dfps_nav.safetensors models/dfps_nav_plan.safetensors; do
+for f in package.xml launch/local_planner.launch.py config/local_planner.yaml rviz/dfps_nav.rviz foxglove/dfps_nav_layout.json models/dfps_nav.safetensors models/dfps_nav_plan.safetensors; do
     if [ -f "$share/$f" ]; then ok "share/dfps_nav/$f"; else bad "missing share/dfps_nav/$f"; fi
 done
 if cmp -s "$share/models/dfps_nav_plan.safetensors" "$root/models/dfps_nav_plan.safetensors"; then ok "the installed default model is models/dfps_nav_plan.safetensors"
