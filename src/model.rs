@@ -247,13 +247,7 @@ impl PolicyModel {
     /// [`PolicyModel::act`] with the plain actor even when the model is [`symmetric`](Self::symmetric): one
     /// forward pass instead of 8. The node's `local_plan` preview uses it past its first step.
     pub fn act_plain(&self, obs: &[f32], scratch: &mut ActScratch) -> Result<[f32; 2], ModelError> {
-        let d = self.actor.inputs();
-        if obs.len() != d {
-            return Err(ModelError::ObsLen { got: obs.len(), expected: d });
-        }
-        if let Some((i, &x)) = obs.iter().enumerate().find(|(_, x)| !x.is_finite()) {
-            return Err(ModelError::NonFinite { index: i, value: x });
-        }
+        self.check_observation(obs)?;
         let m = self.raw_mean(obs, &mut scratch.input, &mut scratch.mlp);
         Ok(self.contract.squash(m))
     }
@@ -271,13 +265,7 @@ impl PolicyModel {
     /// The Gaussian mean for one raw observation: the actor's raw output, or with [`symmetric`](Self::symmetric)
     /// its average over the 8 symmetries of the square.
     pub fn mean(&self, obs: &[f32], scratch: &mut ActScratch) -> Result<[f32; 2], ModelError> {
-        let d = self.actor.inputs();
-        if obs.len() != d {
-            return Err(ModelError::ObsLen { got: obs.len(), expected: d });
-        }
-        if let Some((i, &x)) = obs.iter().enumerate().find(|(_, x)| !x.is_finite()) {
-            return Err(ModelError::NonFinite { index: i, value: x });
-        }
+        self.check_observation(obs)?;
         if !self.symmetric {
             return Ok(self.raw_mean(obs, &mut scratch.input, &mut scratch.mlp));
         }
@@ -294,6 +282,18 @@ impl PolicyModel {
         }
         let n = msg_bridge::Symmetry::ALL.len() as f32;
         Ok([sum[0] / n, sum[1] / n])
+    }
+
+    /// Reject an observation of the wrong length or with a non-finite value.
+    fn check_observation(&self, obs: &[f32]) -> Result<(), ModelError> {
+        let d = self.actor.inputs();
+        if obs.len() != d {
+            return Err(ModelError::ObsLen { got: obs.len(), expected: d });
+        }
+        if let Some((i, &x)) = obs.iter().enumerate().find(|(_, x)| !x.is_finite()) {
+            return Err(ModelError::NonFinite { index: i, value: x });
+        }
+        Ok(())
     }
 
     /// The normaliser: `clip((x − mean)/√(var + eps), ±obs_clip)`.

@@ -24,16 +24,8 @@ fn drive(world: World, a: [f32; 2], guard: Option<GuardConfig>, steps: usize) ->
     let mut crashed = false;
     for _ in 0..steps {
         env.observe(&mut obs);
-        let v = env.velocity();
         let act = match g.as_mut() {
-            Some(g) => {
-                let out = g.guard_bins(c.integrate_velocity(v, a, c.v_max), env.last_scan());
-                if out.limited {
-                    c.acceleration_to_reach(v, out.velocity)
-                } else {
-                    a
-                }
-            }
+            Some(g) => g.guard_acceleration(&c, env.velocity(), a, env.last_scan()).0,
             None => a,
         };
         let r = env.step(act);

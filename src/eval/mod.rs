@@ -253,14 +253,9 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
         };
         let a = match guard.as_mut() {
             Some(g) => {
-                let v = env.velocity();
-                let out = g.guard_bins(contract.integrate_velocity(v, a, contract.v_max), env.last_scan());
-                guard_limited += u64::from(out.limited);
-                if out.limited {
-                    contract.acceleration_to_reach(v, out.velocity)
-                } else {
-                    a
-                }
+                let (a, limited) = g.guard_acceleration(&contract, env.velocity(), a, env.last_scan());
+                guard_limited += u64::from(limited);
+                a
             }
             None => a,
         };

@@ -155,6 +155,25 @@ impl CollisionGuard {
         self.solve(v)
     }
 
+    /// Guard an *acceleration* `a` of a robot moving at `v` under `contract`'s integrator, as the simulator
+    /// runs it (`eval --collision-guard`): the velocity `a` would give is guarded against `ranges`, and a cut
+    /// one is turned back into the acceleration that reaches it (still within `a_max`, so a large cut takes
+    /// more than one step). Returns the acceleration to apply and whether the guard cut it.
+    pub fn guard_acceleration(
+        &mut self,
+        contract: &ObservationContract,
+        v: [f32; 2],
+        a: [f32; 2],
+        ranges: &[f32],
+    ) -> ([f32; 2], bool) {
+        let out = self.guard_bins(contract.integrate_velocity(v, a, contract.v_max), ranges);
+        if out.limited {
+            (contract.acceleration_to_reach(v, out.velocity), true)
+        } else {
+            (a, false)
+        }
+    }
+
     /// Guard `v` against a scan given as `(beam angle CCW from +x in rad, range in m)` pairs in the frame
     /// of `v`.
     pub fn guard_beams(&mut self, v: [f32; 2], beams: impl IntoIterator<Item = (f32, f32)>) -> Guarded {
