@@ -466,6 +466,14 @@ struct MppiArgs {
     /// The oracle treats moving discs as this much larger, m (a margin for the moving discs only).
     #[arg(long, default_value_t = 0.0)]
     oracle_dynamic_margin: f32,
+    /// How the oracle predicts the moving discs: exact (the simulator's motion), constant-velocity (straight
+    /// lines, no wall reflection) or static (held where they are).
+    #[arg(long, value_enum, default_value_t = dfps_nav::mppi::DiscPrediction::Exact)]
+    oracle_prediction: dfps_nav::mppi::DiscPrediction,
+    /// Error added to each known disc's velocity per axis and decision, m/s (a tracker's error), standard
+    /// deviation.
+    #[arg(long, default_value_t = 0.0)]
+    oracle_velocity_noise: f32,
 }
 
 impl MppiArgs {
@@ -477,6 +485,8 @@ impl MppiArgs {
             noise: self.mppi_noise,
             sensing_range: self.oracle_sensing_range,
             dynamic_margin: self.oracle_dynamic_margin,
+            prediction: self.oracle_prediction,
+            velocity_noise: self.oracle_velocity_noise,
             ..Default::default()
         };
         c.validate()?;

@@ -71,6 +71,26 @@ pub struct MppiConfig {
     /// teacher's margin (`rl::distill`): a student that estimates a disc's motion from two scans cannot copy
     /// the near misses that exact foresight allows.
     pub dynamic_margin: f32,
+    /// The oracle only: how it predicts the moving discs it knows over its horizon. `exact` is the simulator's
+    /// own motion (wall reflections included); the others bound what a robot could get from its sensor.
+    pub prediction: DiscPrediction,
+    /// The oracle only: standard deviation of an error added to each known disc's velocity per axis at each
+    /// decision, m/s (drawn from the optimiser's generator): the oracle with a tracker's velocity error.
+    pub velocity_noise: f32,
+}
+
+/// How the oracle extrapolates the moving discs it knows ([`MppiConfig::prediction`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, clap::ValueEnum)]
+#[serde(rename_all = "kebab-case")]
+pub enum DiscPrediction {
+    /// The simulator's motion, `World::step_dynamic`: exact foresight.
+    #[default]
+    Exact,
+    /// Straight lines at the current velocity, no reflection: what a tracker that measured the velocity
+    /// could predict.
+    ConstantVelocity,
+    /// Where they are now, held: a planner that sees the discs but not their motion.
+    Static,
 }
 
 impl Default for MppiConfig {
@@ -88,6 +108,8 @@ impl Default for MppiConfig {
             smooth_weight: 0.01,
             sensing_range: None,
             dynamic_margin: 0.0,
+            prediction: DiscPrediction::Exact,
+            velocity_noise: 0.0,
         }
     }
 }
@@ -121,6 +143,9 @@ impl MppiConfig {
         }
         if !(self.dynamic_margin.is_finite() && self.dynamic_margin >= 0.0) {
             return Err(format!("mppi dynamic_margin must be >= 0 m, got {}", self.dynamic_margin));
+        }
+        if !(self.velocity_noise.is_finite() && self.velocity_noise >= 0.0) {
+            return Err(format!("mppi velocity_noise must be >= 0 m/s, got {}", self.velocity_noise));
         }
         if let Some(r) = self.sensing_range {
             if !(r.is_finite() && r >= 0.0) {
@@ -339,9 +364,26 @@ impl Mppi {
         if let Some(range) = self.cfg.sensing_range {
             ahead.dynamic.retain(|d| (d.disc.x - pos[0]).hypot(d.disc.y - pos[1]) - d.disc.r <= range);
         }
+        if self.cfg.velocity_noise > 0.0 {
+            for d in &mut ahead.dynamic {
+                let (z0, z1) = crate::rl::rollout::standard_normal_pair(&mut self.rng);
+                d.vx += self.cfg.velocity_noise * z0;
+                d.vy += self.cfg.velocity_noise * z1;
+            }
+        }
         self.future.clear();
+        let dt = self.contract.dt;
         for _ in 0..self.cfg.horizon {
-            ahead.step_dynamic(self.contract.dt);
+            match self.cfg.prediction {
+                DiscPrediction::Exact => ahead.step_dynamic(dt),
+                DiscPrediction::ConstantVelocity => {
+                    for d in &mut ahead.dynamic {
+                        d.disc.x += d.vx * dt;
+                        d.disc.y += d.vy * dt;
+                    }
+                }
+                DiscPrediction::Static => {}
+            }
             self.future.extend(ahead.dynamic.iter().map(|d| [d.disc.x, d.disc.y]));
         }
         let future = std::mem::take(&mut self.future);
@@ -546,6 +588,37 @@ mod tests {
         }
         let bad = MppiConfig { sensing_range: Some(f32::NAN), ..MppiConfig::default() };
         assert!(bad.validate().is_err());
+    }
+
+    /// `constant-velocity` runs the discs on straight lines through where a wall would reflect them, `static`
+    /// holds them, and a velocity error moves the prediction off the exact one.
+    #[test]
+    fn the_oracles_weaker_predictions_are_what_they_say() {
+        let sim = SimConfig::default();
+        let mut w = empty_world([0.8, 0.5]);
+        // Heading for the right wall: the exact prediction reflects it within the horizon.
+        w.dynamic = vec![DynamicDisc { disc: Disc { x: 0.7, y: 0.2, r: 0.1 }, vx: 0.5, vy: -0.3 }];
+        let field = CostToGo::new(&w, sim.agent_radius, sim.grid_resolution, sim.plan_clearance);
+        let decide = |cfg: MppiConfig| {
+            let mut m = Mppi::new(cfg, sim.contract, sim.reward.r_safe, 3).unwrap();
+            m.decide_oracle(&w, &field, w.start, [0.0; 2]);
+            (1..=cfg.horizon).map(|t| m.predicted(t, 0).unwrap()).collect::<Vec<_>>()
+        };
+        let base = MppiConfig::default();
+        let exact = decide(base);
+        let cv = decide(MppiConfig { prediction: DiscPrediction::ConstantVelocity, ..base });
+        let held = decide(MppiConfig { prediction: DiscPrediction::Static, ..base });
+        let noisy = decide(MppiConfig { velocity_noise: 0.2, ..base });
+        let dt = sim.contract.dt;
+        for (t, p) in cv.iter().enumerate() {
+            let s = (t + 1) as f32 * dt;
+            assert!((p[0] - (0.7 + 0.5 * s)).abs() < 1e-4 && (p[1] - (0.2 - 0.3 * s)).abs() < 1e-4, "step {t}: {p:?}");
+        }
+        assert!(exact.iter().all(|p| p[0] <= 0.9 + 1e-5), "the exact prediction stays inside the wall");
+        assert!(cv.last().unwrap()[0] > 0.9, "the straight line goes through it");
+        assert!(held.iter().all(|p| *p == [0.7, 0.2]));
+        assert_ne!(noisy, exact);
+        assert!(MppiConfig { velocity_noise: -0.1, ..base }.validate().is_err());
     }
 
     /// The oracle's prediction of the moving discs is the simulator's trajectory, exactly, over its horizon
