@@ -628,7 +628,9 @@ fn load_sim_config(path: Option<&PathBuf>) -> Result<SimConfig, String> {
         None => Ok(SimConfig::default()),
         Some(p) => {
             let text = std::fs::read_to_string(p).map_err(|e| format!("cannot read {}: {e}", p.display()))?;
-            let cfg: SimConfig = toml::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?;
+            let table: toml::Table = toml::from_str(&text).map_err(|e| format!("{}: {e}", p.display()))?;
+            dfps_nav::rl::config::refuse_moved_sim_keys(&table, "").map_err(|e| format!("{}: {e}", p.display()))?;
+            let cfg: SimConfig = table.try_into().map_err(|e| format!("{}: {e}", p.display()))?;
             cfg.validate().map_err(|e| format!("{}: {e}", p.display()))?;
             Ok(cfg)
         }
@@ -1046,12 +1048,13 @@ fn run(cli: Cli) -> Result<(), String> {
                 let m = &r.metrics;
                 let pct = |x: f64| 100.0 * x;
                 println!(
-                    "{} on {} ({} episodes, seed {}, {} policy)",
+                    "{} on {} ({} episodes, seed {}, {} policy, agent radius {} m)",
                     a.model.display(),
                     r.scenario,
                     m.episodes,
                     r.seed,
-                    r.policy
+                    r.policy,
+                    r.agent_radius
                 );
                 println!("  SR  {:5.1}%  (95% CI {:.1}–{:.1})", pct(m.sr), pct(m.sr_ci[0]), pct(m.sr_ci[1]));
                 println!("  CR  {:5.1}%  (95% CI {:.1}–{:.1})", pct(m.cr), pct(m.cr_ci[0]), pct(m.cr_ci[1]));

@@ -77,6 +77,9 @@ pub mod keys {
     pub const GOAL_PROTOCOL: &str = "goal_protocol";
     /// The plan protocol's carrot distance, m; files written before it existed lack the key (0.8 m).
     pub const LOOKAHEAD_DISTANCE: &str = "lookahead_distance";
+    /// The radius of the disc the policy was trained as, m; files written before it existed lack the key and
+    /// were trained as the paper's 0.05 m disc.
+    pub const AGENT_RADIUS: &str = "agent_radius";
 }
 
 /// Why a model file could not be used. Messages say what to do.
@@ -113,6 +116,19 @@ pub enum ModelError {
         model: ObservationContract,
         /// Contract the caller has.
         expected: ObservationContract,
+    },
+    /// The model was trained as a disc of another radius than the caller's simulated agent.
+    #[error(
+        "model was trained as a disc of radius {model} m but this simulator's agent has radius {expected} m; evaluate \
+         it at its own radius (`agent_radius = {model}` under `[contract]` in the simulator config, or leave \
+         --sim-config out to take the model's contract), or train one for {expected} m with \
+         `--set sim.contract.agent_radius={expected}`"
+    )]
+    RadiusMismatch {
+        /// The model's `agent_radius`, m.
+        model: f32,
+        /// The caller's, m.
+        expected: f32,
     },
     /// `act` got an observation of the wrong length.
     #[error("observation has {got} values but the model expects {expected} (see msg_bridge::contract)")]
@@ -320,6 +336,14 @@ impl PolicyModel {
             lookahead_distance: self.contract.lookahead_distance,
             ..*expected
         };
+        if self.contract.agent_radius != expected.agent_radius
+            && self.contract == (ObservationContract { agent_radius: self.contract.agent_radius, ..expected })
+        {
+            return Err(ModelError::RadiusMismatch {
+                model: self.contract.agent_radius,
+                expected: expected.agent_radius,
+            });
+        }
         if self.contract != expected {
             return Err(ModelError::ContractMismatch { model: self.contract, expected });
         }
@@ -383,6 +407,7 @@ impl PolicyModel {
             (keys::SYMMETRIC, self.symmetric.to_string()),
             (keys::GOAL_PROTOCOL, c.goal.as_str().to_string()),
             (keys::LOOKAHEAD_DISTANCE, c.lookahead_distance.to_string()),
+            (keys::AGENT_RADIUS, c.agent_radius.to_string()),
         ]
         .into_iter()
         .map(|(k, v)| (k.to_string(), v))
@@ -489,6 +514,12 @@ impl PolicyModel {
                 .map(|v| num(keys::LOOKAHEAD_DISTANCE, v, path))
                 .transpose()?
                 .unwrap_or(msg_bridge::contract::DEFAULT_LOOKAHEAD_DISTANCE),
+            // Optional: files from before it existed were trained as the paper's 5 cm disc.
+            agent_radius: meta
+                .get(keys::AGENT_RADIUS)
+                .map(|v| num(keys::AGENT_RADIUS, v, path))
+                .transpose()?
+                .unwrap_or(msg_bridge::contract::DEFAULT_AGENT_RADIUS),
         };
         contract.validate().map_err(|e| invalid(format!("metadata: {e}")))?;
         let obs_dim: usize = num(keys::OBS_DIM, get(keys::OBS_DIM)?, path)?;
@@ -774,6 +805,42 @@ mod tests {
         m.save(&p).unwrap();
         let e = PolicyModel::load(&p).unwrap_err().to_string();
         assert!(e.contains("drag"), "{e}");
+    }
+
+    #[test]
+    fn the_radius_travels_in_the_file_and_files_without_it_read_as_the_papers_disc() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("m.safetensors");
+        let mut m = model();
+        m.contract.agent_radius = 0.2;
+        m.save(&p).unwrap();
+        let l = PolicyModel::load(&p).unwrap();
+        assert_eq!(l.contract.agent_radius, 0.2);
+        // A simulator of another radius is refused with the fix named; only the radius differs.
+        let e = l.check_contract(&ObservationContract::default()).unwrap_err().to_string();
+        assert!(e.contains("radius 0.2 m") && e.contains("agent_radius = 0.2"), "{e}");
+        l.check_contract(&ObservationContract { agent_radius: 0.2, ..Default::default() }).unwrap();
+        // A file exported before the key existed (the shipped models): same file minus the key.
+        let bytes = std::fs::read(&p).unwrap();
+        let (_, header) = SafeTensors::read_metadata(&bytes).unwrap();
+        let mut meta = header.metadata().clone().unwrap();
+        assert_eq!(meta.remove(keys::AGENT_RADIUS).as_deref(), Some("0.2"));
+        let st = SafeTensors::deserialize(&bytes).unwrap();
+        std::fs::write(&p, safetensors::serialize(st.tensors(), Some(meta)).unwrap()).unwrap();
+        assert_eq!(PolicyModel::load(&p).unwrap().contract, ObservationContract::default());
+        // The shipped models have no key: the paper's 5 cm disc.
+        for f in ["dfps_nav.safetensors", "dfps_nav_plan.safetensors"] {
+            let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("models").join(f);
+            let bytes = std::fs::read(&path).unwrap();
+            let (_, header) = SafeTensors::read_metadata(&bytes).unwrap();
+            assert!(!header.metadata().as_ref().unwrap().contains_key(keys::AGENT_RADIUS), "{f}");
+            assert_eq!(PolicyModel::load(&path).unwrap().contract.agent_radius, 0.05, "{f}");
+        }
+        // A radius the contract cannot mean is refused at load.
+        m.contract.agent_radius = -0.1;
+        m.save(&p).unwrap();
+        let e = PolicyModel::load(&p).unwrap_err().to_string();
+        assert!(e.contains("contract.agent_radius"), "{e}");
     }
 
     #[test]

@@ -15,7 +15,7 @@
 //!   is shown); under `plan` the distance along the global plan (remaining length plus cross-track error:
 //!   Nav2's path-follow and path-align critics in one); the oracle uses the geodesic distance on the static
 //!   map;
-//! * **obstacle**: a collision (closer than `r_safe` to a surface, the simulator's test) costs
+//! * **obstacle**: a collision (a surface closer than the contract's `agent_radius`, the simulator's test) costs
 //!   `collision_cost` and ends the rollout; within `inflation` of it, a quadratic penalty (Nav2's
 //!   `ObstaclesCritic` with its inflation);
 //! * **smoothness**: the squared change of acceleration between steps.
@@ -56,7 +56,7 @@ pub struct MppiConfig {
     pub terminal_weight: f32,
     /// Cost of a rollout that collides.
     pub collision_cost: f32,
-    /// Clearance beyond `r_safe` within which nearness is penalised, m.
+    /// Clearance beyond the agent's edge (`agent_radius`) within which nearness is penalised, m.
     pub inflation: f32,
     /// Weight of the inflation penalty.
     pub obstacle_weight: f32,
@@ -278,7 +278,8 @@ impl CostToGo {
 pub struct Mppi {
     cfg: MppiConfig,
     contract: ObservationContract,
-    r_safe: f32,
+    /// Distance to the goal under which it is reached (the simulator's `reward.r_safe`), m.
+    goal_tolerance: f32,
     nominal: Vec<[f32; 2]>,
     rng: Xoshiro256PlusPlus,
     candidates: Vec<[f32; 2]>,
@@ -287,9 +288,10 @@ pub struct Mppi {
 }
 
 impl Mppi {
-    /// An optimiser for the dynamics and limits of `contract`, a collision at surface distance `r_safe`, its
+    /// An optimiser for the dynamics, limits and agent radius (a collision) of `contract`, the goal reached
+    /// within `goal_tolerance` (the simulator's `reward.r_safe`), its
     /// noise seeded by `seed` (same seed, same decisions).
-    pub fn new(cfg: MppiConfig, contract: ObservationContract, r_safe: f32, seed: u64) -> Result<Self, String> {
+    pub fn new(cfg: MppiConfig, contract: ObservationContract, goal_tolerance: f32, seed: u64) -> Result<Self, String> {
         cfg.validate()?;
         Ok(Self {
             nominal: vec![[0.0; 2]; cfg.horizon],
@@ -299,7 +301,7 @@ impl Mppi {
             rng: Xoshiro256PlusPlus::seed_from_u64(seed),
             cfg,
             contract,
-            r_safe,
+            goal_tolerance,
         })
     }
 
@@ -320,8 +322,10 @@ impl Mppi {
                 [r * a.cos(), r * a.sin()]
             })
             .collect();
-        let cfg =
-            LocalGoalConfig { lookahead_distance: c.lookahead_distance as f64, xy_goal_tolerance: self.r_safe as f64 };
+        let cfg = LocalGoalConfig {
+            lookahead_distance: c.lookahead_distance as f64,
+            xy_goal_tolerance: self.goal_tolerance as f64,
+        };
         let scene = ScanScene {
             points,
             goal,
@@ -420,7 +424,7 @@ impl Mppi {
         for (t, &u) in us.iter().enumerate() {
             v = c.integrate_velocity(v, u, c.v_max);
             p = [p[0] + v[0] * c.dt, p[1] + v[1] * c.dt];
-            let d = scene.clearance(t + 1, p) - self.r_safe;
+            let d = scene.clearance(t + 1, p) - c.agent_radius;
             if d < 0.0 {
                 return s + cfg.collision_cost * (1.0 + (us.len() - t) as f32 / us.len() as f32);
             }
@@ -432,7 +436,7 @@ impl Mppi {
             s += cfg.smooth_weight * (du[0] * du[0] + du[1] * du[1]);
             prev = u;
             let to_go = scene.to_go(p);
-            if to_go < self.r_safe {
+            if to_go < self.goal_tolerance {
                 return s; // arrived: the rest of the horizon is free
             }
             s += cfg.goal_weight * to_go;
@@ -533,7 +537,7 @@ mod tests {
             DynamicDisc { disc: Disc { x: 0.8, y: 0.8, r: 0.1 }, vx: 0.2, vy: -0.3 },
             DynamicDisc { disc: Disc { x: -0.3, y: 0.0, r: 0.1 }, vx: -0.1, vy: 0.4 },
         ];
-        let field = CostToGo::new(&w, sim.agent_radius, sim.grid_resolution, sim.plan_clearance);
+        let field = CostToGo::new(&w, sim.agent_radius(), sim.grid_resolution, sim.plan_clearance);
         let cfg = MppiConfig { sensing_range: Some(1.0), ..MppiConfig::default() };
         let mut near = Mppi::new(cfg, sim.contract, sim.reward.r_safe, 1).unwrap();
         let mut all = Mppi::new(MppiConfig::default(), sim.contract, sim.reward.r_safe, 1).unwrap();
@@ -558,7 +562,7 @@ mod tests {
             DynamicDisc { disc: Disc { x: 0.8, y: 0.1, r: 0.1 }, vx: 0.5, vy: -0.3 },
             DynamicDisc { disc: Disc { x: -0.2, y: -0.85, r: 0.1 }, vx: -0.45, vy: -0.5 },
         ];
-        let field = CostToGo::new(&w, sim.agent_radius, sim.grid_resolution, sim.plan_clearance);
+        let field = CostToGo::new(&w, sim.agent_radius(), sim.grid_resolution, sim.plan_clearance);
         let mut m = Mppi::new(MppiConfig::default(), sim.contract, sim.reward.r_safe, 1).unwrap();
         let mut env = Env::new(&sim, Scenario::DynamicNoH, 1, 0).unwrap();
         env.set_world(w.clone());
@@ -577,7 +581,7 @@ mod tests {
         let sim = SimConfig::default();
         for oracle in [false, true] {
             let w = empty_world([0.7, 0.6]);
-            let field = CostToGo::new(&w, sim.agent_radius, sim.grid_resolution, sim.plan_clearance);
+            let field = CostToGo::new(&w, sim.agent_radius(), sim.grid_resolution, sim.plan_clearance);
             let mut env = Env::new(&sim, Scenario::StaticNoH, 1, 0).unwrap();
             env.set_world(w);
             let mut m = Mppi::new(MppiConfig::default(), sim.contract, sim.reward.r_safe, 2).unwrap();

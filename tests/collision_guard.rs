@@ -18,7 +18,7 @@ fn drive(world: World, a: [f32; 2], guard: Option<GuardConfig>, steps: usize) ->
     let c = sim.contract;
     let mut env = Env::new(&sim, Scenario::StaticNoH, 1, 0).unwrap();
     env.set_world(world);
-    let mut g = guard.map(|cfg| CollisionGuard::new(cfg, &c, sim.agent_radius));
+    let mut g = guard.map(|cfg| CollisionGuard::new(cfg, &c, sim.agent_radius()));
     let mut obs = vec![0.0; c.obs_dim()];
     let mut path = vec![env.position()];
     let mut crashed = false;
@@ -53,7 +53,7 @@ fn a_disc_straight_ahead_stops_the_robot_short_of_it() {
     let (path, crashed, speed) = drive(w, [1.0, 0.0], Some(GuardConfig::default()), 100);
     assert!(!crashed, "the guard must stop the robot short of the disc");
     let end = *path.last().unwrap();
-    let gap = disc.surface_distance(end[0], end[1]) - SimConfig::default().agent_radius;
+    let gap = disc.surface_distance(end[0], end[1]) - SimConfig::default().agent_radius();
     assert!(speed < 1e-3, "stopped: {speed} m/s");
     // It got close (the guard cuts only what it must) and kept the margin, less a millimetre for the LiDAR's
     // 2° beams, which meet the disc a little beyond its nearest point.

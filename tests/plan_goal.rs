@@ -91,12 +91,12 @@ fn a_star_finds_every_promised_path_and_never_enters_an_inflated_cell() {
     for scenario in Scenario::ALL {
         for _ in 0..50 {
             let w = World::generate(&sim, scenario, &mut rng).unwrap();
-            let plan = plan_path(&w, sim.agent_radius, sim.grid_resolution, sim.plan_clearance)
+            let plan = plan_path(&w, sim.agent_radius(), sim.grid_resolution, sim.plan_clearance)
                 .unwrap_or_else(|| panic!("{scenario}: no path in a world generated as reachable"));
             assert_eq!((plan[0], *plan.last().unwrap()), (w.start, w.goal));
             assert_eq!(episode_plan(&w, &sim), plan);
             let mut grid = OccupancyGrid::new(w.half_size, sim.grid_resolution);
-            grid.rasterise(&w, sim.agent_radius);
+            grid.rasterise(&w, sim.agent_radius());
             let (start_cell, goal_cell) = (grid.cell_of(w.start), grid.cell_of(w.goal));
             for s in plan.windows(2) {
                 for k in 0..=40 {

@@ -18,7 +18,7 @@ fn no_spawn_in_collision_over_10000_resets_per_scenario() {
             assert!(dg >= cfg.spawn_clearance, "{scenario} seed {seed}: goal clearance {dg}");
             let d_all = w.surface_distance(w.start[0], w.start[1]);
             assert!(
-                d_all > cfg.reward.r_safe + cfg.agent_radius,
+                d_all > cfg.reward.r_safe + cfg.agent_radius(),
                 "{scenario} seed {seed}: dynamic disc at start ({d_all})"
             );
             let l = ((w.goal[0] - w.start[0]).powi(2) + (w.goal[1] - w.start[1]).powi(2)).sqrt();
@@ -239,4 +239,86 @@ fn nan_actions_do_not_poison_the_state() {
     let mut obs = vec![0.0; 184];
     env.observe(&mut obs);
     assert!(obs.iter().all(|x| x.is_finite()));
+}
+
+/// A wider agent (`contract.agent_radius`, the one radius the world reads) collides, spawns and is planned for
+/// at its own radius, and its reward keeps the paper's clearance from its edge.
+#[test]
+fn a_wider_agent_collides_spawns_and_plans_at_its_own_radius() {
+    use dfps_nav::sim::global_plan::plan_for;
+    let wide = {
+        let mut c = SimConfig::default();
+        c.contract.agent_radius = 0.1;
+        c
+    };
+    let paper = SimConfig::default();
+    assert_eq!((wide.agent_radius(), paper.agent_radius()), (0.1, 0.05));
+
+    // Collision: a disc of radius 0.2 at the origin, the agent at rest on the +x axis.
+    let world = World {
+        half_size: 1.0,
+        discs: vec![Disc { x: 0.0, y: 0.0, r: 0.2 }],
+        rects: vec![],
+        dynamic: vec![],
+        start: [-0.7, -0.7],
+        goal: [0.8, 0.8],
+    };
+    let step_at = |cfg: &SimConfig, surface: f32| {
+        let mut env = Env::new(cfg, Scenario::StaticNoH, 1, 0).unwrap();
+        env.set_world(world.clone());
+        env.set_agent_state([0.2 + surface, 0.0], [0.0, 0.0]);
+        env.step([0.0, 0.0])
+    };
+    let outcome = |cfg: &SimConfig, surface: f32| step_at(cfg, surface).record.map(|r| r.outcome);
+    assert_eq!(outcome(&wide, 0.095), Some(Outcome::Collision), "0.095 m from the surface is inside a 0.1 m disc");
+    assert_eq!(outcome(&wide, 0.105), None);
+    assert_eq!(outcome(&paper, 0.095), None, "the paper's 5 cm disc clears it");
+    assert_eq!(outcome(&paper, 0.045), Some(Outcome::Collision));
+    // The obstacle terms see the distance from the wider agent's edge as the paper's disc would.
+    let (w, p) = (step_at(&wide, 0.2).terms, step_at(&paper, 0.15).terms);
+    assert!((w.obstacle_proximity - p.obstacle_proximity).abs() < 1e-5, "{w:?} vs {p:?}");
+    assert!(w.obstacle_proximity < 0.0, "within rho0 of the edge");
+
+    // Spawns and plans over many generated worlds: the start keeps 0.10 m beyond its edge from static surfaces
+    // and dynamic_spawn_clearance from moving discs, and the A* plan keeps its centre a radius from every
+    // static surface. The paper's disc comes closer on both, so the checks can fail.
+    let clearances = |cfg: &SimConfig| {
+        let (mut start, mut dynamic, mut plan) = (f32::INFINITY, f32::INFINITY, f32::INFINITY);
+        for seed in 0..300u64 {
+            let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(episode_seed(7, 0, seed));
+            let w = World::generate(cfg, Scenario::Dynamic, &mut rng).unwrap();
+            start = start.min(w.static_surface_distance(w.start[0], w.start[1]));
+            start = start.min(w.static_surface_distance(w.goal[0], w.goal[1]));
+            for d in &w.dynamic {
+                dynamic = dynamic.min(d.disc.surface_distance(w.start[0], w.start[1]));
+            }
+            let path = plan_for(&w, cfg).expect("a reachable world has a plan");
+            plan = path.iter().map(|q| w.static_surface_distance(q[0], q[1])).fold(plan, f32::min);
+        }
+        (start, dynamic, plan)
+    };
+    let (start, dynamic, plan) = clearances(&wide);
+    assert!(start >= 0.2 - 1e-6, "start/goal {start} m from a static surface");
+    assert!(dynamic >= 0.4 - 1e-6, "a moving disc {dynamic} m from the start");
+    assert!(plan >= 0.1 - 1e-4, "the plan passes {plan} m from a static surface");
+    let (start, dynamic, plan) = clearances(&paper);
+    assert!(start < 0.2 && dynamic < 0.4 && plan < 0.1, "the paper's disc: {start} {dynamic} {plan}");
+}
+
+/// A radius the map cannot hold is an error at once (the config) or after a bounded number of worlds (the
+/// generator), never an endless loop, and the message names the radius.
+#[test]
+fn a_radius_too_large_for_the_map_fails_loudly() {
+    let mut cfg = SimConfig::default();
+    cfg.contract.agent_radius = 0.4;
+    let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(1);
+    let e = World::generate(&cfg, Scenario::Static, &mut rng).unwrap_err().to_string();
+    assert!(e.contains("agent radius 0.4 m") && e.contains("contract.agent_radius"), "{e}");
+    cfg.contract.agent_radius = 0.5;
+    let e = Env::new(&cfg, Scenario::Static, 1, 0).err().expect("a 0.5 m disc is refused").to_string();
+    assert!(e.contains("contract.agent_radius"), "{e}");
+    cfg.contract.agent_radius = 0.2;
+    cfg.map_half_size = 0.3;
+    let e = cfg.validate().unwrap_err();
+    assert!(e.contains("below half of map_half_size"), "{e}");
 }

@@ -41,6 +41,9 @@ pub const ACT_DIM: usize = 2;
 pub const MAX_SCAN_HISTORY: usize = 8;
 /// Valid [`ObservationContract::drag`]: below 0 the robot would speed up on its own, at 1 it could not move.
 pub const DRAG_RANGE: std::ops::Range<f32> = 0.0..1.0;
+/// The paper's agent radius (Table I: a 5 cm disc), m: [`ObservationContract::agent_radius`] of every model
+/// exported before the field existed.
+pub const DEFAULT_AGENT_RADIUS: f32 = 0.05;
 
 /// The physical parameters that give the observation and action their meaning.
 ///
@@ -75,6 +78,11 @@ pub struct ObservationContract {
     /// Under [`GoalProtocol::Plan`], how far along the plan the carrot is, m (the planner's
     /// `lookahead_distance`). Unused under `direct`.
     pub lookahead_distance: f32,
+    /// Radius of the disc the policy was trained as, m: the simulator collides it, spawns it and plans its
+    /// path at this radius, and the ranges it sees are from its centre. The node runs a robot of at most this
+    /// radius as is and needs `footprint_inflation` for a larger one. Every model exported before this field
+    /// existed has the paper's [`DEFAULT_AGENT_RADIUS`], 0.05.
+    pub agent_radius: f32,
 }
 
 /// What the observation's goal is.
@@ -172,6 +180,7 @@ impl Default for ObservationContract {
             action_squash: ActionSquash::Clip,
             goal: GoalProtocol::Direct,
             lookahead_distance: DEFAULT_LOOKAHEAD_DISTANCE,
+            agent_radius: DEFAULT_AGENT_RADIUS,
         }
     }
 }
@@ -202,6 +211,15 @@ impl ObservationContract {
                 "contract.lookahead_distance must be > 0 m and finite (the plan protocol's carrot distance; the \
                  planner's default: {DEFAULT_LOOKAHEAD_DISTANCE}), got {}",
                 self.lookahead_distance
+            ));
+        }
+        // A disc as wide as the LiDAR's reach would see nothing beyond its own edge.
+        if !(self.agent_radius.is_finite() && self.agent_radius > 0.0 && self.agent_radius < 0.5 * self.lidar_range) {
+            return Err(format!(
+                "contract.agent_radius must be > 0 m and below half the LiDAR range ({} m), got {} (the robot's \
+                 radius; the paper: {DEFAULT_AGENT_RADIUS})",
+                0.5 * self.lidar_range,
+                self.agent_radius
             ));
         }
         if !DRAG_RANGE.contains(&self.drag) {
@@ -460,6 +478,9 @@ mod tests {
             (ObservationContract { dt: f32::INFINITY, ..d }, "dt"),
             (ObservationContract { scan_history: MAX_SCAN_HISTORY + 1, ..d }, "scan_history"),
             (ObservationContract { drag: 1.0, ..d }, "drag"),
+            (ObservationContract { agent_radius: 0.0, ..d }, "agent_radius"),
+            (ObservationContract { agent_radius: f32::NAN, ..d }, "agent_radius"),
+            (ObservationContract { agent_radius: 0.5, ..d }, "agent_radius"),
         ] {
             let e = bad.validate().unwrap_err();
             assert!(e.contains(field), "{field}: {e}");

@@ -166,6 +166,8 @@ pub struct EvalReport {
     /// Under `plan`, the carrot's distance along the plan, m.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub lookahead_distance: Option<f32>,
+    /// The radius of the disc the agent is simulated as, m: the model's `agent_radius` (the contract's).
+    pub agent_radius: f32,
     /// Set when the policy was fed goals other than those it was trained on
     /// ([`PolicyModel::goal_protocol_warning`]).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -220,9 +222,9 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
         }
     };
     let field = matches!(opts.controller, Controller::Oracle(_))
-        .then(|| CostToGo::new(&world, opts.sim.agent_radius, opts.sim.grid_resolution, opts.sim.plan_clearance));
+        .then(|| CostToGo::new(&world, opts.sim.agent_radius(), opts.sim.grid_resolution, opts.sim.plan_clearance));
     let contract = opts.sim.contract;
-    let mut guard = opts.collision_guard.map(|g| CollisionGuard::new(g, &contract, opts.sim.agent_radius));
+    let mut guard = opts.collision_guard.map(|g| CollisionGuard::new(g, &contract, opts.sim.agent_radius()));
     let mut guard_limited = 0u64;
     loop {
         env.observe(&mut obs);
@@ -322,6 +324,7 @@ pub fn evaluate(model: &PolicyModel, opts: &EvalOptions) -> Result<EvalReport, E
         goal: opts.sim.contract.goal.as_str(),
         lookahead_distance: (opts.sim.contract.goal == GoalProtocol::Plan)
             .then_some(opts.sim.contract.lookahead_distance),
+        agent_radius: opts.sim.contract.agent_radius,
         // Only the model's own policy cares what goals it was trained on.
         goal_warning: (opts.controller == Controller::Policy)
             .then(|| model.goal_protocol_warning(opts.sim.contract.goal, opts.sim.contract.lookahead_distance))

@@ -194,7 +194,7 @@ impl Checkpoint {
 
     /// The training config stored in the checkpoint (the run's own, which a resume continues).
     pub fn config(&self) -> Result<super::config::TrainConfig, super::config::ConfigError> {
-        super::config::TrainConfig::from_toml_str(&self.meta.config, &[], "checkpoint")
+        super::config::TrainConfig::from_stored_toml(&self.meta.config, "checkpoint")
     }
 
     /// The rolling window as summaries.

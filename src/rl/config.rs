@@ -175,8 +175,8 @@ pub struct TrainConfig {
     pub curriculum_start: f32,
     /// Warm start (fine-tuning, not in the paper): a new run takes the actor, the critic and the observation
     /// normaliser from this `dfps-nav train` checkpoint (a path relative to the working directory), whose
-    /// network sizes and observation contract must match this config, except that `sim.contract.drag` may
-    /// differ and `sim.contract.scan_history` may be larger (the older LiDAR frames enter with zero weights,
+    /// network sizes and observation contract must match this config, except that `sim.contract.drag` and
+    /// `sim.contract.agent_radius` may differ and `sim.contract.scan_history` may be larger (the older LiDAR frames enter with zero weights,
     /// so the policy starts out exactly the checkpoint's). Everything else starts fresh: log σ from
     /// `init_log_std` (or the checkpoint's with `keep_log_std`), the optimiser, the counters, the lr schedule and the PSIL/FAL buffers. A resumed
     /// run does not apply it again. Unset: networks start from random weights.
@@ -284,7 +284,20 @@ impl TrainConfig {
 
     /// Parse TOML text and apply overrides (`origin` names the source in errors).
     pub fn from_toml_str(text: &str, overrides: &[String], origin: &str) -> Result<Self, ConfigError> {
-        let table = toml_with_overrides(text, overrides, origin)?;
+        Self::from_table(toml_with_overrides(text, overrides, origin)?, origin)
+    }
+
+    /// A config an earlier build stored (a checkpoint's): keys that have moved since are moved
+    /// ([`migrate_moved_keys`]), so old runs still resume and warm-start.
+    pub fn from_stored_toml(text: &str, origin: &str) -> Result<Self, ConfigError> {
+        let mut table: toml::Table = text
+            .parse()
+            .map_err(|e: toml::de::Error| ConfigError::Parse { path: origin.into(), message: e.to_string() })?;
+        migrate_moved_keys(&mut table);
+        Self::from_table(table, origin)
+    }
+
+    fn from_table(table: toml::Table, origin: &str) -> Result<Self, ConfigError> {
         let cfg: TrainConfig = table
             .try_into()
             .map_err(|e: toml::de::Error| ConfigError::Parse { path: origin.into(), message: e.to_string() })?;
@@ -416,7 +429,35 @@ pub fn toml_with_overrides(text: &str, overrides: &[String], origin: &str) -> Re
         }
         cur.insert(parts[parts.len() - 1].to_string(), value);
     }
+    if let Some(sim) = table.get("sim").and_then(toml::Value::as_table) {
+        refuse_moved_sim_keys(sim, "sim.").map_err(|m| ConfigError::Invalid(format!("{origin}: {m}")))?;
+    }
     Ok(table)
+}
+
+/// Refuse a simulator table (`[sim]` of a training or distillation config, keys prefixed `prefix`, or a
+/// `--sim-config` file) that sets a key which has moved: `agent_radius` is the observation contract's now,
+/// so that the model file records it and the node can check it.
+pub fn refuse_moved_sim_keys(sim: &toml::Table, prefix: &str) -> Result<(), String> {
+    if sim.contains_key("agent_radius") {
+        let set = if prefix.is_empty() { "" } else { ", or `--set sim.contract.agent_radius=…`" };
+        return Err(format!(
+            "`{prefix}agent_radius` has moved into the observation contract, which the model file records: write \
+             `{prefix}contract.agent_radius` instead (`agent_radius = …` under `[{prefix}contract]`{set})"
+        ));
+    }
+    Ok(())
+}
+
+/// Move keys of a config written before they moved (a checkpoint's stored config) to where they are now:
+/// `sim.agent_radius` becomes `sim.contract.agent_radius` (every such run trained Table I's 5 cm disc).
+pub fn migrate_moved_keys(table: &mut toml::Table) {
+    let Some(sim) = table.get_mut("sim").and_then(toml::Value::as_table_mut) else { return };
+    let Some(r) = sim.remove("agent_radius") else { return };
+    let contract = sim.entry("contract").or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    if let Some(c) = contract.as_table_mut() {
+        c.entry("agent_radius").or_insert(r);
+    }
 }
 
 #[cfg(test)]
@@ -444,6 +485,21 @@ mod tests {
         assert!(e.contains("lerning_rate"), "{e}");
         assert!(matches!(TrainConfig::from_toml_str("", &["epochs".into()], "t"), Err(ConfigError::BadOverride(_))));
         assert!(matches!(TrainConfig::from_toml_str("gamma = 1.5", &[], "t"), Err(ConfigError::Invalid(_))));
+    }
+
+    #[test]
+    fn the_agent_radius_is_the_contracts_and_the_old_key_is_refused_or_migrated() {
+        let c = TrainConfig::from_toml_str("", &["sim.contract.agent_radius=0.1".into()], "t").unwrap();
+        assert_eq!(c.sim.agent_radius(), 0.1);
+        let e = TrainConfig::from_toml_str("[sim]\nagent_radius = 0.1\n", &[], "t").unwrap_err().to_string();
+        assert!(e.contains("`sim.contract.agent_radius`") && e.contains("--set sim.contract.agent_radius="), "{e}");
+        let e = TrainConfig::from_toml_str("", &["sim.agent_radius=0.1".into()], "t").unwrap_err().to_string();
+        assert!(e.contains("has moved into the observation contract"), "{e}");
+        // A checkpoint stored before the move resumes as the 5 cm disc it trained.
+        let old = "[sim]\nagent_radius = 0.05000000074505806\n[sim.contract]\nv_max = 0.5\n";
+        assert_eq!(TrainConfig::from_stored_toml(old, "ck").unwrap(), TrainConfig::default());
+        let old = "[sim]\nagent_radius = 0.2\n";
+        assert_eq!(TrainConfig::from_stored_toml(old, "ck").unwrap().sim.contract.agent_radius, 0.2);
     }
 
     #[test]

@@ -79,7 +79,8 @@ pub struct DistillConfig {
     /// actor: plain). With `symmetry_augment` the two are nearly the same function.
     pub symmetric_actor: Option<bool>,
     /// The initial student: a model file (its actor, log σ and normaliser). Unset: a fresh actor of the paper's
-    /// size whose normaliser is fitted to iteration 0's observations.
+    /// size whose normaliser is fitted to iteration 0's observations. Its contract must be the run's but for
+    /// the goal protocol and `agent_radius`, which become the run's.
     pub init: Option<PathBuf>,
 }
 
@@ -300,7 +301,7 @@ fn collect_episode(
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut oracle =
         Mppi::new(cfg.oracle(), cfg.sim.contract, cfg.sim.reward.r_safe, seed).map_err(DistillError::Config)?;
-    let field = CostToGo::new(&world, cfg.sim.agent_radius, cfg.sim.grid_resolution, cfg.sim.plan_clearance);
+    let field = CostToGo::new(&world, cfg.sim.agent_radius(), cfg.sim.grid_resolution, cfg.sim.plan_clearance);
     let beta = cfg.beta(k);
     let mut scratch = model.scratch();
     let mut obs = vec![0.0; cfg.sim.contract.obs_dim()];
@@ -468,6 +469,8 @@ pub fn distill(
     mut on_iteration: impl FnMut(&IterationStats),
 ) -> Result<PolicyModel, DistillError> {
     cfg.validate()?;
+    // The agent's radius is the run's, as with `init_from`: the ranges keep their meaning, the world changes.
+    model.contract.agent_radius = cfg.sim.contract.agent_radius;
     model.check_contract(&cfg.sim.contract)?;
     // The goal protocol and look-ahead are the run's, as with `init_from`.
     model.contract.goal = cfg.sim.contract.goal;

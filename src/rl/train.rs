@@ -322,10 +322,12 @@ fn warm_start(path: &Path, cfg: &TrainConfig, agent: &mut Agent, norm: &mut Runn
     // older LiDAR frames are new inputs, which start with zero weights, so the warm-started networks compute
     // exactly what the checkpoint's did until training finds a use for them. The goal protocol may change:
     // the goal inputs stay a relative position, only which point they show changes (a direct-goal model
-    // fine-tuned on plan carrots).
+    // fine-tuned on plan carrots). The agent's radius may change: the ranges are still from its centre, only
+    // the world's collisions and plans move (a 5 cm model fine-tuned for a wider robot).
     let (c_from, c_to) = (&from.sim.contract, &cfg.sim.contract);
     let same_inputs = ObservationContract {
         drag: c_to.drag,
+        agent_radius: c_to.agent_radius,
         scan_history: c_to.scan_history,
         goal: c_to.goal,
         lookahead_distance: c_to.lookahead_distance,

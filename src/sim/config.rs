@@ -2,7 +2,7 @@
 //! of them. Defaults follow the paper's Table I and Section III-A; where the paper is silent the choice is
 //! documented here and in `docs/simulator.md` / `docs/reward.md`.
 
-use msg_bridge::contract::ObservationContract;
+use msg_bridge::contract::{ObservationContract, DEFAULT_AGENT_RADIUS};
 use serde::{Deserialize, Serialize};
 use std::fmt;
 use std::str::FromStr;
@@ -146,8 +146,6 @@ pub const MAX_HORIZON: u32 = 100_000;
 pub struct SimConfig {
     /// Half the side of the square map: the map is `[-h, h]²` (Table I: 1.0 → 2 m × 2 m).
     pub map_half_size: f32,
-    /// Agent disc radius (Table I: 0.05 m).
-    pub agent_radius: f32,
     /// Number of static discs (Table I: 5–15).
     pub static_count: Range<u32>,
     /// Radius of static discs (Table I: 0.15–0.3 m).
@@ -168,9 +166,11 @@ pub struct SimConfig {
     pub horizon: u32,
     /// Minimum straight-line start–goal distance (paper silent; 1.0 m).
     pub min_start_goal_distance: f32,
-    /// Minimum free space around start and goal, surface distance from the agent centre (0.15 m).
+    /// Minimum free space around start and goal, surface distance from the centre of Table I's 5 cm agent
+    /// (0.15 m); a wider agent (`contract.agent_radius`) adds its excess, so the space beyond its edge stays
+    /// the same ([`SimConfig::spawn_surface_distance`]).
     pub spawn_clearance: f32,
-    /// Minimum initial surface distance between the agent and a dynamic disc (0.3 m).
+    /// Minimum initial distance between the agent's edge and a dynamic disc's (0.3 m).
     pub dynamic_spawn_clearance: f32,
     /// Reject worlds in which the goal cannot be reached from the start around the static obstacles
     /// (grid flood fill at `grid_resolution`). The paper is silent; an unreachable goal would only teach timeouts.
@@ -196,7 +196,8 @@ pub struct SimConfig {
     /// the reachability grid). A plan through a gap only the cell centres clear is one neither the policy nor
     /// a sampling controller can follow; when no path keeps the margin, the plan falls back to none.
     pub plan_margin: f32,
-    /// Beam count, LiDAR range, v_max, a_max and dt: the observation contract shared with the robot.
+    /// Beam count, LiDAR range, v_max, a_max, dt and the agent's radius: the observation contract shared
+    /// with the robot, which every part of the world (collisions, spawns, plans) takes them from.
     pub contract: ObservationContract,
     /// The reward.
     pub reward: RewardConfig,
@@ -206,7 +207,6 @@ impl Default for SimConfig {
     fn default() -> Self {
         Self {
             map_half_size: 1.0,
-            agent_radius: 0.05,
             static_count: Range::new(5, 15),
             static_radius: Range::new(0.15, 0.3),
             trap_count: 2,
@@ -234,7 +234,24 @@ impl Default for SimConfig {
 }
 
 impl SimConfig {
-    /// Check that the configuration describes a world that can exist; called by every constructor.
+    /// The agent's radius, m: its contract's ([`ObservationContract::agent_radius`]), the one source of truth.
+    pub fn agent_radius(&self) -> f32 {
+        self.contract.agent_radius
+    }
+
+    /// The least static surface distance from a start or goal's centre: [`spawn_clearance`](Self::spawn_clearance)
+    /// plus the agent's radius beyond Table I's (0 for the paper's disc, so its worlds are unchanged).
+    pub fn spawn_surface_distance(&self) -> f32 {
+        self.spawn_clearance + (self.contract.agent_radius - DEFAULT_AGENT_RADIUS)
+    }
+
+    /// The reward's obstacle distance for a surface `surface` m from the agent's centre: the paper's reward
+    /// is written for a disc that collides at `reward.r_safe`, so a wider agent's distance is shortened by the
+    /// difference (0 for the paper's disc) and the obstacle terms reach their collision value at its edge.
+    pub fn reward_obstacle_distance(&self, surface: f32) -> f32 {
+        surface - (self.contract.agent_radius - self.reward.r_safe)
+    }
+
     /// This world with its obstacle counts scaled by a curriculum `level` in `[0, 1]` (clamped): static discs,
     /// traps and dynamic discs each become `round(n · level)` (both ends of a range), so level 0 is an empty
     /// map and level 1 is `self`. Everything else (sizes, reward, contract) is unchanged. Used by the
@@ -250,6 +267,7 @@ impl SimConfig {
         c
     }
 
+    /// Check that the configuration describes a world that can exist; called by every constructor.
     pub fn validate(&self) -> Result<(), String> {
         let h = self.map_half_size;
         let pos = |name: &str, v: f32| {
@@ -268,7 +286,15 @@ impl SimConfig {
             return Err(format!("near_goal_start_distance must be 0 < lo ≤ hi, got {}–{}", ng.lo, ng.hi));
         }
         pos("map_half_size", h)?;
-        pos("agent_radius", self.agent_radius)?;
+        // A disc a quarter of the map's side across leaves no room to pass an obstacle (Table I's map is
+        // generated up to about 0.25 m; launch_docs/README.md, "A policy for your robot's size").
+        if self.contract.agent_radius >= 0.5 * h {
+            return Err(format!(
+                "contract.agent_radius {} m must be below half of map_half_size ({} m): the agent would fill the map",
+                self.contract.agent_radius,
+                0.5 * h
+            ));
+        }
         pos("trap_thickness", self.trap_thickness)?;
         pos("dynamic_radius", self.dynamic_radius)?;
         pos("grid_resolution", self.grid_resolution)?;

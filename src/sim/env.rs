@@ -184,7 +184,7 @@ impl Env {
         };
         RewardState {
             goal_distance,
-            obstacle_distance: self.world.surface_distance(self.pos[0], self.pos[1]),
+            obstacle_distance: self.cfg.reward_obstacle_distance(self.world.surface_distance(self.pos[0], self.pos[1])),
             heading_error: heading_error(self.vel, to_goal),
             speed: (self.vel[0] * self.vel[0] + self.vel[1] * self.vel[1]).sqrt(),
         }
@@ -272,7 +272,8 @@ impl Env {
         let now = self.measure();
         let r_safe = self.cfg.reward.r_safe;
         let g = self.direct_goal();
-        let terminal = if now.obstacle_distance < r_safe {
+        // A collision: a surface closer to the centre than the agent's radius (the contract's).
+        let terminal = if self.world.surface_distance(self.pos[0], self.pos[1]) < c.agent_radius {
             Terminal::Collision
         } else if (g[0] * g[0] + g[1] * g[1]).sqrt() < r_safe {
             Terminal::Success

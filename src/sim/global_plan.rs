@@ -182,9 +182,9 @@ pub fn episode_plan(world: &World, cfg: &SimConfig) -> Vec<[f32; 2]> {
 pub fn plan_for(world: &World, cfg: &SimConfig) -> Option<Vec<[f32; 2]>> {
     let plan = |r: f32| plan_path(world, r, cfg.grid_resolution, cfg.plan_clearance);
     (cfg.plan_margin > 0.0)
-        .then(|| plan(cfg.agent_radius + cfg.plan_margin))
+        .then(|| plan(cfg.agent_radius() + cfg.plan_margin))
         .flatten()
-        .or_else(|| plan(cfg.agent_radius))
+        .or_else(|| plan(cfg.agent_radius()))
 }
 
 /// Length of a polyline, m.

@@ -31,7 +31,7 @@ pub use vec_env::VecEnv;
 pub enum Outcome {
     /// Goal distance fell below `r_safe`.
     Success,
-    /// Distance to an obstacle or wall surface fell below `r_safe`.
+    /// An obstacle or wall surface came closer to the agent's centre than its radius (`contract.agent_radius`).
     Collision,
     /// The horizon T ran out.
     Timeout,

@@ -20,7 +20,10 @@ use std::f32::consts::PI;
 pub struct RewardState {
     /// Distance from the agent centre to the goal, d_t.
     pub goal_distance: f32,
-    /// Distance from the agent centre to the nearest obstacle or wall surface, d^obs_t.
+    /// Distance to the nearest obstacle or wall surface, d^obs_t, as the paper measures it for a disc of
+    /// radius `r_safe` (its collision distance): from the centre, less the agent's radius beyond `r_safe`
+    /// ([`super::SimConfig::reward_obstacle_distance`]), so the obstacle terms keep their clearance from a
+    /// wider agent's edge.
     pub obstacle_distance: f32,
     /// Heading error θ_v ∈ [0, π] (see the module docs).
     pub heading_error: f32,
@@ -35,7 +38,7 @@ pub enum Terminal {
     None,
     /// d_t < r_safe.
     Success,
-    /// d^obs_t < r_safe.
+    /// An obstacle surface closer than the agent's radius to its centre (d^obs_t < r_safe).
     Collision,
 }
 

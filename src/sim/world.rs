@@ -26,19 +26,21 @@ pub enum SimError {
     Config(String),
     /// Rejection sampling gave up.
     #[error(
-        "could not generate a {scenario} world after {attempts} attempts (start/goal clearance {clearance} m, \
-         min start-goal distance {min_dist} m): the map is too crowded — lower static_count / static_radius or \
-         the clearances"
+        "could not generate a {scenario} world after {attempts} attempts (start/goal clearance {clearance} m from the centre, \
+         min start-goal distance {min_dist} m, agent radius {agent_radius} m): the map is too crowded for this \
+         agent — lower static_count / static_radius, the clearances or contract.agent_radius"
     )]
     SpawnFailed {
         /// Scenario family.
         scenario: Scenario,
         /// Worlds tried.
         attempts: u32,
-        /// Configured clearance.
+        /// The least static surface distance from a start or goal's centre ([`SimConfig::spawn_surface_distance`]).
         clearance: f32,
         /// Configured minimum start–goal distance.
         min_dist: f32,
+        /// The agent's radius (its contract's).
+        agent_radius: f32,
     },
 }
 
@@ -138,7 +140,8 @@ impl World {
                     push_h_trap(&mut w.rects, cfg, rng);
                 }
             }
-            let free = |w: &World, p: [f32; 2]| w.static_surface_distance(p[0], p[1]) >= cfg.spawn_clearance;
+            let clearance = cfg.spawn_surface_distance();
+            let free = |w: &World, p: [f32; 2]| w.static_surface_distance(p[0], p[1]) >= clearance;
             // Start first, then a goal far enough from it: drawing them separately wastes no start draws.
             let sample_free = |rng: &mut _, ok: &dyn Fn([f32; 2]) -> bool| {
                 (0..cfg.max_spawn_samples).map(|_| [uniform(rng, -h, h), uniform(rng, -h, h)]).find(|&p| ok(p))
@@ -161,7 +164,7 @@ impl World {
             w.start = start;
             w.goal = goal;
             if cfg.require_reachable {
-                grid.rasterise(&w, cfg.agent_radius);
+                grid.rasterise(&w, cfg.agent_radius());
                 if !grid.connected(start, goal) {
                     continue;
                 }
@@ -174,8 +177,9 @@ impl World {
         Err(SimError::SpawnFailed {
             scenario,
             attempts: cfg.max_world_attempts,
-            clearance: cfg.spawn_clearance,
+            clearance: cfg.spawn_surface_distance(),
             min_dist: cfg.min_start_goal_distance,
+            agent_radius: cfg.agent_radius(),
         })
     }
 }
@@ -209,7 +213,7 @@ fn place_dynamic(w: &mut World, cfg: &SimConfig, rng: &mut impl Rng) -> bool {
         for _ in 0..cfg.max_spawn_samples {
             let (x, y) = (uniform(rng, -lim, lim), uniform(rng, -lim, lim));
             let surface = dist([x, y], w.start) - r;
-            if surface >= cfg.dynamic_spawn_clearance + cfg.agent_radius {
+            if surface >= cfg.dynamic_spawn_clearance + cfg.agent_radius() {
                 let s = cfg.dynamic_speed;
                 let (vx, vy) = (uniform(rng, -s, s), uniform(rng, -s, s));
                 w.dynamic.push(DynamicDisc { disc: Disc { x, y, r }, vx, vy });
