@@ -25,8 +25,10 @@ dfps_nav_local_planner:
     odom_timeout: 0.3
     # Every dynamic TF link used (map->odom->base_link) must be at most this old, s.
     tf_timeout: 0.3
-    # Robot radius, m. With footprint_inflation every range is shortened by robot_radius - 0.05 m (the
-    # simulated robot's radius) so a larger robot keeps the clearance the policy learned.
+    # Robot radius, m. The model records the radius of the disc it was trained as (agent_radius: 0.05 m for
+    # the shipped models). A wider robot needs footprint_inflation: every range is then shortened by
+    # robot_radius - agent_radius so it keeps the clearance the policy learned; without it the node refuses
+    # to start. Or use a model trained for this radius (launch_docs/README.md, "A policy for your robot's size").
     robot_radius: 0.05
     footprint_inflation: false
     # Frames.
@@ -78,7 +80,7 @@ dfps_nav_local_planner:
     # that can still stop, braking at guard_decel, guard_margin short of every obstacle the scan shows
     # (v . u_i <= sqrt(h^2 + 2 guard_decel g_i) - h for every beam direction u_i, g_i = max(0, r_i -
     # robot_radius - guard_margin), h = guard_decel dt / 2 for the model's control period dt;
-    # with footprint_inflation the ranges are measured from the sim-sized disc). Only the component toward
+    # with footprint_inflation the ranges are measured from the model's agent_radius disc). Only the component toward
     # an obstacle is cut, so sliding along a wall survives. /diagnostics reports collision_guard: limiting,
     # clear or off. Nav2's collision_monitor can still follow the node (launch_docs/README.md).
     # On here (the node's own default is off): in simulation it cut the deployment model's collisions on

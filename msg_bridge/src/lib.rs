@@ -28,7 +28,7 @@
 //!
 //! // Beams in base_link, goal from the plan, velocity from odometry.
 //! let mount = scan::LaserMount::lookup(&tf, "base_link", &laser, now, 0.2)?;
-//! let cfg = scan::ScanConfig::from_contract(&contract).with_robot_radius(0.2);
+//! let cfg = scan::ScanConfig::from_contract(&contract).with_robot_radius(0.2, contract.agent_radius);
 //! let mut beams = vec![0.0f32; contract.n_beams];
 //! scan::downsample_scan(&laser, &mount, &cfg, &mut beams)?;
 //! let mut scratch = Vec::new();

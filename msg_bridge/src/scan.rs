@@ -22,9 +22,6 @@ use crate::msgs::{LaserScan, Time};
 use crate::tf::{TfBuffer, TfError};
 use nalgebra::Isometry3;
 
-/// Radius of the simulated robot the policy was trained with (VMAS agent radius), in metres.
-pub const SIM_ROBOT_RADIUS: f32 = 0.05;
-
 /// Why a scan could not be converted.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum ScanError {
@@ -136,12 +133,13 @@ impl ScanConfig {
         Self { n_beams: contract.n_beams, lidar_range: contract.lidar_range, footprint_inflation: 0.0 }
     }
 
-    /// Inflate by `robot_radius − SIM_ROBOT_RADIUS` (never negative): ranges then measure the gap between
-    /// the obstacle and a sim-sized disc, so a real robot larger than the sim's keeps the clearance the
-    /// policy learned. Measured ranges only are reduced: an empty bin still reads `R`, since shrinking it
-    /// would invent an obstacle at `R − inflation`.
-    pub fn with_robot_radius(mut self, robot_radius: f32) -> Self {
-        self.footprint_inflation = (robot_radius - SIM_ROBOT_RADIUS).max(0.0);
+    /// Inflate by `robot_radius − model_radius` (never negative; `model_radius` is the model's
+    /// `contract.agent_radius`, the disc it was trained as): ranges then measure the gap between the obstacle
+    /// and a disc of the model's size, so a real robot larger than that keeps the clearance the policy
+    /// learned. Measured ranges only are reduced: an empty bin still reads `R`, since shrinking it would
+    /// invent an obstacle at `R − inflation`.
+    pub fn with_robot_radius(mut self, robot_radius: f32, model_radius: f32) -> Self {
+        self.footprint_inflation = (robot_radius - model_radius).max(0.0);
         self
     }
 
@@ -305,15 +303,17 @@ mod tests {
     #[test]
     fn inflation_subtracts_radius_difference_from_measured_only() {
         let s = scan(vec![0.5, 0.1, 5.0], 0.0, std::f32::consts::FRAC_PI_2);
-        let c = cfg(8.0).with_robot_radius(0.25);
+        let c = cfg(8.0).with_robot_radius(0.25, 0.05);
         assert!((c.footprint_inflation - 0.2).abs() < 1e-6);
+        // The model's own radius, not the paper's: a model trained as a 0.1 m disc needs 0.15 m less.
+        assert!((cfg(8.0).with_robot_radius(0.25, 0.1).footprint_inflation - 0.15).abs() < 1e-6);
         let mut out = vec![0.0; 180];
         downsample_scan(&s, &LaserMount::default(), &c, &mut out).unwrap();
         assert!((out[0] - 0.3).abs() < 1e-6);
         assert_eq!(out[45], 0.0); // 0.1 − 0.2 floored at 0
         assert!((out[90] - 4.8).abs() < 1e-5);
         assert_eq!(out[135], 8.0); // empty bin stays R, not R − 0.2
-        assert_eq!(cfg(1.0).with_robot_radius(0.01).footprint_inflation, 0.0);
+        assert_eq!(cfg(1.0).with_robot_radius(0.01, 0.05).footprint_inflation, 0.0);
     }
 
     #[test]

@@ -40,10 +40,11 @@ pub struct NodeParams {
     pub scan_timeout: f64,
     /// Odometry older than this stops the robot, s.
     pub odom_timeout: f64,
-    /// Robot radius, m.
+    /// Robot radius, m. Above the model's `agent_radius` (the disc it was trained as; 0.05 m for the shipped
+    /// models) the node refuses to start unless `footprint_inflation` is on.
     pub robot_radius: f64,
-    /// Shrink every range by `robot_radius − 0.05 m` (the simulated robot's radius), so a larger robot
-    /// keeps the clearance the policy learned.
+    /// Shrink every range by `robot_radius − agent_radius` (the model's), so a robot larger than the disc the
+    /// model was trained as keeps the clearance the policy learned.
     pub footprint_inflation: bool,
     /// Every dynamic TF link used (map→odom→base_link) must be at most this old, s.
     pub tf_timeout: f64,
@@ -239,10 +240,14 @@ impl NodeParams {
                 doc: "odometry older than this stops the robot, s",
                 default: f(d.odom_timeout),
             },
-            ParamSpec { name: "robot_radius", doc: "robot radius, m", default: f(d.robot_radius) },
+            ParamSpec {
+                name: "robot_radius",
+                doc: "robot radius, m; above the model's agent_radius only with footprint_inflation",
+                default: f(d.robot_radius),
+            },
             ParamSpec {
                 name: "footprint_inflation",
-                doc: "shrink ranges by robot_radius - 0.05 m (the simulated robot's radius)",
+                doc: "shrink ranges by robot_radius - the model's agent_radius (the disc it was trained as)",
                 default: ParamValue::Bool(d.footprint_inflation),
             },
             ParamSpec {

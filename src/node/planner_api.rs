@@ -129,7 +129,13 @@ pub fn load_planner(setup: &NodeSetup) -> Result<Planner, String> {
             p.max_accel
         ));
     }
-    log::info!("loaded policy model {}", path.display());
+    log::info!(
+        "loaded policy model {} (trained as a {} m disc; robot_radius {} m, footprint inflation {} m)",
+        path.display(),
+        planner.contract().agent_radius,
+        p.robot_radius,
+        planner.footprint_inflation()
+    );
     if let Some(w) = planner.goal_protocol_warning() {
         log::warn!("{}: {w}", path.display());
     }

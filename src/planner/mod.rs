@@ -11,6 +11,7 @@
 
 pub mod bench;
 pub mod escape;
+pub mod footprint;
 pub mod guard;
 pub mod rollout;
 
@@ -44,10 +45,11 @@ pub struct PlannerConfig {
     pub tf_timeout: f64,
     /// Speed limit, m/s (≤ the model's v_max, 0.5).
     pub max_speed: f32,
-    /// The real robot's radius, m (used with `footprint_inflation`).
+    /// The real robot's radius, m. Larger than the model's `agent_radius` (the disc it was trained as) only
+    /// with `footprint_inflation`: the policy would otherwise steer a body wider than it knows.
     pub robot_radius: f32,
-    /// Subtract `robot_radius − 0.05 m` from every range so a robot larger than the simulated disc keeps the
-    /// clearance the policy learned.
+    /// Subtract `robot_radius − agent_radius` (the model's) from every range so a robot larger than the
+    /// trained disc keeps the clearance the policy learned.
     pub footprint_inflation: bool,
     /// Robot body frame.
     pub base_frame: String,
@@ -149,6 +151,9 @@ impl PlannerConfig {
         }
         if !(self.robot_radius.is_finite() && self.robot_radius > 0.0) {
             return bad("robot_radius", format!("must be > 0 m, got {}", self.robot_radius));
+        }
+        if let Some(why) = footprint::refusal(self, contract) {
+            return bad("robot_radius", why);
         }
         if let Err((name, value, rule)) = self.guard_config().validate() {
             return bad(name, format!("{rule}, got {value}"));
@@ -338,10 +343,10 @@ impl Planner {
         if model.actor.inputs() != contract.obs_dim() {
             return Err(ModelError::ObsLen { got: model.actor.inputs(), expected: contract.obs_dim() }.into());
         }
-        let mut scan_cfg = ScanConfig::from_contract(&contract);
-        if cfg.footprint_inflation {
-            scan_cfg = scan_cfg.with_robot_radius(cfg.robot_radius);
-        }
+        let scan_cfg = ScanConfig {
+            footprint_inflation: footprint::inflation(&cfg, &contract),
+            ..ScanConfig::from_contract(&contract)
+        };
         let goal_cfg =
             LocalGoalConfig { lookahead_distance: cfg.lookahead_distance, xy_goal_tolerance: cfg.xy_goal_tolerance };
         // The ranges are measured against what footprint inflation leaves of the robot's radius.
@@ -393,6 +398,12 @@ impl Planner {
     /// The parameters.
     pub fn config(&self) -> &PlannerConfig {
         &self.cfg
+    }
+
+    /// Metres taken off every measured range for a robot wider than the model's disc
+    /// (`footprint_inflation`: `robot_radius − agent_radius`); 0 without it.
+    pub fn footprint_inflation(&self) -> f32 {
+        self.scan_cfg.footprint_inflation
     }
 
     /// The TF buffer (for callers that need other lookups, e.g. the robot pose for logging).
