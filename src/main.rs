@@ -115,7 +115,8 @@ struct DemoArgs {
     /// DDS domain of the node and the sim-robot (always loopback only).
     #[arg(long, default_value_t = 97, value_parser = domain_id)]
     domain: u16,
-    /// Simulator config TOML (default: the paper's Table I in the model's own contract, drag included).
+    /// Simulator config TOML (default: the paper's Table I in the model's own contract, drag and agent radius
+    /// included; a file's `[contract]` must match the model's, its `agent_radius` too).
     #[arg(long)]
     sim_config: Option<PathBuf>,
     /// How the sim-robot gives each goal: `follow-path` (the action), `plan` (the /plan topic) or
@@ -381,7 +382,8 @@ struct EvalArgs {
     /// Seed of the episode set (evaluation worlds never coincide with training worlds).
     #[arg(long, default_value_t = 777)]
     seed: u64,
-    /// Simulator config TOML (default: the paper's Table I in the model's own contract, drag included).
+    /// Simulator config TOML (default: the paper's Table I in the model's own contract, drag and agent radius
+    /// included; a file's `[contract]` must match the model's, its `agent_radius` too).
     #[arg(long)]
     sim_config: Option<PathBuf>,
     /// Draw successful and failed episodes' trajectories (SVG) into this directory.

@@ -315,7 +315,7 @@ fn a_radius_too_large_for_the_map_fails_loudly() {
     let e = World::generate(&cfg, Scenario::Static, &mut rng).unwrap_err().to_string();
     assert!(e.contains("agent radius 0.4 m") && e.contains("contract.agent_radius"), "{e}");
     cfg.contract.agent_radius = 0.5;
-    let e = Env::new(&cfg, Scenario::Static, 1, 0).err().expect("a 0.5 m disc is refused").to_string();
+    let e = Env::new(&cfg, Scenario::Static, 1, 0).expect_err("a 0.5 m disc is refused").to_string();
     assert!(e.contains("contract.agent_radius"), "{e}");
     cfg.contract.agent_radius = 0.2;
     cfg.map_half_size = 0.3;

@@ -23,7 +23,8 @@ pub fn refusal(cfg: &PlannerConfig, contract: &ObservationContract) -> Option<St
          robot: `dfps-nav distill --config configs/distill/plan.toml --set sim.contract.agent_radius={robot} --out \
          runs/distill_r{robot}` and model_path:=runs/distill_r{robot}/policy.safetensors (launch_docs/README.md, \
          \"A policy for your robot's size\")",
-        excess = robot - model,
+        // To 0.1 mm, so 0.25 − 0.05 reads 0.2, not 0.19999999.
+        excess = ((robot - model) * 1e4).round() / 1e4,
     ))
 }
 
@@ -52,6 +53,7 @@ mod tests {
         };
         let e = refusal(&cfg(0.3, false), &c).expect("a 0.3 m robot on a 0.1 m model is refused");
         assert!(e.contains("footprint_inflation:=true") && e.contains("sim.contract.agent_radius=0.3"), "{e}");
+        assert!(e.contains("a body 0.2 m wider"), "{e}");
         assert_eq!(refusal(&cfg(0.3, true), &c), None);
         assert!((inflation(&cfg(0.3, true), &c) - 0.2).abs() < 1e-6);
         assert_eq!(inflation(&cfg(0.3, false), &c), 0.0);

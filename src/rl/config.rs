@@ -176,8 +176,8 @@ pub struct TrainConfig {
     /// Warm start (fine-tuning, not in the paper): a new run takes the actor, the critic and the observation
     /// normaliser from this `dfps-nav train` checkpoint (a path relative to the working directory), whose
     /// network sizes and observation contract must match this config, except that `sim.contract.drag` and
-    /// `sim.contract.agent_radius` may differ and `sim.contract.scan_history` may be larger (the older LiDAR frames enter with zero weights,
-    /// so the policy starts out exactly the checkpoint's). Everything else starts fresh: log σ from
+    /// `sim.contract.agent_radius` may differ and `sim.contract.scan_history` may be larger (the older LiDAR
+    /// frames enter with zero weights, so the policy starts out exactly the checkpoint's). Everything else starts fresh: log σ from
     /// `init_log_std` (or the checkpoint's with `keep_log_std`), the optimiser, the counters, the lr schedule and the PSIL/FAL buffers. A resumed
     /// run does not apply it again. Unset: networks start from random weights.
     #[serde(skip_serializing_if = "Option::is_none")]

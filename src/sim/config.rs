@@ -101,7 +101,8 @@ pub struct RewardConfig {
     pub k6: f32,
     /// Distance below which the obstacle terms act (m).
     pub rho0: f32,
-    /// Success radius around the goal and collision distance to a surface (m).
+    /// Success radius around the goal (m), and the collision distance the obstacle terms are written for: the
+    /// paper's, whose agent is a disc of this radius (a collision itself is at `contract.agent_radius`).
     pub r_safe: f32,
     /// Exponent of r_o1.
     pub n_r: f32,
@@ -286,8 +287,8 @@ impl SimConfig {
             return Err(format!("near_goal_start_distance must be 0 < lo ≤ hi, got {}–{}", ng.lo, ng.hi));
         }
         pos("map_half_size", h)?;
-        // A disc a quarter of the map's side across leaves no room to pass an obstacle (Table I's map is
-        // generated up to about 0.25 m; launch_docs/README.md, "A policy for your robot's size").
+        // A disc a quarter of the map's side across leaves no room to pass an obstacle (Table I's map generates
+        // reliably up to about 0.2 m; launch_docs/README.md, "A policy for your robot's size").
         if self.contract.agent_radius >= 0.5 * h {
             return Err(format!(
                 "contract.agent_radius {} m must be below half of map_half_size ({} m): the agent would fill the map",
