@@ -602,7 +602,7 @@ mod tests {
         let mut w = empty_world([0.8, 0.5]);
         // Heading for the right wall: the exact prediction reflects it within the horizon.
         w.dynamic = vec![DynamicDisc { disc: Disc { x: 0.7, y: 0.2, r: 0.1 }, vx: 0.5, vy: -0.3 }];
-        let field = CostToGo::new(&w, sim.agent_radius, sim.grid_resolution, sim.plan_clearance);
+        let field = CostToGo::new(&w, sim.agent_radius(), sim.grid_resolution, sim.plan_clearance);
         let decide = |cfg: MppiConfig| {
             let mut m = Mppi::new(cfg, sim.contract, sim.reward.r_safe, 3).unwrap();
             m.decide_oracle(&w, &field, w.start, [0.0; 2]);
