@@ -80,7 +80,7 @@ pub struct MppiConfig {
 }
 
 /// How the oracle extrapolates the moving discs it knows ([`MppiConfig::prediction`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, serde::Deserialize, clap::ValueEnum)]
 #[serde(rename_all = "kebab-case")]
 pub enum DiscPrediction {
     /// The simulator's motion, `World::step_dynamic`: exact foresight.

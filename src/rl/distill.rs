@@ -29,7 +29,7 @@
 
 use crate::eval::EVAL_ENV_INDEX;
 use crate::model::{ModelError, PolicyModel};
-use crate::mppi::{CostToGo, Mppi, MppiConfig};
+use crate::mppi::{CostToGo, DiscPrediction, Mppi, MppiConfig};
 use crate::nn::{clip_global_norm, zero_grads, Adam, MlpWork};
 use crate::sim::{Env, Outcome, Scenario, SimConfig, SimError};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -96,6 +96,11 @@ pub struct MppiDistillConfig {
     pub sensing_range: Option<f32>,
     /// Extra radius of the moving discs for the teacher, m (`MppiConfig::dynamic_margin`).
     pub dynamic_margin: f32,
+    /// How the teacher predicts the moving discs (`MppiConfig::prediction`): `exact`, `constant-velocity`
+    /// (a tracker's straight lines) or `static`.
+    pub prediction: DiscPrediction,
+    /// Error on the teacher's disc velocities, m/s per axis (`MppiConfig::velocity_noise`).
+    pub velocity_noise: f32,
 }
 
 impl Default for MppiDistillConfig {
@@ -106,6 +111,8 @@ impl Default for MppiDistillConfig {
             horizon: d.horizon,
             sensing_range: d.sensing_range,
             dynamic_margin: d.dynamic_margin,
+            prediction: d.prediction,
+            velocity_noise: d.velocity_noise,
         }
     }
 }
@@ -222,6 +229,8 @@ impl DistillConfig {
             horizon: self.mppi.horizon,
             sensing_range: self.mppi.sensing_range,
             dynamic_margin: self.mppi.dynamic_margin,
+            prediction: self.mppi.prediction,
+            velocity_noise: self.mppi.velocity_noise,
             ..MppiConfig::default()
         }
     }
@@ -574,6 +583,22 @@ mod tests {
         // The default is DAgger's usual choice: the teacher drives only the first collection.
         let d = DistillConfig::default();
         assert_eq!([d.beta(0), d.beta(1)], [1.0, 0.0]);
+    }
+
+    #[test]
+    fn the_teachers_prediction_comes_from_the_config() {
+        let path = std::env::temp_dir().join(format!("dfps_distill_prediction_{}.toml", std::process::id()));
+        std::fs::write(&path, "[mppi]\nprediction = \"constant-velocity\"\nsensing_range = 1.0\n").unwrap();
+        let c = DistillConfig::load(&path, &["mppi.velocity_noise=0.1".into()]).unwrap();
+        let o = c.oracle();
+        assert_eq!(
+            (o.prediction, o.sensing_range, o.velocity_noise),
+            (DiscPrediction::ConstantVelocity, Some(1.0), 0.1)
+        );
+        assert!(DistillConfig::load(&path, &["mppi.prediction=\"sideways\"".into()]).is_err());
+        assert!(DistillConfig::load(&path, &["mppi.velocity_noise=-1.0".into()]).is_err());
+        std::fs::remove_file(&path).ok();
+        assert_eq!(DistillConfig::default().oracle().prediction, DiscPrediction::Exact);
     }
 
     #[test]
