@@ -240,6 +240,11 @@ pub struct CostToGo {
 }
 
 impl CostToGo {
+    /// The field for `world`'s goal with the simulator's own radius, grid and inflation: what the oracle uses.
+    pub fn for_sim(world: &World, sim: &crate::sim::SimConfig) -> Self {
+        Self::new(world, sim.agent_radius(), sim.grid_resolution, sim.plan_clearance)
+    }
+
     /// The field for `world`'s goal, for an agent of `agent_radius`, on a grid of `resolution`, with the
     /// inflation cost of `clearance` (the simulator's `plan_clearance`).
     pub fn new(world: &World, agent_radius: f32, resolution: f32, clearance: f32) -> Self {
@@ -579,7 +584,7 @@ mod tests {
             DynamicDisc { disc: Disc { x: 0.8, y: 0.8, r: 0.1 }, vx: 0.2, vy: -0.3 },
             DynamicDisc { disc: Disc { x: -0.3, y: 0.0, r: 0.1 }, vx: -0.1, vy: 0.4 },
         ];
-        let field = CostToGo::new(&w, sim.agent_radius(), sim.grid_resolution, sim.plan_clearance);
+        let field = CostToGo::for_sim(&w, &sim);
         let cfg = MppiConfig { sensing_range: Some(1.0), ..MppiConfig::default() };
         let mut near = Mppi::new(cfg, sim.contract, sim.reward.r_safe, 1).unwrap();
         let mut all = Mppi::new(MppiConfig::default(), sim.contract, sim.reward.r_safe, 1).unwrap();
@@ -602,7 +607,7 @@ mod tests {
         let mut w = empty_world([0.8, 0.5]);
         // Heading for the right wall: the exact prediction reflects it within the horizon.
         w.dynamic = vec![DynamicDisc { disc: Disc { x: 0.7, y: 0.2, r: 0.1 }, vx: 0.5, vy: -0.3 }];
-        let field = CostToGo::new(&w, sim.agent_radius(), sim.grid_resolution, sim.plan_clearance);
+        let field = CostToGo::for_sim(&w, &sim);
         let decide = |cfg: MppiConfig| {
             let mut m = Mppi::new(cfg, sim.contract, sim.reward.r_safe, 3).unwrap();
             m.decide_oracle(&w, &field, w.start, [0.0; 2]);
@@ -635,7 +640,7 @@ mod tests {
             DynamicDisc { disc: Disc { x: 0.8, y: 0.1, r: 0.1 }, vx: 0.5, vy: -0.3 },
             DynamicDisc { disc: Disc { x: -0.2, y: -0.85, r: 0.1 }, vx: -0.45, vy: -0.5 },
         ];
-        let field = CostToGo::new(&w, sim.agent_radius(), sim.grid_resolution, sim.plan_clearance);
+        let field = CostToGo::for_sim(&w, &sim);
         let mut m = Mppi::new(MppiConfig::default(), sim.contract, sim.reward.r_safe, 1).unwrap();
         let mut env = Env::new(&sim, Scenario::DynamicNoH, 1, 0).unwrap();
         env.set_world(w.clone());
@@ -654,7 +659,7 @@ mod tests {
         let sim = SimConfig::default();
         for oracle in [false, true] {
             let w = empty_world([0.7, 0.6]);
-            let field = CostToGo::new(&w, sim.agent_radius(), sim.grid_resolution, sim.plan_clearance);
+            let field = CostToGo::for_sim(&w, &sim);
             let mut env = Env::new(&sim, Scenario::StaticNoH, 1, 0).unwrap();
             env.set_world(w);
             let mut m = Mppi::new(MppiConfig::default(), sim.contract, sim.reward.r_safe, 2).unwrap();

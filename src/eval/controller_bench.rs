@@ -71,7 +71,7 @@ fn time_decisions(
         Controller::Policy => Ok(None),
     };
     let mut mppi = new_mppi(stream)?;
-    let mut field = CostToGo::new(env.world(), sim.agent_radius(), sim.grid_resolution, sim.plan_clearance);
+    let mut field = CostToGo::for_sim(env.world(), sim);
     while out.len() < decisions {
         env.observe(&mut obs);
         let t0 = Instant::now();
@@ -83,7 +83,7 @@ fn time_decisions(
         out.push(t0.elapsed().as_secs_f64() * 1e6);
         if env.step(a).record.is_some() {
             env.reset_next().map_err(|e| e.to_string())?;
-            field = CostToGo::new(env.world(), sim.agent_radius(), sim.grid_resolution, sim.plan_clearance);
+            field = CostToGo::for_sim(env.world(), sim);
             mppi = new_mppi(stream + out.len() as u64)?;
         }
     }

@@ -221,8 +221,7 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
             Some(Mppi::new(c, opts.sim.contract, r_safe, episode_seed).map_err(EvalError::Options)?)
         }
     };
-    let field = matches!(opts.controller, Controller::Oracle(_))
-        .then(|| CostToGo::new(&world, opts.sim.agent_radius(), opts.sim.grid_resolution, opts.sim.plan_clearance));
+    let field = matches!(opts.controller, Controller::Oracle(_)).then(|| CostToGo::for_sim(&world, &opts.sim));
     let contract = opts.sim.contract;
     let mut guard = opts.collision_guard.map(|g| CollisionGuard::new(g, &contract, opts.sim.agent_radius()));
     let mut guard_limited = 0u64;

@@ -310,7 +310,7 @@ fn collect_episode(
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut oracle =
         Mppi::new(cfg.oracle(), cfg.sim.contract, cfg.sim.reward.r_safe, seed).map_err(DistillError::Config)?;
-    let field = CostToGo::new(&world, cfg.sim.agent_radius(), cfg.sim.grid_resolution, cfg.sim.plan_clearance);
+    let field = CostToGo::for_sim(&world, &cfg.sim);
     let beta = cfg.beta(k);
     let mut scratch = model.scratch();
     let mut obs = vec![0.0; cfg.sim.contract.obs_dim()];
