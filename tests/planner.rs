@@ -275,3 +275,51 @@ fn a_model_that_stacks_scans_sees_the_previous_ticks_scan_behind_this_ones() {
     assert_eq!(o3[4..184], o3[184..]);
     assert!(o3[4..184].iter().zip(&o2[4..184]).all(|(a, b)| a > b));
 }
+
+/// Found by the fault-injection soak (docs/soak.md): a scan of nothing but NaN and +inf, odometry that
+/// teleports, and ROS time jumping back each made the planner drive blind, drive on a wrong pose, or stand
+/// still for as long as the jump. Each now stops at once and drives again as soon as the inputs are consistent.
+#[test]
+fn soak_faults_stop_at_once_and_clear_with_consistent_inputs() {
+    // NaN among +inf, not one reading: blind (open_scan, all +inf, is open space and drives).
+    let mut p = ready_planner(goal_seeking_model(2.0, 1.0));
+    let s = scan(t(10.0), "laser", 360, -std::f32::consts::PI, std::f32::consts::TAU / 360.0, |i| {
+        if i % 2 == 0 {
+            f32::NAN
+        } else {
+            f32::INFINITY
+        }
+    });
+    p.on_scan(&s, t(10.0));
+    assert!(matches!(stop_reason(p.step(t(10.0))), StopReason::InvalidInput(e) if e.contains("blind")));
+    p.on_scan(&open_scan(t(10.1)), t(10.1));
+    assert!(matches!(p.step(t(10.1)), Decision::Drive(_)), "all +inf is open space");
+
+    // Odometry that jumps 0.5 m in 0.1 s: stop; the next consistent message clears it.
+    let mut p = ready_planner(goal_seeking_model(2.0, 1.0));
+    feed(&mut p, t(10.1), 0.0);
+    assert!(matches!(p.step(t(10.1)), Decision::Drive(_)));
+    p.on_odom(&odom(t(10.2), 0.5, 0.0, 0.0, 0.0), t(10.2));
+    p.on_scan(&open_scan(t(10.2)), t(10.2));
+    p.on_tf(&tf_dynamic(t(10.2), 0.0, 0.0, 0.0), false);
+    assert!(matches!(stop_reason(p.step(t(10.2))), StopReason::InvalidInput(e) if e.contains("odometry jumped")));
+    p.on_odom(&odom(t(10.3), 0.52, 0.0, 0.0, 0.0), t(10.3));
+    p.on_scan(&open_scan(t(10.3)), t(10.3));
+    p.on_tf(&tf_dynamic(t(10.3), 0.0, 0.0, 0.0), false);
+    assert!(matches!(p.step(t(10.3)), Decision::Drive(_)), "consistent again");
+    // A new plan places the robot anew: its first odometry is no jump.
+    p.set_plan(straight_path(t(10.4), [0.0, 0.0], [2.0, 0.0])).unwrap();
+    p.on_odom(&odom(t(10.4), 7.0, 7.0, 0.0, 0.0), t(10.4));
+    p.on_scan(&open_scan(t(10.4)), t(10.4));
+    p.on_tf(&tf_dynamic(t(10.4), 0.0, 0.0, 0.0), false);
+    assert!(matches!(p.step(t(10.4)), Decision::Drive(_)));
+
+    // ROS time jumps back 5 s (use_sim_time): the transforms from before the jump must not outrank the new ones.
+    let mut p = ready_planner(goal_seeking_model(2.0, 1.0));
+    feed(&mut p, t(10.1), 0.0);
+    assert!(matches!(p.step(t(10.1)), Decision::Drive(_)));
+    feed(&mut p, t(5.2), 0.0);
+    assert!(matches!(stop_reason(p.step(t(5.2))), StopReason::Tf(_)), "this tick's TF was ignored as older");
+    feed(&mut p, t(5.3), 0.0);
+    assert!(matches!(p.step(t(5.3)), Decision::Drive(_)), "driving one tick after the jump, not 5 s");
+}

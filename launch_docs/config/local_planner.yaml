@@ -23,8 +23,9 @@ dfps_nav_local_planner:
     scan_timeout: 0.2
     # Odometry older than this stops the robot, s.
     odom_timeout: 0.3
-    # Every dynamic TF link used (map->odom->base_link) must be at most this old, s.
-    tf_timeout: 0.3
+    # Every dynamic TF link used (map->odom->base_link) must be at most this old, s. Like scan_timeout: with
+    # a 10 Hz loop the zero twist follows within tf_timeout + 0.1 s of the last transform.
+    tf_timeout: 0.2
     # Robot radius, m. With footprint_inflation every range is shortened by robot_radius - 0.05 m (the
     # simulated robot's radius) so a larger robot keeps the clearance the policy learned.
     robot_radius: 0.05

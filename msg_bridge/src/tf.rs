@@ -156,6 +156,13 @@ impl TfBuffer {
         Ok(())
     }
 
+    /// Forget every dynamic link stamped after `t`, keeping static ones: after ROS time jumped back to `t`,
+    /// links from before the jump would otherwise outrank every new one (an older stamp is ignored) and look
+    /// stamped in the future until the clock caught up. What tf2's buffer does on a backward jump.
+    pub fn forget_after(&mut self, t: Time) {
+        self.links.retain(|_, l| l.is_static || l.stamp <= t);
+    }
+
     /// Store every transform of a `/tf` (`is_static = false`) or `/tf_static` (`true`) message. All valid
     /// transforms are stored; the first error (if any) is returned afterwards.
     pub fn add_message(&mut self, msg: &TFMessage, is_static: bool) -> Result<(), TfError> {
@@ -338,5 +345,20 @@ mod tests {
         let t = ts("a", "b", 1.0, -2.0, 0.7, 0).transform;
         let back = isometry_to_msg(&isometry_from_msg(&t).unwrap());
         assert!((back.translation.y + 2.0).abs() < 1e-12 && (back.rotation.yaw() - 0.7).abs() < 1e-12);
+    }
+
+    #[test]
+    fn forgetting_after_a_backward_jump_keeps_static_links_and_takes_new_ones() {
+        let mut b = tree();
+        // The clock jumped back from 10 s to 5 s: the new odom -> base_link stamped 5 s is ignored as older...
+        b.set_transform(&ts("odom", "base_link", 7.0, 0.0, 0.0, 5), false).unwrap();
+        assert!(b.lookup("map", "base_link", now(5), 0.5).is_err(), "links stamped 10 s look 5 s in the future");
+        // ... until the links from after the jump's target are forgotten.
+        b.forget_after(now(5));
+        assert!(b.lookup("map", "base_link", now(5), 0.5).is_err(), "map -> odom went with them");
+        b.set_transform(&ts("map", "odom", 1.0, 0.0, FRAC_PI_2, 5), false).unwrap();
+        b.set_transform(&ts("odom", "base_link", 7.0, 0.0, 0.0, 5), false).unwrap();
+        close(&b.lookup("map", "base_link", now(5), 0.5).unwrap(), 1.0, 7.0, FRAC_PI_2);
+        close(&b.lookup("base_link", "laser", now(5), 0.5).unwrap(), 0.1, 0.0, PI);
     }
 }

@@ -103,8 +103,9 @@ pub struct NodeParams {
 pub const DEFAULT_LOCAL_PLAN_STEPS: u32 = 10;
 
 impl Default for NodeParams {
-    /// The planner core's defaults, except `scan_timeout`: 0.2 s (planner: 0.3 s) so that, with a 10 Hz
-    /// loop, the robot is commanded to stop within 0.3 s of the last scan.
+    /// The planner core's defaults, except `scan_timeout` and `tf_timeout`: 0.2 s (planner: 0.3 s) so that,
+    /// with a 10 Hz loop, the robot is commanded to stop within 0.3 s of the last scan or transform. (The soak,
+    /// docs/soak.md, measured TF gaps stopping it 0.21–0.30 s after their onset at 0.3 s.)
     fn default() -> Self {
         let pc = crate::planner::PlannerConfig::default();
         Self {
@@ -118,7 +119,7 @@ impl Default for NodeParams {
             odom_timeout: pc.odom_timeout,
             robot_radius: f32_decimal(pc.robot_radius),
             footprint_inflation: pc.footprint_inflation,
-            tf_timeout: pc.tf_timeout,
+            tf_timeout: 0.2,
             base_frame: pc.base_frame,
             odom_frame: pc.odom_frame,
             global_frame: pc.global_frame,

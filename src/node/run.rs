@@ -1149,7 +1149,17 @@ impl Inputs {
     fn arrival(&self, now: f64, info: &ros2_client::MessageInfo) -> f64 {
         match info.received_timestamp() {
             Some(t) if self.wall_arrival => (t.to_nanos() as f64 * 1e-9).min(now),
-            _ => now,
+            // Sim time: the receive timestamp is on the wall clock, and the sample has waited for this drain
+            // (up to a control period) as long as it says. Taken as arriving at the drain, a scan that stops
+            // coming looked up to one period younger, so the stop came up to a period after scan_timeout
+            // promises (the soak, docs/soak.md, saw 0.22 s from a dropout's onset where 0.1 to 0.2 s are due).
+            // Counting the wait as sim time assumes a real-time factor of about 1 while it lasts; capped at 1 s.
+            Some(t) => {
+                let wall =
+                    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64());
+                now - (wall - t.to_nanos() as f64 * 1e-9).clamp(0.0, 1.0)
+            }
+            None => now,
         }
     }
 

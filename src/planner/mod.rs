@@ -10,11 +10,13 @@
 //! plan, a TF gap, NaN anywhere, a model that does not fit the contract.
 
 pub mod bench;
+pub mod continuity;
 pub mod escape;
 pub mod guard;
 pub mod rollout;
 
 use crate::model::{ActScratch, ModelError, PolicyModel};
+use continuity::Continuity;
 use escape::{EscapeConfig, StallEscape};
 use guard::{CollisionGuard, GuardConfig};
 use msg_bridge::command::{next_velocity, SpeedLimit};
@@ -328,6 +330,8 @@ pub struct Planner {
     rollout: RolloutScratch,
     /// Plans accepted so far ([`Planner::plan_seq`]).
     plan_seq: u64,
+    /// Odometry jumps and ROS time running backwards ([`continuity`]).
+    continuity: Continuity,
 }
 
 impl Planner {
@@ -352,6 +356,7 @@ impl Planner {
             rollout: RolloutScratch::new(model.scratch(), contract.obs_dim(), contract.scan_len(), guard.clone()),
             drive: None,
             plan_seq: 0,
+            continuity: Continuity::default(),
             act_scratch: model.scratch(),
             ranges: vec![0.0; contract.n_beams],
             frames: FrameStack::new(&contract),
@@ -420,6 +425,8 @@ impl Planner {
         }
         self.plan = Some(path);
         self.plan_seq += 1;
+        // A new plan may come with the robot placed anew (relocalised, a new episode in simulation).
+        self.continuity.reset_odom();
         Ok(())
     }
 
@@ -470,6 +477,7 @@ impl Planner {
 
     /// An odometry message arrived at `now`.
     pub fn on_odom(&mut self, odom: &Odometry, now: Time) {
+        self.continuity.on_odom(odom, now, self.model.contract.v_max as f64);
         self.odom = Some((odom.clone(), now));
     }
 
@@ -499,6 +507,9 @@ impl Planner {
 
     /// Nav2 `computeVelocityCommands`: decide the command for time `now` from the freshest inputs.
     pub fn step(&mut self, now: Time) -> Decision {
+        if self.continuity.time_went_back(now) {
+            self.forget_after(now);
+        }
         self.drive = None;
         let d = self.decide(now);
         match &d {
@@ -516,6 +527,19 @@ impl Planner {
         d
     }
 
+    /// ROS time jumped back to `now`: drop what arrived or is stamped after it (it would look fresh, or
+    /// outrank every new transform), as tf2 clears its buffer on a backward jump.
+    fn forget_after(&mut self, now: Time) {
+        self.tf.forget_after(now);
+        if self.scan.as_ref().is_some_and(|(_, t)| *t > now) {
+            self.scan = None;
+        }
+        if self.odom.as_ref().is_some_and(|(_, t)| *t > now) {
+            self.odom = None;
+        }
+        self.continuity.reset_odom();
+    }
+
     fn decide(&mut self, now: Time) -> Decision {
         let Some(plan) = &self.plan else { return Decision::Stop(StopReason::NoPlan) };
         let scan_age = self.scan.as_ref().map_or(f64::INFINITY, |(_, t)| now.seconds_since(*t));
@@ -525,6 +549,12 @@ impl Planner {
         let odom_age = self.odom.as_ref().map_or(f64::INFINITY, |(_, t)| now.seconds_since(*t));
         if odom_age > self.cfg.odom_timeout {
             return Decision::Stop(StopReason::StaleOdom(odom_age));
+        }
+        if let Some(d) = self.continuity.odom_jump() {
+            return Decision::Stop(StopReason::InvalidInput(format!(
+                "odometry jumped {d:.2} m between two messages, faster than the robot can move; waiting for \
+                 consistent odometry"
+            )));
         }
         let (scan, _) = self.scan.as_ref().expect("checked above");
         let (odom, _) = self.odom.as_ref().expect("checked above");
@@ -557,9 +587,13 @@ impl Planner {
         };
         // +inf readings mean "nothing within range" and are not counted as used; a scan with neither hits nor
         // +inf readings is blind (all NaN or all below range_min).
-        if used == 0 && !scan.ranges.contains(&f32::INFINITY) {
+        // NaN among nothing but +inf is no open space either: a laser that returns errors and no hit at all
+        // (the soak's NaN/inf burst drove on an all-clear observation before this).
+        if used == 0 && (!scan.ranges.contains(&f32::INFINITY) || scan.ranges.iter().any(|r| r.is_nan())) {
             return Decision::Stop(StopReason::InvalidInput(
-                "the LiDAR is blind: no valid reading in the last scan (all NaN or below range_min)".into(),
+                "the LiDAR is blind: no valid reading in the last scan (all NaN or below range_min, or NaN among \
+                 +inf)"
+                    .into(),
             ));
         }
         let vel = match velocity_in_base_tf(odom, base, &self.tf, now, self.cfg.tf_timeout) {
