@@ -89,9 +89,25 @@ struct SimRobotArgs {
     /// `-p accept_goal_pose:=true`).
     #[arg(long, default_value = "follow-path")]
     goal: dfps_nav::simrobot::GoalSource,
-    /// Write episodes.svg and episodes.json here.
+    /// Write episodes.svg and episodes.json here (with --faults: soak.json).
     #[arg(long)]
     out: Option<PathBuf>,
+    /// Fault-injection soak: drive the node in real time, goal after goal on /plan, while this schedule breaks
+    /// its inputs (a TOML file, or the built-in `default` (31 min) or `ci` (2 min); docs/soak.md), and check
+    /// that every fault stops the robot in time, driving resumes, and the node neither dies nor grows. The
+    /// node needs use_sim_time:=true. Exits non-zero if a criterion fails.
+    #[arg(long, value_name = "SPEC")]
+    faults: Option<String>,
+    /// With --faults: the node's process id, to sample its memory (/proc/PID/status) and check it is alive.
+    #[arg(long, value_name = "PID")]
+    node_pid: Option<u32>,
+    /// With --faults: end the soak after this many seconds instead of the schedule's duration_s.
+    #[arg(long, value_name = "SECONDS", value_parser = positive::<f64>)]
+    duration: Option<f64>,
+    /// Take the simulator's contract from this policy file (what the node runs), as `demo` does; else
+    /// --sim-config or the defaults.
+    #[arg(long)]
+    model: Option<PathBuf>,
 }
 
 #[cfg(feature = "node")]
@@ -623,6 +639,54 @@ fn finite(s: &str) -> Result<f64, String> {
     Ok(x)
 }
 
+/// `dfps-nav sim-robot --faults SPEC`: the fault-injection soak against a running node.
+#[cfg(feature = "node")]
+fn soak(a: SimRobotArgs) -> Result<(), String> {
+    use dfps_nav::simrobot::faults::Schedule;
+    use dfps_nav::simrobot::soak::{run_soak, SoakOptions};
+    use dfps_nav::simrobot::SimRobotConfig;
+    let mut schedule = Schedule::load(a.faults.as_deref().unwrap_or("default")).map_err(|e| e.to_string())?;
+    if let Some(d) = a.duration {
+        schedule.duration_s = d;
+    }
+    let sim = match &a.model {
+        Some(m) => sim_config_for_model(a.sim_config.as_ref(), m)?,
+        None => load_sim_config(a.sim_config.as_ref())?,
+    };
+    let opts = SoakOptions {
+        dds: dfps_nav::node::dds_env::DdsEnv::from_env().map_err(|e| e.to_string())?,
+        stamped_cmd_vel: !a.twist,
+        schedule,
+        scenarios: vec![a.scenario],
+        seed: a.seed,
+        node_pid: a.node_pid,
+        discovery_timeout: std::time::Duration::from_secs(30),
+    };
+    let robot = SimRobotConfig { laser_mount_yaw: a.laser_mount_yaw, ..Default::default() };
+    let mut next_note = 60.0;
+    let rep = dfps_nav::node::run::block_on_local(run_soak(&opts, &sim, &robot, |t, goals| {
+        if t >= next_note {
+            eprintln!("soak: {t:.0} s, {goals} goals reached");
+            next_note += 60.0;
+        }
+    }))
+    .map_err(|e| e.to_string())?
+    .map_err(|e| e.to_string())?;
+    print!("{}", rep.summary());
+    if let Some(dir) = &a.out {
+        std::fs::create_dir_all(dir).map_err(|e| format!("cannot create {}: {e}", dir.display()))?;
+        let path = dir.join("soak.json");
+        let text = serde_json::to_string_pretty(&rep).map_err(|e| e.to_string())?;
+        std::fs::write(&path, text).map_err(|e| format!("cannot write {}: {e}", path.display()))?;
+        println!("wrote {}", path.display());
+    }
+    if rep.passed() {
+        Ok(())
+    } else {
+        Err(format!("soak failed {} criteria (see above)", rep.failures.len()))
+    }
+}
+
 fn load_sim_config(path: Option<&PathBuf>) -> Result<SimConfig, String> {
     match path {
         None => Ok(SimConfig::default()),
@@ -709,6 +773,8 @@ fn run(cli: Cli) -> Result<(), String> {
             dfps_nav::node::run::run_main(a.ros_args, dfps_nav::node::planner_api::load_planner)
                 .map_err(|e| e.to_string())?;
         }
+        #[cfg(feature = "node")]
+        Command::SimRobot(a) if a.faults.is_some() => soak(a)?,
         #[cfg(feature = "node")]
         Command::SimRobot(a) => {
             use dfps_nav::simrobot::{dds::DdsOptions, demo, SimRobotConfig};

@@ -8,12 +8,16 @@
 //!   must reproduce.
 //! - [`demo`]: the node and the sim-robot in one process, against `dfps-nav eval` on the same episodes.
 //! - [`report`]: metrics (the eval module's), JSON and the trajectory drawing.
+//! - [`faults`] and [`soak`]: the fault-injection soak, a real-time loop that breaks the node's inputs on a
+//!   schedule and measures how it stops, resumes and holds its memory.
 
 pub mod dds;
 pub mod demo;
+pub mod faults;
 pub mod inprocess;
 pub mod report;
 pub mod robot;
+pub mod soak;
 
 pub use robot::{EpisodeRun, SimRobot, SimRobotConfig};
 
