@@ -283,13 +283,8 @@ fn a_model_that_stacks_scans_sees_the_previous_ticks_scan_behind_this_ones() {
 fn soak_faults_stop_at_once_and_clear_with_consistent_inputs() {
     // NaN among +inf, not one reading: blind (open_scan, all +inf, is open space and drives).
     let mut p = ready_planner(goal_seeking_model(2.0, 1.0));
-    let s = scan(t(10.0), "laser", 360, -std::f32::consts::PI, std::f32::consts::TAU / 360.0, |i| {
-        if i % 2 == 0 {
-            f32::NAN
-        } else {
-            f32::INFINITY
-        }
-    });
+    let mut s = open_scan(t(10.0));
+    s.ranges = (0..360).map(|i| if i % 2 == 0 { f32::NAN } else { f32::INFINITY }).collect();
     p.on_scan(&s, t(10.0));
     assert!(matches!(stop_reason(p.step(t(10.0))), StopReason::InvalidInput(e) if e.contains("blind")));
     p.on_scan(&open_scan(t(10.1)), t(10.1));

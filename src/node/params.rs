@@ -105,7 +105,7 @@ pub const DEFAULT_LOCAL_PLAN_STEPS: u32 = 10;
 impl Default for NodeParams {
     /// The planner core's defaults, except `scan_timeout` and `tf_timeout`: 0.2 s (planner: 0.3 s) so that,
     /// with a 10 Hz loop, the robot is commanded to stop within 0.3 s of the last scan or transform. (The soak,
-    /// docs/soak.md, measured TF gaps stopping it 0.21–0.30 s after their onset at 0.3 s.)
+    /// docs/soak.md, measured TF gaps and stale TF stopping it 0.21–0.30 s after their onset at 0.3 s.)
     fn default() -> Self {
         let pc = crate::planner::PlannerConfig::default();
         Self {
