@@ -21,7 +21,7 @@ for p in "$@"; do params+=(-p "$p"); done
 "$bin" node --ros-args "${params[@]}" >"$out/node.log" 2>&1 &
 node=$!
 status=0
-"$bin" sim-robot --faults "$spec" --node-pid "$node" --model "$model" --goal plan --out "$out" || status=$?
+"$bin" sim-robot --faults "$spec" --node-pid "$node" --model "$model" --out "$out" || status=$?
 if kill -0 "$node" 2>/dev/null; then
   kill -INT "$node"
   node_status=0

@@ -96,13 +96,13 @@ struct SimRobotArgs {
     /// its inputs (a TOML file, or the built-in `default` (31 min) or `ci` (2 min); docs/soak.md), and check
     /// that every fault stops the robot in time, driving resumes, and the node neither dies nor grows. The
     /// node needs use_sim_time:=true. Exits non-zero if a criterion fails.
-    #[arg(long, value_name = "SPEC")]
+    #[arg(long, value_name = "SPEC", conflicts_with_all = ["episodes", "goal", "step_timeout"])]
     faults: Option<String>,
     /// With --faults: the node's process id, to sample its memory (/proc/PID/status) and check it is alive.
-    #[arg(long, value_name = "PID")]
+    #[arg(long, value_name = "PID", requires = "faults")]
     node_pid: Option<u32>,
     /// With --faults: end the soak after this many seconds instead of the schedule's duration_s.
-    #[arg(long, value_name = "SECONDS", value_parser = positive::<f64>)]
+    #[arg(long, value_name = "SECONDS", value_parser = positive::<f64>, requires = "faults")]
     duration: Option<f64>,
     /// Take the simulator's contract from this policy file (what the node runs), as `demo` does; else
     /// --sim-config or the defaults.

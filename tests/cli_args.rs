@@ -49,6 +49,15 @@ fn empty_counts_and_non_rates_are_refused_by_name() {
             (&["sim-robot", "--episodes", "0"], "--episodes"),
             (&["sim-robot", "--step-timeout", "inf"], "--step-timeout"),
             (&["sim-robot", "--laser-mount-yaw", "nan"], "--laser-mount-yaw"),
+            // The soak refuses a bad schedule before it touches DDS, naming the file and what is wrong.
+            (
+                &["sim-robot", "--faults", "tests/no_such_faults.toml"],
+                "cannot read fault spec tests/no_such_faults.toml",
+            ),
+            (&["sim-robot", "--faults", "Cargo.toml"], "fault spec Cargo.toml"),
+            (&["sim-robot", "--faults", "ci", "--duration", "0"], "--duration"),
+            (&["sim-robot", "--node-pid", "1"], "--faults"),
+            (&["sim-robot", "--faults", "ci", "--episodes", "3"], "--episodes"),
             (&["bench", "node", "--ticks", "0"], "--ticks"),
             (&["bench", "node", "--scan-hz", "0"], "--scan-hz"),
             (&["bench", "node", "--jitter-secs=-1"][..], "--jitter-secs"),
