@@ -33,6 +33,9 @@ use serde::Serialize;
 use std::time::{Duration, Instant};
 use tokio::sync::mpsc;
 
+/// How many writers a command reader has matched.
+type PublisherCount = Box<dyn Fn(&Node) -> usize>;
+
 /// The robot's base period: `/clock` resolution, and the plan flood's time grid.
 const BASE_MS: u64 = 10;
 /// Sensor and physics steps every this many base periods (the simulator's dt, 0.1 s).
@@ -272,7 +275,7 @@ pub fn rss_mb(pid: u32) -> Option<f64> {
 fn alive(pid: u32) -> bool {
     std::fs::read_to_string(format!("/proc/{pid}/stat"))
         .ok()
-        .and_then(|s| s.rsplit_once(')').map(|(_, rest)| rest.trim_start().chars().next() != Some('Z')))
+        .and_then(|s| s.rsplit_once(')').map(|(_, rest)| !rest.trim_start().starts_with('Z')))
         .unwrap_or(false)
 }
 
@@ -391,7 +394,7 @@ pub async fn run_soak(
 
     // Every command with the instant it was read, taken in the reader task (not when the loop gets to it).
     let (cmd_tx, mut cmd_rx) = mpsc::unbounded_channel::<(Instant, [f64; 2])>();
-    let cmd_writers: Box<dyn Fn(&Node) -> usize> = if opts.stamped_cmd_vel {
+    let cmd_writers: PublisherCount = if opts.stamped_cmd_vel {
         command_reader(&mut node, &mut tasks, |t: &msgs::TwistStamped| [t.twist.linear.x, t.twist.linear.y], &cmd_tx)?
     } else {
         command_reader(&mut node, &mut tasks, |t: &msgs::Twist| [t.linear.x, t.linear.y], &cmd_tx)?
@@ -835,7 +838,7 @@ fn command_reader<T>(
     tasks: &mut Vec<tokio::task::JoinHandle<()>>,
     read: impl Fn(&T) -> [f64; 2] + 'static,
     tx: &mpsc::UnboundedSender<(Instant, [f64; 2])>,
-) -> Result<Box<dyn Fn(&Node) -> usize>, NodeError>
+) -> Result<PublisherCount, NodeError>
 where
     T: msg_bridge::msgs::RosMessage + 'static,
     Wire<T>: serde::de::DeserializeOwned,
