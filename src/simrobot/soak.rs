@@ -141,8 +141,16 @@ pub struct RssReport {
     pub max_mb: Option<f64>,
     /// Least-squares slope after the warm-up, MB per hour.
     pub slope_mb_per_h: Option<f64>,
-    /// Every sample: seconds after the start, MB.
-    pub series: Vec<[f64; 2]>,
+    /// The same slope of the anonymous part alone (`RssAnon`: heap and stacks, where a leak shows), MB per
+    /// hour. The rest is file-backed (`RssFile`): pages of the binary and libraries mapped as they are first
+    /// touched, here also by the sim-robot, which runs the same binary; it can only grow to their size.
+    pub anon_slope_mb_per_h: Option<f64>,
+    /// First and last `RssAnon` sample, MB.
+    pub anon_mb: Option<[f64; 2]>,
+    /// First and last `RssFile` sample, MB.
+    pub file_mb: Option<[f64; 2]>,
+    /// Every sample: seconds after the start, `VmRSS`, `RssAnon`, `RssFile` in MB.
+    pub series: Vec<[f64; 4]>,
 }
 
 /// What a soak measured, and whether it passed.
@@ -220,13 +228,15 @@ impl SoakReport {
         }
         let mb = |v: Option<f64>| v.map_or("-".to_string(), |x| format!("{x:.2}"));
         s += &format!(
-            "node RSS: start {} MB, after warm-up {} MB, end {} MB, max {} MB, slope {} MB/h ({} samples)\n",
+            "node RSS: start {} MB, after warm-up {} MB, end {} MB, max {} MB, slope {} MB/h ({} samples); \
+             anonymous {} MB/h\n",
             mb(self.rss.start_mb),
             mb(self.rss.after_warmup_mb),
             mb(self.rss.end_mb),
             mb(self.rss.max_mb),
             self.rss.slope_mb_per_h.map_or("-".to_string(), |x| format!("{x:+.3}")),
-            self.rss.samples
+            self.rss.samples,
+            self.rss.anon_slope_mb_per_h.map_or("-".to_string(), |x| format!("{x:+.3}")),
         );
         if let Some(alive) = self.node_alive {
             s += &format!("node process alive at the end: {alive}\n");
@@ -264,11 +274,15 @@ impl Drivers {
     }
 }
 
-/// The node's resident set size, MB, from `/proc/PID/status` (`None`: gone or unreadable).
-pub fn rss_mb(pid: u32) -> Option<f64> {
+/// The node's resident set size `[VmRSS, RssAnon, RssFile]`, MB, from `/proc/PID/status` (`None`: gone or
+/// unreadable).
+pub fn rss_mb(pid: u32) -> Option<[f64; 3]> {
     let text = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
-    let kb: f64 = text.lines().find_map(|l| l.strip_prefix("VmRSS:"))?.split_whitespace().next()?.parse().ok()?;
-    Some(kb / 1024.0)
+    let field = |name: &str| -> Option<f64> {
+        let kb: f64 = text.lines().find_map(|l| l.strip_prefix(name))?.split_whitespace().next()?.parse().ok()?;
+        Some(kb / 1024.0)
+    };
+    Some([field("VmRSS:")?, field("RssAnon:")?, field("RssFile:")?])
 }
 
 /// Whether process `pid` exists and is not a zombie.
@@ -507,7 +521,7 @@ async fn soak_loop(
     let mut latest: Option<(f64, [f64; 2])> = None;
     let mut last_drive: Option<f64> = None;
     let mut jump_k = 0u64;
-    let mut rss = Vec::<[f64; 2]>::new();
+    let mut rss = Vec::<[f64; 4]>::new();
     let mut next_rss = 0.0f64;
 
     let base_ns = (BASE_MS * 1_000_000) as i64;
@@ -538,8 +552,8 @@ async fn soak_loop(
             latest = Some((ta, v));
         }
         if let Some(pid) = opts.node_pid.filter(|_| t >= next_rss) {
-            if let Some(mb) = rss_mb(pid) {
-                rss.push([t, mb]);
+            if let Some([all, anon, file]) = rss_mb(pid) {
+                rss.push([t, all, anon, file]);
             }
             next_rss += crit.rss_period_s;
         }
@@ -680,7 +694,7 @@ fn publish_sensors(
 fn report(
     opts: &SoakOptions,
     obs: Vec<Obs>,
-    rss: Vec<[f64; 2]>,
+    rss: Vec<[f64; 4]>,
     node_alive: Option<bool>,
     [episodes, goals_reached, collisions, timeouts, commands_received, steps]: [u64; 6],
 ) -> SoakReport {
@@ -788,14 +802,19 @@ fn report(
         });
     }
 
-    let after: Vec<[f64; 2]> = rss.iter().copied().filter(|p| p[0] >= c.warmup_s).collect();
+    let after =
+        |col: usize| -> Vec<[f64; 2]> { rss.iter().filter(|p| p[0] >= c.warmup_s).map(|p| [p[0], p[col]]).collect() };
+    let ends = |col: usize| rss.first().zip(rss.last()).map(|(a, b)| [a[col], b[col]]);
     let rss_report = RssReport {
         samples: rss.len(),
         start_mb: rss.first().map(|p| p[1]),
-        after_warmup_mb: after.first().map(|p| p[1]),
+        after_warmup_mb: after(1).first().map(|p| p[1]),
         end_mb: rss.last().map(|p| p[1]),
         max_mb: rss.iter().map(|p| p[1]).fold(None, |a: Option<f64>, x| Some(a.map_or(x, |a| a.max(x)))),
-        slope_mb_per_h: slope(&after).map(|s| s * 3600.0),
+        slope_mb_per_h: slope(&after(1)).map(|s| s * 3600.0),
+        anon_slope_mb_per_h: slope(&after(2)).map(|s| s * 3600.0),
+        anon_mb: ends(2),
+        file_mb: ends(3),
         series: rss,
     };
     if opts.node_pid.is_some() {
@@ -908,8 +927,9 @@ mod tests {
 
     #[test]
     fn rss_of_this_process_is_read() {
-        let mb = rss_mb(std::process::id()).expect("/proc/self/status");
-        assert!(mb > 0.1 && mb < 100_000.0, "{mb}");
+        let [all, anon, file] = rss_mb(std::process::id()).expect("/proc/self/status");
+        assert!(all > 0.1 && all < 100_000.0, "{all}");
+        assert!((anon + file - all).abs() < 0.5, "VmRSS = RssAnon + RssFile (+ RssShmem): {all} {anon} {file}");
         assert!(alive(std::process::id()));
         assert_eq!(rss_mb(u32::MAX), None);
     }
