@@ -5,7 +5,8 @@
 #
 #   launch_docs/soak.sh SPEC OUT_DIR [extra node parameters name:=value ...]
 #
-# DFPS_NAV (default: dfps-nav on PATH, else target/release/dfps-nav) is the binary; ROS_DOMAIN_ID and
+# DFPS_NAV (default: dfps-nav on PATH, else target/release/dfps-nav) is the binary; SOAK_DURATION (s), if set,
+# ends the soak then instead of at the schedule's duration_s (its faults repeat with their periods); ROS_DOMAIN_ID and
 # ROS_LOCALHOST_ONLY come from the environment (run it inside `unshare -rn` for a private loopback, see
 # docs/soak.md). Exit status: the sim-robot's (non-zero if a criterion failed), or 3 if the node did not exit
 # cleanly.
@@ -21,7 +22,7 @@ for p in "$@"; do params+=(-p "$p"); done
 "$bin" node --ros-args "${params[@]}" >"$out/node.log" 2>&1 &
 node=$!
 status=0
-"$bin" sim-robot --faults "$spec" --node-pid "$node" --model "$model" --out "$out" || status=$?
+"$bin" sim-robot --faults "$spec" --node-pid "$node" --model "$model" --out "$out" ${SOAK_DURATION:+--duration "$SOAK_DURATION"} || status=$?
 if kill -0 "$node" 2>/dev/null; then
   kill -INT "$node"
   node_status=0
