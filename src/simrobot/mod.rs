@@ -18,6 +18,7 @@ pub mod inprocess;
 pub mod report;
 pub mod robot;
 pub mod soak;
+pub mod soak_report;
 
 pub use robot::{EpisodeRun, SimRobot, SimRobotConfig};
 
