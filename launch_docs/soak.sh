@@ -6,7 +6,8 @@
 #   launch_docs/soak.sh SPEC OUT_DIR [extra node parameters name:=value ...]
 #
 # DFPS_NAV (default: dfps-nav on PATH, else target/release/dfps-nav) is the binary; SOAK_DURATION (s), if set,
-# ends the soak then instead of at the schedule's duration_s (its faults repeat with their periods); ROS_DOMAIN_ID and
+# ends the soak then instead of at the schedule's duration_s (faults are injected only within the schedule's
+# duration_s; the rest drives fault-free, which shows whether memory settles); ROS_DOMAIN_ID and
 # ROS_LOCALHOST_ONLY come from the environment (run it inside `unshare -rn` for a private loopback, see
 # docs/soak.md). Exit status: the sim-robot's (non-zero if a criterion failed), or 3 if the node did not exit
 # cleanly.
