@@ -457,14 +457,23 @@ pub async fn run_episodes(
         })
     }
     .await;
-    // Drop the side tasks (and the entities they hold) while the participant is still alive.
+    end_side_tasks(tasks, watch.as_ref(), result).await
+}
+
+/// End a robot's side tasks (and the DDS entities they hold) while its participant is still alive, then
+/// name the DDS threads that died if the run failed: the sim-robot's and the soak's shared shutdown.
+pub(super) async fn end_side_tasks<T>(
+    tasks: Vec<tokio::task::JoinHandle<()>>,
+    watch: Option<&DdsWatch>,
+    result: Result<T, SimRobotError>,
+) -> Result<T, SimRobotError> {
     for t in &tasks {
         t.abort();
     }
     for t in tasks {
         let _ = t.await;
     }
-    match (result, watch.as_ref().map(DdsWatch::dead)) {
+    match (result, watch.map(DdsWatch::dead)) {
         (Err(e), Some(dead)) if !dead.is_empty() => {
             Err(SimRobotError::DdsEnded { threads: dead.join(" and "), cause: e.to_string() })
         }

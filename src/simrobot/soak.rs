@@ -16,7 +16,7 @@
 //! The node's resident memory is read from `/proc/PID/status` every `rss_period_s` and fitted by least squares
 //! after `warmup_s`.
 
-use super::dds::SimRobotError;
+use super::dds::{end_side_tasks, SimRobotError};
 use super::faults::{nan_inf_ranges, odom_jump_offset, Expect, FaultKind, Schedule};
 use super::robot::{SimRobot, SimRobotConfig};
 pub use super::soak_report::{percentile, rss_mb, slope, EventReport, KindReport, RssReport, SoakReport};
@@ -239,18 +239,7 @@ pub async fn run_soak(
     }
     .await;
     drop(drivers);
-    for t in &tasks {
-        t.abort();
-    }
-    for t in tasks {
-        let _ = t.await;
-    }
-    match (result, watch.as_ref().map(DdsWatch::dead)) {
-        (Err(e), Some(dead)) if !dead.is_empty() => {
-            Err(SimRobotError::DdsEnded { threads: dead.join(" and "), cause: e.to_string() })
-        }
-        (result, _) => result,
-    }
+    end_side_tasks(tasks, watch.as_ref(), result).await
 }
 
 /// The episodes in soak order: scenario by scenario, episode index rising, forever.
