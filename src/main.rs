@@ -440,17 +440,36 @@ struct EvalArgs {
     controller: String,
     #[command(flatten)]
     mppi: MppiArgs,
-    /// Put the planner's collision guard after the controller, as the node's `collision_guard: true`: each
-    /// velocity is cut to what can still stop short of every beam's obstacle; echoed in the JSON with the
-    /// fraction of decisions it cut.
-    #[arg(long)]
-    collision_guard: bool,
+    /// The planner's collision guard after the controller, as the node's `collision_guard`: each velocity is
+    /// cut to what can still stop short of every beam's obstacle; echoed in the JSON with the fraction of
+    /// decisions it cut. [default: on for the policy under plan goals (the planner core's default, what the
+    /// robot runs), off under direct goals (the paper's protocol) and for the baselines]; `--collision-guard`
+    /// alone turns it on.
+    #[arg(long, num_args = 0..=1, default_missing_value = "true", value_name = "BOOL")]
+    collision_guard: Option<bool>,
     /// The guard's clearance beyond the robot's radius, m [default: 0.01].
-    #[arg(long, requires = "collision_guard", value_parser = non_negative_f32)]
+    #[arg(long, value_parser = non_negative_f32)]
     guard_margin: Option<f32>,
     /// The deceleration the guard's braking distance assumes, m/s² [default: 1, the contract's a_max].
-    #[arg(long, requires = "collision_guard", value_parser = positive::<f32>)]
+    #[arg(long, value_parser = positive::<f32>)]
     guard_decel: Option<f32>,
+    /// The planner's motion shield before the guard, as the node's `motion_shield`: the action is kept only
+    /// while a way out of every moving obstacle's straight-line path remains. `tracked`: the obstacles from
+    /// the LiDAR tracker, as the node runs it; `truth`: the simulator's moving discs within the LiDAR's range
+    /// (an upper bound for the tracker); `off`. [default: `tracked` for the policy under plan goals, `off`
+    /// under direct goals and for the baselines]
+    #[arg(long, value_parser = ["tracked", "truth", "off"])]
+    motion_shield: Option<String>,
+    /// The shield's prediction horizon, s [default: 1.5].
+    #[arg(long, value_parser = positive::<f32>)]
+    shield_horizon: Option<f32>,
+    /// The shield's clearance from a moving obstacle, m [default: 0.03].
+    #[arg(long, value_parser = non_negative_f32)]
+    shield_margin: Option<f32>,
+    /// The tracker's circle-fit tolerance (the LiDAR's range noise, RMS), m [default: 0.001, the
+    /// simulator's exact LiDAR].
+    #[arg(long, value_parser = positive::<f32>)]
+    tracker_fit_tolerance: Option<f32>,
 }
 
 /// A finite number ≥ 0 (`--guard-margin`).
@@ -1096,13 +1115,6 @@ fn run(cli: Cli) -> Result<(), String> {
                 stall_escape: a.stall_escape.then(dfps_nav::planner::escape::EscapeConfig::default),
                 goal_lookahead: a.goal_lookahead,
                 controller: a.mppi.controller(&a.controller)?,
-                collision_guard: a.collision_guard.then(|| {
-                    let d = dfps_nav::planner::guard::GuardConfig::default();
-                    dfps_nav::planner::guard::GuardConfig {
-                        margin: a.guard_margin.unwrap_or(d.margin),
-                        decel: a.guard_decel.unwrap_or(d.decel),
-                    }
-                }),
                 ..Default::default()
             };
             if a.goal_lookahead.is_some_and(|l| !(l.is_finite() && l > 0.0)) {
@@ -1116,6 +1128,45 @@ fn run(cli: Cli) -> Result<(), String> {
             // The goal protocol is the model's own unless asked otherwise, whatever --sim-config says.
             opts.sim.contract.goal = a.goal.unwrap_or(model.contract.goal);
             opts.sim.contract.lookahead_distance = a.lookahead_distance.unwrap_or(model.contract.lookahead_distance);
+            // Under plan goals the policy is evaluated as the planner core runs it, with its safety layers.
+            let deployed = opts.sim.contract.goal == msg_bridge::GoalProtocol::Plan && a.controller == "policy";
+            let planner = dfps_nav::planner::PlannerConfig::default();
+            let guard_on = a.collision_guard.unwrap_or(deployed && planner.collision_guard);
+            if !guard_on && (a.guard_margin.is_some() || a.guard_decel.is_some()) {
+                return Err(
+                    "--guard-margin and --guard-decel set the collision guard, which is off here (direct goals, \
+                            a baseline, or --collision-guard false): add --collision-guard"
+                        .into(),
+                );
+            }
+            opts.collision_guard = guard_on.then(|| {
+                let d = planner.guard_config();
+                dfps_nav::planner::guard::GuardConfig {
+                    margin: a.guard_margin.unwrap_or(d.margin),
+                    decel: a.guard_decel.unwrap_or(d.decel),
+                }
+            });
+            let source = match a.motion_shield.as_deref() {
+                Some("truth") => Some(dfps_nav::eval::ShieldSource::Truth),
+                Some("tracked") => Some(dfps_nav::eval::ShieldSource::Tracked),
+                Some(_) => None,
+                None => (deployed && planner.motion_shield).then_some(dfps_nav::eval::ShieldSource::Tracked),
+            };
+            if source.is_none()
+                && (a.shield_horizon.is_some() || a.shield_margin.is_some() || a.tracker_fit_tolerance.is_some())
+            {
+                return Err("--shield-horizon, --shield-margin and --tracker-fit-tolerance set the motion shield, which \
+                            is off here (direct goals, a baseline, or --motion-shield off): add --motion-shield tracked"
+                    .into());
+            }
+            opts.motion_shield = source.map(|source| {
+                let mut m = dfps_nav::eval::ShieldOptions::planner(&planner);
+                m.source = source;
+                m.shield.horizon_s = a.shield_horizon.unwrap_or(m.shield.horizon_s);
+                m.shield.margin = a.shield_margin.unwrap_or(m.shield.margin);
+                m.tracker.fit_tolerance = a.tracker_fit_tolerance.unwrap_or(m.tracker.fit_tolerance);
+                m
+            });
             let r = dfps_nav::eval::evaluate(&model, &opts).map_err(|e| format!("{}: {e}", a.model.display()))?;
             if let Some(w) = &r.goal_warning {
                 eprintln!("warning: {w}");

@@ -35,6 +35,8 @@ fn empty_counts_and_non_rates_are_refused_by_name() {
         (&["eval", "--controller", "mppi", "--mppi-samples", "1"], "samples"),
         (&["bench", "controller", "--decisions", "0"], "--decisions"),
         (&["eval", "--guard-margin", "0.1"], "--collision-guard"),
+        (&["eval", "--shield-horizon", "1.0"], "--motion-shield tracked"),
+        (&["eval", "--motion-shield", "sideways"], "--motion-shield"),
         (&["eval", "--collision-guard", "--guard-margin=-0.1"], "--guard-margin"),
         (&["eval", "--collision-guard", "--guard-decel", "0"], "--guard-decel"),
     ];

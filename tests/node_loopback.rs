@@ -83,6 +83,8 @@ impl PlannerCore for StandIn {
             min_clearance: 1.0,
             escaping: false,
             guard_limited: false,
+            shielded: false,
+            moving_obstacles: 0,
         })
     }
 }

@@ -9,9 +9,9 @@ use dfps_nav::node::params::NodeParams;
 /// Parameters whose default depends on the cargo features the node was built with.
 const BUILD_DEPENDENT: [&str; 1] = ["nav2_distro"];
 
-/// Parameters the file sets away from the built-in default, on purpose: the collision guard is off unless
-/// asked for (the policy's command as is), and the file asks for it (models/MODEL_CARD.md, "Collision guard").
-const RECOMMENDED: [&str; 1] = ["collision_guard"];
+/// Parameters the file sets away from the built-in default, on purpose: the tracker's fit tolerance is the
+/// simulator's exact LiDAR's by default, and the file sets a real 2D LiDAR's range noise.
+const RECOMMENDED: [&str; 1] = ["tracker_fit_tolerance"];
 
 #[test]
 fn node_params_yaml_matches_defaults_and_overlay_loads() {
@@ -33,8 +33,8 @@ fn node_params_yaml_matches_defaults_and_overlay_loads() {
     }
     let (p, warnings) = NodeParams::from_values(&values).unwrap();
     assert!(warnings.is_empty(), "{warnings:?}");
-    assert!(p.collision_guard && !NodeParams::default().collision_guard, "see RECOMMENDED");
-    let p = NodeParams { collision_guard: NodeParams::default().collision_guard, ..p };
+    assert!(p.tracker_fit_tolerance == 0.01 && NodeParams::default().tracker_fit_tolerance == 0.001, "see RECOMMENDED");
+    let p = NodeParams { tracker_fit_tolerance: NodeParams::default().tracker_fit_tolerance, ..p };
     assert_eq!(p, NodeParams::default(), "local_planner.yaml drifted from the built-in defaults");
     for name in RECOMMENDED {
         assert!(text.contains(&format!("    {name}:")), "{name} is recommended in the file");

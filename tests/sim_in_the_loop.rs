@@ -65,7 +65,9 @@ fn closed_loop_over_dds_matches_in_process_runs() {
     let in_process = &loops.in_process;
 
     // `dfps-nav eval --goal plan` on the same seeds and episodes, at the node's look-ahead: the policy sees the
-    // carrot on the same A* plan, from the simulator's own 180-beam scan instead of the binned 360-beam one.
+    // carrot on the same A* plan, from the simulator's own 180-beam scan instead of the binned 360-beam one,
+    // with the planner core's shield and guard as the node runs them by default.
+    let planner = dfps_nav::planner::PlannerConfig::default();
     let model = dfps_nav::model::PolicyModel::load(&model_path).unwrap();
     let mut eval_sim = sim.clone();
     eval_sim.contract.goal = msg_bridge::GoalProtocol::Plan;
@@ -77,6 +79,8 @@ fn closed_loop_over_dds_matches_in_process_runs() {
             episodes: per_scenario,
             seed,
             sim: eval_sim.clone(),
+            collision_guard: planner.collision_guard.then(|| planner.guard_config()),
+            motion_shield: planner.motion_shield.then(|| dfps_nav::eval::ShieldOptions::planner(&planner)),
             ..Default::default()
         };
         eval_records.extend(dfps_nav::eval::evaluate(&model, &opts).unwrap().records);

@@ -84,8 +84,9 @@ dfps_nav_local_planner:
     # with footprint_inflation the ranges are measured from the model's agent_radius disc). Only the component toward
     # an obstacle is cut, so sliding along a wall survives. /diagnostics reports collision_guard: limiting,
     # clear or off. Nav2's collision_monitor can still follow the node (launch_docs/README.md).
-    # On here (the node's own default is off): in simulation it cut the deployment model's collisions on
-    # `static` from 3.3 % to 0 and lost no success (models/MODEL_CARD.md, "Collision guard").
+    # On by default: in simulation it cut the deployment model's collisions on `static` from 3.3 % to 0 and
+    # lost no success (models/MODEL_CARD.md, "Collision guard"). It runs after the motion shield and has the
+    # last word.
     collision_guard: true
     # Clearance the guard keeps beyond robot_radius, m: 5 mm of braking overshoot within a control period,
     # the rest for range noise. Wider closes gaps the global plan goes through (the robot parks there):
@@ -94,6 +95,25 @@ dfps_nav_local_planner:
     # Deceleration the guard's braking distance assumes, m/s^2: at most what the base can brake with
     # (the model's a_max, 1.0, by default).
     guard_decel: 1.0
+    # Motion shield (src/planner/shield.rs), between the policy and the guard, fed by the LiDAR tracker
+    # (src/planner/tracker.rs): the scan's narrow segments that fit a circle are tracked in odom_frame and a
+    # track faster than 0.12 m/s is a moving obstacle, predicted along a straight line. The policy's action
+    # is kept while, after it, some recovery (braking, or a dodge at full acceleration) keeps clear of every
+    # moving obstacle by shield_margin and of every static return for shield_horizon; otherwise the nearest
+    # action that keeps one is sent. /diagnostics reports motion_shield: active, clear or off, and the count
+    # of moving obstacles. In simulation it lifts the deployment model on `dynamic` from 73 % to 91 %
+    # success (models/MODEL_CARD.md, "Motion shield").
+    motion_shield: true
+    # Seconds ahead the shield predicts the moving obstacles.
+    shield_horizon: 1.5
+    # Clearance kept from a moving obstacle beyond touching it, m.
+    shield_margin: 0.03
+    # RMS distance, m, of an object's returns from the circle fitted through them: set it to your LiDAR's
+    # range noise. Too small and a real LiDAR's objects never fit (the shield then sees nothing moving and
+    # does nothing); too large and a circle takes in returns of what stands behind it. The node's default,
+    # 0.001, is for the simulator's exact LiDAR; 0.01 here, for a typical 2D LiDAR. (In simulation 0.003
+    # and 0.01 cost 2 and 3.5 points on `dynamic` against 0.001.)
+    tracker_fit_tolerance: 0.01
     # local_plan (nav_msgs/Path in odom_frame), as Nav2 controllers publish it: the policy rolled out this
     # many control periods ahead from the robot's pose and velocity, in the model's own dynamics (dt, v_max,
     # a_max) with the current scan held static and the carrot recomputed along the plan at each step

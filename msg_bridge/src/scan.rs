@@ -168,6 +168,33 @@ pub fn downsample_scan(
     cfg: &ScanConfig,
     out: &mut [f32],
 ) -> Result<usize, ScanError> {
+    downsample(scan, mount, cfg, out, None)
+}
+
+/// [`downsample_scan`], also writing the exact bearing (rad, CCW from `base_link` +x, in `[−π, π]`) of the
+/// reading each bin kept into `bearings` (the bin's own centre for an empty bin). Range and bearing together
+/// are the point the laser saw, not moved onto the bin's centre line: what a shape fit needs (the planner's
+/// LiDAR tracker fits circles through them).
+pub fn downsample_scan_with_bearings(
+    scan: &LaserScan,
+    mount: &LaserMount,
+    cfg: &ScanConfig,
+    out: &mut [f32],
+    bearings: &mut [f32],
+) -> Result<usize, ScanError> {
+    if bearings.len() != cfg.n_beams {
+        return Err(ScanError::OutputLength { expected: cfg.n_beams, got: bearings.len() });
+    }
+    downsample(scan, mount, cfg, out, Some(bearings))
+}
+
+fn downsample(
+    scan: &LaserScan,
+    mount: &LaserMount,
+    cfg: &ScanConfig,
+    out: &mut [f32],
+    mut bearings: Option<&mut [f32]>,
+) -> Result<usize, ScanError> {
     cfg.validate()?;
     if out.len() != cfg.n_beams {
         return Err(ScanError::OutputLength { expected: cfg.n_beams, got: out.len() });
@@ -191,6 +218,12 @@ pub fn downsample_scan(
     out.fill(f32::INFINITY);
 
     let bin_width = std::f64::consts::TAU / n as f64;
+    if let Some(b) = bearings.as_deref_mut() {
+        for (i, x) in b.iter_mut().enumerate() {
+            let a = i as f64 * bin_width;
+            *x = (if a > std::f64::consts::PI { a - std::f64::consts::TAU } else { a }) as f32;
+        }
+    }
     // cos/sin of the reading angle by recurrence: exact at k = 0, error ~k·1e-16 after k steps.
     let (mut s, mut c) = (scan.angle_min as f64).sin_cos();
     let (ds, dc) = (scan.angle_increment as f64).sin_cos();
@@ -220,6 +253,9 @@ pub fn downsample_scan(
             let bin = ((bearing / bin_width + n as f64 + 0.5) as usize) % n;
             if dist < out[bin] {
                 out[bin] = dist;
+                if let Some(b) = bearings.as_deref_mut() {
+                    b[bin] = bearing as f32;
+                }
             }
             used += 1;
         }
@@ -272,6 +308,23 @@ mod tests {
         downsample_scan(&s, &LaserMount::default(), &cfg(5.0), &mut out).unwrap();
         assert_eq!(out[0], 5.0);
         assert_eq!(out[45], 3.0);
+    }
+
+    #[test]
+    fn bearings_are_the_kept_readings_own() {
+        // 1° readings, two per 2° bin: the bin keeps the nearer one, and its bearing is that reading's.
+        let mut ranges = vec![3.0; 360];
+        ranges[181] = 0.5; // +1°
+        let sc = scan(ranges, -std::f32::consts::PI, std::f32::consts::TAU / 360.0);
+        let (c, m) = (cfg(2.0), LaserMount::default());
+        let (mut out, mut b) = (vec![0.0; 180], vec![0.0; 180]);
+        downsample_scan_with_bearings(&sc, &m, &c, &mut out, &mut b).unwrap();
+        let i = out.iter().position(|&r| r == 0.5).unwrap();
+        assert!((b[i] - 1f32.to_radians()).abs() < 1e-5, "bin {i}: bearing {}", b[i]);
+        let mut plain = vec![0.0; 180];
+        assert_eq!(downsample_scan(&sc, &m, &c, &mut plain).unwrap(), 360);
+        assert_eq!(plain, out, "the bins are downsample_scan's");
+        assert!(downsample_scan_with_bearings(&sc, &m, &c, &mut out, &mut [0.0; 3]).is_err());
     }
 
     #[test]

@@ -11,6 +11,8 @@ use crate::model::{ModelError, PolicyModel};
 use crate::mppi::{CostToGo, Mppi, MppiConfig};
 use crate::planner::escape::{EscapeConfig, StallEscape};
 use crate::planner::guard::{CollisionGuard, GuardConfig};
+use crate::planner::shield::{MotionShield, MovingObstacle, ShieldConfig};
+use crate::planner::tracker::{Tracker, TrackerConfig};
 use crate::sim::render::{render_svg, SceneDrawing, Trace};
 use crate::sim::{Env, EpisodeRecord, Outcome, Scenario, SimConfig, SimError, World};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -61,6 +63,60 @@ pub struct EvalOptions {
     /// `agent_radius`, and a cut one is turned back into the acceleration that reaches it. That acceleration
     /// is still clipped to `a_max`, so a cut bigger than `a_max·dt` takes more than one step, as on a robot.
     pub collision_guard: Option<GuardConfig>,
+    /// Put the planner's motion shield (`planner::shield`) between whatever drives and the guard
+    /// (`--motion-shield`), fed with the moving obstacles from its `source`.
+    pub motion_shield: Option<ShieldOptions>,
+}
+
+/// The motion shield as `eval` runs it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ShieldOptions {
+    /// The shield's parameters.
+    pub shield: ShieldConfig,
+    /// The tracker's (with `ShieldSource::Tracked`).
+    pub tracker: TrackerConfig,
+    /// Where the moving obstacles come from.
+    pub source: ShieldSource,
+}
+
+impl ShieldOptions {
+    /// The planner core's shield and tracker, as the node runs them with `motion_shield: true`.
+    pub fn planner(cfg: &crate::planner::PlannerConfig) -> Self {
+        Self { shield: cfg.shield_config(), tracker: cfg.tracker_config(), source: ShieldSource::Tracked }
+    }
+}
+
+/// The motion shield in the eval JSON.
+#[derive(Debug, Clone, Serialize)]
+pub struct ShieldReport {
+    /// Its parameters.
+    pub config: ShieldConfig,
+    /// The tracker's tolerance of its circle fits, m (`tracked` only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub tracker_fit_tolerance: Option<f32>,
+    /// `tracked` or `truth`.
+    pub source: &'static str,
+    /// The fraction of all decisions whose action it changed.
+    pub changed_fraction: f64,
+}
+
+/// Where `eval --motion-shield` takes the moving obstacles from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ShieldSource {
+    /// The LiDAR tracker (`planner::tracker`) on the scans, as the robot runs it.
+    Tracked,
+    /// The simulator's moving discs within the LiDAR's range, exact (an upper bound for the tracker).
+    Truth,
+}
+
+impl ShieldSource {
+    /// The name on the command line and in the JSON.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Tracked => "tracked",
+            Self::Truth => "truth",
+        }
+    }
 }
 
 /// What `dfps-nav eval` runs in the loop (`--controller`).
@@ -102,6 +158,7 @@ impl Default for EvalOptions {
             goal_lookahead: None,
             controller: Controller::Policy,
             collision_guard: None,
+            motion_shield: None,
         }
     }
 }
@@ -119,6 +176,11 @@ impl EvalOptions {
         }
         if let Some(Err((name, value, rule))) = self.collision_guard.map(|g| g.validate()) {
             return Err(EvalError::Options(format!("collision guard: {name} {rule}, got {value}")));
+        }
+        if let Some(m) = &self.motion_shield {
+            if let Err((name, rule)) = m.shield.validate().and(m.tracker.validate()) {
+                return Err(EvalError::Options(format!("motion shield: {name} {rule}")));
+            }
         }
         Ok(())
     }
@@ -180,6 +242,10 @@ pub struct EvalReport {
     pub collision_guard: Option<GuardConfig>,
     /// With the guard: the fraction of all decisions whose action it cut; `null` without it.
     pub guard_limited_fraction: Option<f64>,
+    /// The motion shield (`--motion-shield`): its parameters, source and the fraction of decisions it
+    /// changed; absent without it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub motion_shield: Option<ShieldReport>,
     /// Per-episode records, in episode order.
     #[serde(skip)]
     pub records: Vec<EpisodeRecord>,
@@ -197,6 +263,40 @@ struct Rollout {
     dynamic: Vec<Vec<[f32; 2]>>,
     /// Decisions whose action the collision guard cut.
     guard_limited: u64,
+    /// Decisions whose action the motion shield changed.
+    shield_changed: u64,
+}
+
+/// What `eval --motion-shield truth` gives the shield: the simulator's moving discs within the LiDAR's range
+/// (relative to the agent at `p`), and the scan's returns that are not on one of them.
+fn truth_obstacles(
+    world: &World,
+    p: [f32; 2],
+    ranges: &[f32],
+    contract: &msg_bridge::contract::ObservationContract,
+    points: &mut Vec<[f32; 2]>,
+    moving: &mut Vec<MovingObstacle>,
+) {
+    moving.clear();
+    for d in &world.dynamic {
+        let rel = [d.disc.x - p[0], d.disc.y - p[1]];
+        if rel[0].hypot(rel[1]) - d.disc.r <= contract.lidar_range {
+            moving.push(MovingObstacle { pos: rel, vel: [d.vx, d.vy], radius: d.disc.r });
+        }
+    }
+    points.clear();
+    for (i, &r) in ranges.iter().take(contract.n_beams).enumerate() {
+        if !(r.is_finite() && r < contract.lidar_range) {
+            continue;
+        }
+        let t = contract.beam_angle(i);
+        let q = [r * t.cos(), r * t.sin()];
+        let on_moving =
+            world.dynamic.iter().any(|d| (q[0] + p[0] - d.disc.x).hypot(q[1] + p[1] - d.disc.y) < d.disc.r + 0.02);
+        if !on_moving {
+            points.push(q);
+        }
+    }
 }
 
 /// Run episode `i` of the set to its end with the deterministic policy (or a sampled one, `opts.stochastic`).
@@ -225,6 +325,11 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
     let contract = opts.sim.contract;
     let mut guard = opts.collision_guard.map(|g| CollisionGuard::new(g, &contract, opts.sim.agent_radius()));
     let mut guard_limited = 0u64;
+    let mut shield = opts.motion_shield.map(|m| MotionShield::new(m.shield, &contract, opts.sim.agent_radius()));
+    let mut tracker = opts.motion_shield.map(|m| Tracker::new(m.tracker, &contract));
+    let mut shield_changed = 0u64;
+    let mut points: Vec<[f32; 2]> = Vec::with_capacity(contract.n_beams);
+    let mut moving: Vec<MovingObstacle> = Vec::new();
     loop {
         env.observe(&mut obs);
         if let Some(l) = opts.goal_lookahead {
@@ -252,6 +357,23 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
                 (None, None) => model.act(&obs, &mut scratch)?,
             },
         };
+        // The planner's order: the shield replaces an action that leaves no way out of a moving obstacle's
+        // path, then the guard has the last word against what the scan shows.
+        let a = match (shield.as_mut(), tracker.as_mut(), opts.motion_shield.map(|m| m.source)) {
+            (Some(sh), _, Some(ShieldSource::Truth)) => {
+                truth_obstacles(env.world(), p, env.last_scan(), &contract, &mut points, &mut moving);
+                let (a, changed) = sh.shield(env.velocity(), a, &points, &moving);
+                shield_changed += u64::from(changed);
+                a
+            }
+            (Some(sh), Some(tr), _) => {
+                tr.update(env.steps() as f64 * dt, (p[0] as f64, p[1] as f64, 0.0), env.last_scan(), None);
+                let (a, changed) = sh.shield(env.velocity(), a, tr.static_points(), tr.moving());
+                shield_changed += u64::from(changed);
+                a
+            }
+            _ => a,
+        };
         let a = match guard.as_mut() {
             Some(g) => {
                 let (a, limited) = g.guard_acceleration(&contract, env.velocity(), a, env.last_scan());
@@ -276,7 +398,7 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
             });
             let collision = (record.outcome == Outcome::Collision)
                 .then(|| metrics::classify_collision(env.world(), env.position(), env.velocity()));
-            return Ok(Rollout { record, timeout, collision, world, agent, dynamic, guard_limited });
+            return Ok(Rollout { record, timeout, collision, world, agent, dynamic, guard_limited, shield_changed });
         }
     }
 }
@@ -334,6 +456,16 @@ pub fn evaluate(model: &PolicyModel, opts: &EvalOptions) -> Result<EvalReport, E
         guard_limited_fraction: opts.collision_guard.map(|_| {
             let decisions: u64 = records.iter().map(|r| r.steps as u64).sum();
             rollouts.iter().map(|r| r.guard_limited).sum::<u64>() as f64 / decisions.max(1) as f64
+        }),
+        motion_shield: opts.motion_shield.map(|m| {
+            let decisions: u64 = records.iter().map(|r| r.steps as u64).sum();
+            let changed = rollouts.iter().map(|r| r.shield_changed).sum::<u64>() as f64 / decisions.max(1) as f64;
+            ShieldReport {
+                config: m.shield,
+                tracker_fit_tolerance: (m.source == ShieldSource::Tracked).then_some(m.tracker.fit_tolerance),
+                source: m.source.name(),
+                changed_fraction: changed,
+            }
         }),
         records,
     })

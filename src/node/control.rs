@@ -79,6 +79,10 @@ pub struct DriveSummary {
     pub min_clearance: f32,
     /// The collision guard cut the command (`planner::guard`).
     pub guard_limited: bool,
+    /// The motion shield replaced the policy's action (`planner::shield`).
+    pub shielded: bool,
+    /// Moving obstacles the tracker reports (`planner::tracker`).
+    pub moving_obstacles: usize,
 }
 
 #[derive(Debug, Clone)]
@@ -429,6 +433,8 @@ impl<H: Copy + PartialEq + std::fmt::Debug> Controller<H> {
                     distance_to_goal: cmd.distance_to_goal,
                     min_clearance: cmd.min_clearance,
                     guard_limited: cmd.guard_limited,
+                    shielded: cmd.shielded,
+                    moving_obstacles: cmd.moving_obstacles,
                 });
                 if cmd.escaping {
                     self.status(&mut out, "escaping", || {
@@ -591,6 +597,8 @@ mod tests {
             min_clearance: 1.0,
             escaping: false,
             guard_limited: false,
+            shielded: false,
+            moving_obstacles: 0,
         })
     }
 

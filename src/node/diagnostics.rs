@@ -38,6 +38,9 @@ pub struct Diagnostics {
     reported: Option<(u8, String)>,
     /// `collision_guard` is on: the report says whether it is cutting the command.
     guard: bool,
+    /// `motion_shield` is on: the report says whether it replaced the action, and how many moving
+    /// obstacles the tracker sees.
+    shield: bool,
 }
 
 /// The control loop's counters, read at each report.
@@ -65,12 +68,20 @@ impl Diagnostics {
             last_window: None,
             reported: None,
             guard: false,
+            shield: false,
         }
     }
 
     /// Report the collision guard's state (`collision_guard`: `limiting`, `clear`; `off` unless set here).
     pub fn with_collision_guard(mut self, on: bool) -> Self {
         self.guard = on;
+        self
+    }
+
+    /// Report the motion shield's state (`motion_shield`: `active`, `clear`; `off` unless set here) and
+    /// `moving_obstacles`.
+    pub fn with_motion_shield(mut self, on: bool) -> Self {
+        self.shield = on;
         self
     }
 
@@ -136,6 +147,15 @@ impl Diagnostics {
             (true, _) => "clear",
         };
         values.push(kv("collision_guard", guard.to_string()));
+        let shield = match (self.shield, h.drive) {
+            (false, _) => "off",
+            (true, Some(d)) if d.shielded => "active",
+            (true, _) => "clear",
+        };
+        values.push(kv("motion_shield", shield.to_string()));
+        if let (true, Some(d)) = (self.shield, h.drive) {
+            values.push(kv("moving_obstacles", d.moving_obstacles.to_string()));
+        }
         if let Some((hz, missed)) = self.last_window {
             values.push(kv("control_rate_hz", format!("{hz:.2}")));
             values.push(kv("ticks_missed_last_period", missed.to_string()));
@@ -176,6 +196,8 @@ mod tests {
                 distance_to_goal: 1.25,
                 min_clearance: 0.5,
                 guard_limited: false,
+                shielded: false,
+                moving_obstacles: 0,
             }),
         }
     }
@@ -270,5 +292,21 @@ mod tests {
         let cut = DriveSummary { guard_limited: true, ..driving.drive.unwrap() };
         assert_eq!(value(&mut d, &Health { drive: Some(cut), ..driving }, 1.0).as_deref(), Some("limiting"));
         assert_eq!(value(&mut d, &health("idle", "", false), 2.0).as_deref(), Some("clear"));
+    }
+
+    #[test]
+    fn the_motion_shield_state_and_the_moving_obstacles_are_reported() {
+        let driving = health("driving", "driving", true);
+        let report = |d: &mut Diagnostics, h: &Health<'_>, mono: f64| {
+            d.after_tick(h, counters(1, 0), mono, Time::default()).expect("periodic report").status[0].clone()
+        };
+        let off = report(&mut Diagnostics::new("p", "/p", 1.0), &driving, 0.0);
+        assert_eq!((off.value("motion_shield"), off.value("moving_obstacles")), (Some("off"), None));
+        let mut d = Diagnostics::new("p", "/p", 1.0).with_motion_shield(true);
+        let r = report(&mut d, &driving, 0.0);
+        assert_eq!((r.value("motion_shield"), r.value("moving_obstacles")), (Some("clear"), Some("0")));
+        let dodging = DriveSummary { shielded: true, moving_obstacles: 2, ..driving.drive.unwrap() };
+        let r = report(&mut d, &Health { drive: Some(dodging), ..driving }, 1.0);
+        assert_eq!((r.value("motion_shield"), r.value("moving_obstacles")), (Some("active"), Some("2")));
     }
 }

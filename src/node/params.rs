@@ -95,6 +95,15 @@ pub struct NodeParams {
     pub guard_margin: f64,
     /// Deceleration the guard's braking distance assumes, m/s².
     pub guard_decel: f64,
+    /// Motion shield (`planner::shield`, fed by the LiDAR tracker `planner::tracker`): keep the policy's
+    /// action only while a way out of every moving obstacle's predicted path remains.
+    pub motion_shield: bool,
+    /// How far ahead the shield predicts moving obstacles, s.
+    pub shield_horizon: f64,
+    /// Clearance the shield keeps from a moving obstacle, m.
+    pub shield_margin: f64,
+    /// The tracker's circle-fit tolerance (the LiDAR's range noise, RMS), m.
+    pub tracker_fit_tolerance: f64,
     /// Control periods the policy is rolled out ahead for `local_plan` (`planner::rollout`), 0..=100; 0
     /// publishes no `local_plan`.
     pub local_plan_steps: u32,
@@ -141,6 +150,10 @@ impl Default for NodeParams {
             collision_guard: pc.collision_guard,
             guard_margin: f32_decimal(pc.guard_margin),
             guard_decel: f32_decimal(pc.guard_decel),
+            motion_shield: pc.motion_shield,
+            shield_horizon: f32_decimal(pc.shield_horizon),
+            shield_margin: f32_decimal(pc.shield_margin),
+            tracker_fit_tolerance: f32_decimal(pc.tracker_fit_tolerance),
             local_plan_steps: DEFAULT_LOCAL_PLAN_STEPS,
         }
     }
@@ -352,6 +365,28 @@ impl NodeParams {
                 default: f(d.guard_decel),
             },
             ParamSpec {
+                name: "motion_shield",
+                doc: "keep the policy's action only while a way out of every moving obstacle's straight-line path \
+                      remains (obstacles from the LiDAR tracker), else the nearest action that keeps one",
+                default: ParamValue::Bool(d.motion_shield),
+            },
+            ParamSpec {
+                name: "shield_horizon",
+                doc: "how far ahead the motion shield predicts moving obstacles, s",
+                default: f(d.shield_horizon),
+            },
+            ParamSpec {
+                name: "shield_margin",
+                doc: "clearance the motion shield keeps from a moving obstacle beyond touching it, m",
+                default: f(d.shield_margin),
+            },
+            ParamSpec {
+                name: "tracker_fit_tolerance",
+                doc: "RMS distance of an object's returns from its fitted circle, the LiDAR's range noise (0.001 for \
+                      the simulator, about 0.01 for a real 2D LiDAR), m",
+                default: f(d.tracker_fit_tolerance),
+            },
+            ParamSpec {
                 name: "local_plan_steps",
                 doc: "control periods the policy is rolled out ahead (scan held static) for local_plan, 0..=100 \
                       (0 = no local_plan)",
@@ -421,6 +456,10 @@ impl NodeParams {
                 "collision_guard" => p.collision_guard = as_bool()?,
                 "guard_margin" => p.guard_margin = as_f64()?,
                 "guard_decel" => p.guard_decel = as_f64()?,
+                "motion_shield" => p.motion_shield = as_bool()?,
+                "shield_horizon" => p.shield_horizon = as_f64()?,
+                "shield_margin" => p.shield_margin = as_f64()?,
+                "tracker_fit_tolerance" => p.tracker_fit_tolerance = as_f64()?,
                 "local_plan_steps" => {
                     p.local_plan_steps = match v {
                         ParamValue::Int(i) if (0..=crate::planner::rollout::MAX_ROLLOUT_STEPS as i64).contains(i) => {
@@ -501,6 +540,9 @@ impl NodeParams {
         // Below the model's 1 m LiDAR range, or every obstacle in sight would stop the robot.
         nonneg("guard_margin", self.guard_margin, 0.5, "m")?;
         pos("guard_decel", self.guard_decel, 10.0, "m/s^2")?;
+        pos("shield_horizon", self.shield_horizon, 10.0, "s")?;
+        nonneg("shield_margin", self.shield_margin, 0.5, "m")?;
+        pos("tracker_fit_tolerance", self.tracker_fit_tolerance, 0.1, "m")?;
         // The escape's bounds are the planner's own (`EscapeConfig::validate`); here they gain the value's source.
         if let Err((name, value, rule)) = crate::node::planner_api::planner_config(self).escape_config().validate() {
             return Err(bad(name, value.to_string(), &rule));

@@ -112,6 +112,10 @@ pub fn planner_config(p: &NodeParams) -> PlannerConfig {
         collision_guard: p.collision_guard,
         guard_margin: p.guard_margin as f32,
         guard_decel: p.guard_decel as f32,
+        motion_shield: p.motion_shield,
+        shield_horizon: p.shield_horizon as f32,
+        shield_margin: p.shield_margin as f32,
+        tracker_fit_tolerance: p.tracker_fit_tolerance as f32,
     }
 }
 

@@ -427,6 +427,10 @@ fn current_values(p: &NodeParams) -> BTreeMap<String, ParameterValue> {
         ("collision_guard", B(p.collision_guard)),
         ("guard_margin", D(p.guard_margin)),
         ("guard_decel", D(p.guard_decel)),
+        ("motion_shield", B(p.motion_shield)),
+        ("shield_horizon", D(p.shield_horizon)),
+        ("shield_margin", D(p.shield_margin)),
+        ("tracker_fit_tolerance", D(p.tracker_fit_tolerance)),
         ("local_plan_steps", ParameterValue::Integer(p.local_plan_steps as i64)),
     ]
     .into_iter()
@@ -617,7 +621,8 @@ async fn run_with<P: PlannerCore, L: FollowPathLayout, S: Future<Output = ()>>(
                     &args::fully_qualified(&setup.name, &setup.namespace),
                     p.diagnostic_period,
                 )
-                .with_collision_guard(p.collision_guard),
+                .with_collision_guard(p.collision_guard)
+                .with_motion_shield(p.motion_shield),
             ),
         )),
         false => None,

@@ -15,6 +15,8 @@ pub mod escape;
 pub mod footprint;
 pub mod guard;
 pub mod rollout;
+pub mod shield;
+pub mod tracker;
 
 use crate::model::{ActScratch, ModelError, PolicyModel};
 use continuity::Continuity;
@@ -25,11 +27,13 @@ use msg_bridge::contract::{FrameStack, GoalProtocol, ObservationContract};
 use msg_bridge::msgs::{LaserScan, Odometry, Path, SpeedLimit as SpeedLimitMsg, TFMessage, Time};
 use msg_bridge::odom::velocity_in_base_tf;
 use msg_bridge::path::{local_goal_from_path, LocalGoalConfig, PathError};
-use msg_bridge::scan::{downsample_scan, LaserMount, ScanConfig};
+use msg_bridge::scan::{downsample_scan, downsample_scan_with_bearings, LaserMount, ScanConfig};
 use msg_bridge::tf::TfBuffer;
 use rollout::{DriveState, RolloutScratch};
 use serde::{Deserialize, Serialize};
+use shield::{MotionShield, ShieldConfig};
 use std::fmt;
+use tracker::{Tracker, TrackerConfig};
 
 /// The planner's parameters (the node declares each as a ROS parameter of the same name).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -78,6 +82,17 @@ pub struct PlannerConfig {
     pub guard_margin: f32,
     /// Deceleration the guard's braking distance assumes, m/s² (at most what the base can brake with).
     pub guard_decel: f32,
+    /// Motion shield ([`shield`], fed by the LiDAR [`tracker`]): keep the policy's action only while a way
+    /// out of every moving obstacle's straight-line path remains, else the nearest action that keeps one.
+    /// Runs before the collision guard, which keeps the last word.
+    pub motion_shield: bool,
+    /// How far ahead the shield predicts the moving obstacles, s.
+    pub shield_horizon: f32,
+    /// Clearance the shield keeps from a moving obstacle beyond touching it, m.
+    pub shield_margin: f32,
+    /// The tracker's circle-fit tolerance, m (RMS of the returns about the fitted circle): the LiDAR's
+    /// range noise. 0.001 suits the simulator's exact LiDAR; a real 2D LiDAR wants about 0.01.
+    pub tracker_fit_tolerance: f32,
 }
 
 impl Default for PlannerConfig {
@@ -99,9 +114,13 @@ impl Default for PlannerConfig {
             stall_radius: EscapeConfig::default().stall_radius,
             escape_time: EscapeConfig::default().escape_time,
             escape_seed: 0,
-            collision_guard: false,
+            collision_guard: true,
             guard_margin: GuardConfig::default().margin,
             guard_decel: GuardConfig::default().decel,
+            motion_shield: true,
+            shield_horizon: ShieldConfig::default().horizon_s,
+            shield_margin: ShieldConfig::default().margin,
+            tracker_fit_tolerance: TrackerConfig::default().fit_tolerance,
         }
     }
 }
@@ -115,6 +134,16 @@ impl PlannerConfig {
     /// The collision guard's parameters.
     pub fn guard_config(&self) -> GuardConfig {
         GuardConfig { margin: self.guard_margin, decel: self.guard_decel }
+    }
+
+    /// The motion shield's parameters.
+    pub fn shield_config(&self) -> ShieldConfig {
+        ShieldConfig { horizon_s: self.shield_horizon, margin: self.shield_margin, ..ShieldConfig::default() }
+    }
+
+    /// The LiDAR tracker's parameters.
+    pub fn tracker_config(&self) -> TrackerConfig {
+        TrackerConfig { fit_tolerance: self.tracker_fit_tolerance, ..TrackerConfig::default() }
     }
 
     /// Check every parameter against `contract`; the message names the parameter and what to do.
@@ -168,6 +197,12 @@ impl PlannerConfig {
                     self.guard_margin, contract.lidar_range
                 ),
             );
+        }
+        if let Err((name, rule)) = self.shield_config().validate() {
+            return bad(name, rule.into());
+        }
+        if let Err((name, rule)) = self.tracker_config().validate() {
+            return bad(name, rule.into());
         }
         for (name, v) in
             [("base_frame", &self.base_frame), ("odom_frame", &self.odom_frame), ("global_frame", &self.global_frame)]
@@ -282,6 +317,11 @@ pub struct Command {
     /// The collision guard cut the velocity the policy's action gave (`velocity` is the guarded one;
     /// `action` stays the policy's).
     pub guard_limited: bool,
+    /// The motion shield replaced the policy's action (`velocity` follows the shield's; `action` stays the
+    /// policy's).
+    pub shielded: bool,
+    /// Moving obstacles the tracker reports this tick.
+    pub moving_obstacles: usize,
 }
 
 /// The outcome of one control tick.
@@ -318,6 +358,8 @@ pub struct Planner {
     speed_limit: SpeedLimit,
     v_cmd: Option<[f32; 2]>,
     ranges: Vec<f32>,
+    /// The exact bearing of the reading each bin of `ranges` kept (filled only with the motion shield on).
+    bearings: Vec<f32>,
     /// The observation's LiDAR block, newest first: this tick's `ranges`, then those of the ticks before, for
     /// a model that stacks `scan_history` frames. One tick is one control period, the spacing the
     /// simulator's frames have; a LiDAR slower than the control loop repeats a frame (`launch_docs/README.md`,
@@ -329,6 +371,10 @@ pub struct Planner {
     tf_errors: Vec<String>,
     escape: Option<StallEscape>,
     guard: Option<CollisionGuard>,
+    /// The motion shield and the tracker that feeds it; `None` with `motion_shield: false`.
+    shield: Option<(MotionShield, Tracker)>,
+    /// Arrival time of the scan the tracker last took (a LiDAR slower than the loop repeats a scan).
+    tracked_scan: Option<Time>,
     /// What the last step read, when it drove (for [`Planner::rollout`] and the views); `None` after a
     /// stop or a cleared plan.
     drive: Option<DriveState>,
@@ -364,6 +410,7 @@ impl Planner {
             continuity: Continuity::default(),
             act_scratch: model.scratch(),
             ranges: vec![0.0; contract.n_beams],
+            bearings: vec![0.0; contract.n_beams],
             frames: FrameStack::new(&contract),
             obs: vec![0.0; contract.obs_dim()],
             model,
@@ -379,6 +426,14 @@ impl Planner {
             tf_errors: Vec::new(),
             escape: cfg.stall_escape.then(|| StallEscape::new(cfg.escape_config(), cfg.escape_seed)),
             guard,
+            shield: cfg.motion_shield.then(|| {
+                let radius = cfg.robot_radius - scan_cfg.footprint_inflation;
+                (
+                    MotionShield::new(cfg.shield_config(), &contract, radius),
+                    Tracker::new(cfg.tracker_config(), &contract),
+                )
+            }),
+            tracked_scan: None,
             cfg,
         })
     }
@@ -549,6 +604,16 @@ impl Planner {
             self.odom = None;
         }
         self.continuity.reset_odom();
+        self.reset_tracker();
+    }
+
+    /// Forget every track: after time ran back or the odometry jumped, the tracks' centres are in a frame
+    /// or at times that no longer hold.
+    fn reset_tracker(&mut self) {
+        if let Some((_, t)) = &mut self.shield {
+            t.reset();
+        }
+        self.tracked_scan = None;
     }
 
     fn decide(&mut self, now: Time) -> Decision {
@@ -562,6 +627,7 @@ impl Planner {
             return Decision::Stop(StopReason::StaleOdom(odom_age));
         }
         if let Some(d) = self.continuity.odom_jump() {
+            self.reset_tracker();
             return Decision::Stop(StopReason::InvalidInput(format!(
                 "odometry jumped {d:.2} m between two messages, faster than the robot can move; waiting for \
                  consistent odometry"
@@ -592,7 +658,12 @@ impl Planner {
             Ok(m) => m,
             Err(e) => return Decision::Stop(StopReason::Tf(format!("laser frame: {e}"))),
         };
-        let used = match downsample_scan(scan, &mount, &self.scan_cfg, &mut self.ranges) {
+        // With the shield on, also the exact bearing of each bin's reading, for the tracker's circle fits.
+        let binned = match self.shield.is_some() {
+            true => downsample_scan_with_bearings(scan, &mount, &self.scan_cfg, &mut self.ranges, &mut self.bearings),
+            false => downsample_scan(scan, &mount, &self.scan_cfg, &mut self.ranges),
+        };
+        let used = match binned {
             Ok(u) => u,
             Err(e) => return Decision::Stop(StopReason::InvalidInput(e.to_string())),
         };
@@ -633,6 +704,24 @@ impl Planner {
         };
         let limit = SpeedLimit::Absolute(self.speed_limit.effective(contract.v_max).min(self.cfg.max_speed));
         let v_prev = self.v_cmd.unwrap_or(vel);
+        // The shield sees the moving obstacles in the odometry frame, so the robot's own motion drops out.
+        let (action, shielded, moving_obstacles) = match &mut self.shield {
+            Some((shield, tracker)) => {
+                // The scan's own acquisition stamp, when it has one: the time its points were seen, the same
+                // whenever it is delivered (over DDS or in process); else when it arrived.
+                let (msg, arrived) = self.scan.as_ref().expect("checked above");
+                let scan_at = if msg.header.stamp == Time::default() { *arrived } else { msg.header.stamp };
+                if self.tracked_scan != Some(scan_at) {
+                    let q = odom.pose.pose.orientation;
+                    let yaw = (2.0 * (q.w * q.z + q.x * q.y)).atan2(1.0 - 2.0 * (q.y * q.y + q.z * q.z));
+                    tracker.update(scan_at.as_secs_f64(), (here.x, here.y, yaw), &self.ranges, Some(&self.bearings));
+                    self.tracked_scan = Some(scan_at);
+                }
+                let (a, changed) = shield.shield(v_prev, action, tracker.static_points(), tracker.moving());
+                (a, changed, tracker.moving().len())
+            }
+            None => (action, false, 0),
+        };
         let velocity = match next_velocity(&contract, v_prev, action, limit) {
             Ok(v) => v,
             Err(e) => return Decision::Stop(StopReason::InvalidInput(e.to_string())),
@@ -660,6 +749,8 @@ impl Planner {
             min_clearance,
             escaping: noise.is_some(),
             guard_limited,
+            shielded,
+            moving_obstacles,
         })
     }
 

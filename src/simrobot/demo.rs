@@ -323,8 +323,9 @@ pub fn run_demo(opts: &DemoOptions) -> Result<DemoReport, DemoError> {
             // steers at a point `lookahead_distance` along the straight line to it.
             stall_escape: loops.planner.stall_escape.then(|| loops.planner.escape_config()),
             goal_lookahead: (opts.goal == GoalSource::GoalPose).then_some(loops.planner.lookahead_distance as f32),
-            // And the node's collision guard, if `--node-param collision_guard:=true` turned it on.
+            // And the node's safety layers as its parameters have them (both on by default).
             collision_guard: loops.planner.collision_guard.then(|| loops.planner.guard_config()),
+            motion_shield: loops.planner.motion_shield.then(|| eval::ShieldOptions::planner(&loops.planner)),
             ..Default::default()
         };
         let ev = eval::evaluate(&model, &eval_opts)?;
