@@ -7,22 +7,24 @@
 //! and predicts them along straight lines.
 //!
 //! **Rule.** An action is *safe* when, after holding it for one control period, the robot still has a way
-//! out: one of a fixed set of recovery manoeuvres (full acceleration in one of `directions` headings, or
-//! braking), held for the rest of `horizon_s`, keeps it clear of every predicted moving disc by `margin` and
-//! of every static scan point (held still) by more than zero. The policy's action is returned bit for bit
+//! out: one of a fixed set of recovery manoeuvres (braking, or a dodge: full acceleration in one of
+//! `directions` headings for 2 or 5 periods or to the end, then braking), over the rest of `horizon_s`, keeps
+//! it clear of every predicted moving disc by `margin` and of every static scan point (held still) by more
+//! than zero. The policy's action is returned bit for bit
 //! when it is safe. Otherwise the shield returns the safe candidate nearest to it (the candidates are braking,
 //! coasting, and `directions` headings at full and half acceleration); if none is safe, the one that keeps
 //! the most clearance. The same rollout as the simulator (`ObservationContract::integrate_velocity`,
 //! semi-implicit Euler, obstacles moved after the robot) is used, so a prediction that is exact gives a
 //! recovery that is exact.
 //!
-//! A robot that always keeps a way out stays safe as long as the predictions hold: the recovery found at
-//! one tick is still a candidate at the next. Straight-line prediction is wrong for a disc about to bounce
-//! off a wall, which the margin and the next tick's fresh prediction absorb.
+//! A robot that keeps a way out stays clear as long as the predictions hold, up to the coarseness of the
+//! recovery set: the rest of one tick's recovery is close to one of the next tick's. Straight-line
+//! prediction is wrong for a disc about to bounce off a wall; most of the collisions left in simulation are
+//! those (models/MODEL_CARD.md, "Motion shield").
 //!
-//! Cost: at most `(2·directions + 3) · (directions + 1) · steps` robot states, each checked against the
-//! obstacles within reach; about 1–3 ms per decision in clutter (`bench` in docs/performance.md), nothing
-//! when no moving obstacle is within reach.
+//! Cost: at most `(2·directions + 3) · (3·directions + 1) · steps` robot states, each checked against the
+//! obstacles within reach, with early exits; about 0.3 ms per decision on `dynamic` (docs/performance.md,
+//! session 27), nothing when no moving obstacle is within reach.
 
 use msg_bridge::contract::ObservationContract;
 use serde::{Deserialize, Serialize};
