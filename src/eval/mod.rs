@@ -326,7 +326,9 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
     let mut guard = opts.collision_guard.map(|g| CollisionGuard::new(g, &contract, opts.sim.agent_radius()));
     let mut guard_limited = 0u64;
     let mut shield = opts.motion_shield.map(|m| MotionShield::new(m.shield, &contract, opts.sim.agent_radius()));
-    let mut tracker = opts.motion_shield.map(|m| Tracker::new(m.tracker, &contract));
+    // The tracker feeds the shield with `tracked`; with `truth` the simulator's discs do.
+    let mut tracker =
+        opts.motion_shield.filter(|m| m.source == ShieldSource::Tracked).map(|m| Tracker::new(m.tracker, &contract));
     let mut shield_changed = 0u64;
     let mut points: Vec<[f32; 2]> = Vec::with_capacity(contract.n_beams);
     let mut moving: Vec<MovingObstacle> = Vec::new();
@@ -359,20 +361,23 @@ fn run_episode(model: &PolicyModel, opts: &EvalOptions, i: usize, keep_path: boo
         };
         // The planner's order: the shield replaces an action that leaves no way out of a moving obstacle's
         // path, then the guard has the last word against what the scan shows.
-        let a = match (shield.as_mut(), tracker.as_mut(), opts.motion_shield.map(|m| m.source)) {
-            (Some(sh), _, Some(ShieldSource::Truth)) => {
-                truth_obstacles(env.world(), p, env.last_scan(), &contract, &mut points, &mut moving);
-                let (a, changed) = sh.shield(env.velocity(), a, &points, &moving);
+        let a = match shield.as_mut() {
+            Some(sh) => {
+                let (statics, movers): (&[[f32; 2]], &[MovingObstacle]) = match tracker.as_mut() {
+                    Some(tr) => {
+                        tr.update(env.steps() as f64 * dt, (p[0] as f64, p[1] as f64, 0.0), env.last_scan(), None);
+                        (tr.static_points(), tr.moving())
+                    }
+                    None => {
+                        truth_obstacles(env.world(), p, env.last_scan(), &contract, &mut points, &mut moving);
+                        (&points, &moving)
+                    }
+                };
+                let (a, changed) = sh.shield(env.velocity(), a, statics, movers);
                 shield_changed += u64::from(changed);
                 a
             }
-            (Some(sh), Some(tr), _) => {
-                tr.update(env.steps() as f64 * dt, (p[0] as f64, p[1] as f64, 0.0), env.last_scan(), None);
-                let (a, changed) = sh.shield(env.velocity(), a, tr.static_points(), tr.moving());
-                shield_changed += u64::from(changed);
-                a
-            }
-            _ => a,
+            None => a,
         };
         let a = match guard.as_mut() {
             Some(g) => {
@@ -425,6 +430,8 @@ pub fn evaluate(model: &PolicyModel, opts: &EvalOptions) -> Result<EvalReport, E
         .collect::<Result<_, _>>()?;
     bar.finish_and_clear();
     let records: Vec<EpisodeRecord> = rollouts.iter().map(|r| r.record).collect();
+    // Every decision, for the layers' shares of them.
+    let decisions: u64 = records.iter().map(|r| r.steps as u64).sum();
     let timeouts: Vec<(TimeoutKind, f32)> = rollouts.iter().filter_map(|r| r.timeout).collect();
     let collisions: Vec<CollisionKind> = rollouts.iter().filter_map(|r| r.collision).collect();
     if let Some(dir) = &opts.render_dir {
@@ -453,12 +460,10 @@ pub fn evaluate(model: &PolicyModel, opts: &EvalOptions) -> Result<EvalReport, E
         timeouts: metrics::timeout_breakdown(&timeouts, records.len()),
         collisions: metrics::collision_breakdown(&collisions, records.len()),
         collision_guard: opts.collision_guard,
-        guard_limited_fraction: opts.collision_guard.map(|_| {
-            let decisions: u64 = records.iter().map(|r| r.steps as u64).sum();
-            rollouts.iter().map(|r| r.guard_limited).sum::<u64>() as f64 / decisions.max(1) as f64
-        }),
+        guard_limited_fraction: opts
+            .collision_guard
+            .map(|_| rollouts.iter().map(|r| r.guard_limited).sum::<u64>() as f64 / decisions.max(1) as f64),
         motion_shield: opts.motion_shield.map(|m| {
-            let decisions: u64 = records.iter().map(|r| r.steps as u64).sum();
             let changed = rollouts.iter().map(|r| r.shield_changed).sum::<u64>() as f64 / decisions.max(1) as f64;
             ShieldReport {
                 config: m.shield,

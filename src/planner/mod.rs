@@ -373,7 +373,8 @@ pub struct Planner {
     guard: Option<CollisionGuard>,
     /// The motion shield and the tracker that feeds it; `None` with `motion_shield: false`.
     shield: Option<(MotionShield, Tracker)>,
-    /// Arrival time of the scan the tracker last took (a LiDAR slower than the loop repeats a scan).
+    /// Time (its stamp, else its arrival) of the scan the tracker last took: a LiDAR slower than the loop
+    /// repeats a scan, and the tracker must take each only once.
     tracked_scan: Option<Time>,
     /// What the last step read, when it drove (for [`Planner::rollout`] and the views); `None` after a
     /// stop or a cleared plan.
@@ -712,8 +713,7 @@ impl Planner {
                 let (msg, arrived) = self.scan.as_ref().expect("checked above");
                 let scan_at = if msg.header.stamp == Time::default() { *arrived } else { msg.header.stamp };
                 if self.tracked_scan != Some(scan_at) {
-                    let q = odom.pose.pose.orientation;
-                    let yaw = (2.0 * (q.w * q.z + q.x * q.y)).atan2(1.0 - 2.0 * (q.y * q.y + q.z * q.z));
+                    let yaw = odom.pose.pose.orientation.yaw();
                     tracker.update(scan_at.as_secs_f64(), (here.x, here.y, yaw), &self.ranges, Some(&self.bearings));
                     self.tracked_scan = Some(scan_at);
                 }

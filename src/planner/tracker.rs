@@ -151,6 +151,9 @@ pub struct Tracker {
     points: Vec<[f32; 2]>,
     /// Running moments over a segment's returns (`add_object`).
     prefix: Vec<[f64; 9]>,
+    /// Candidate (distance, track, object) matches of this tick, and which objects a track took.
+    pairs: Vec<(f64, usize, usize)>,
+    object_taken: Vec<bool>,
     /// Time of the last update.
     last_t: Option<f64>,
 }
@@ -180,6 +183,8 @@ impl Tracker {
             static_points: Vec::with_capacity(n),
             points: Vec::with_capacity(n),
             prefix: Vec::with_capacity(n + 1),
+            pairs: Vec::new(),
+            object_taken: Vec::new(),
             last_t: None,
         }
     }
@@ -215,23 +220,25 @@ impl Tracker {
             |p: [f32; 2]| [pose.0 + cy * p[0] as f64 - sy * p[1] as f64, pose.1 + sy * p[0] as f64 + cy * p[1] as f64];
         self.segment(&ranges[..n], to_odom);
 
-        // Match objects to tracks, nearest pairs first.
-        let mut pairs: Vec<(f64, usize, usize)> = Vec::new();
+        // Match objects to tracks, nearest pairs first (buffers kept across ticks).
+        self.pairs.clear();
         for (ti, tr) in self.tracks.iter().enumerate() {
             let p = tr.predict(t);
             for (oi, o) in self.objects.iter().enumerate() {
                 let d = (p[0] - o.centre[0]).hypot(p[1] - o.centre[1]);
                 if d < self.cfg.gate as f64 {
-                    pairs.push((d, ti, oi));
+                    self.pairs.push((d, ti, oi));
                 }
             }
         }
-        pairs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
-        let mut object_taken = vec![false; self.objects.len()];
+        self.pairs.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)).then(a.2.cmp(&b.2)));
+        self.object_taken.clear();
+        self.object_taken.resize(self.objects.len(), false);
+        let object_taken = &mut self.object_taken;
         for tr in &mut self.tracks {
             tr.matched = None;
         }
-        for (_, ti, oi) in pairs {
+        for &(_, ti, oi) in &self.pairs {
             if object_taken[oi] || self.tracks[ti].matched.is_some() {
                 continue;
             }
@@ -268,7 +275,7 @@ impl Tracker {
         }
         self.tracks.retain(|tr| tr.missed <= cfg.max_missed);
         for (oi, o) in self.objects.iter().enumerate() {
-            if !object_taken[oi] {
+            if !self.object_taken[oi] {
                 self.tracks.push(Track {
                     centres: vec![(t, o.centre)],
                     radius: o.radius,
@@ -436,15 +443,22 @@ fn kasa_from_moments(m: &[f64; 9], n: f64) -> Option<([f64; 2], f64)> {
     let svvv = syyy - 3.0 * my * syy + 3.0 * my * my * sy - n * my * my * my;
     let suvv = sxyy - 2.0 * my * sxy + my * my * sx - mx * syy + 2.0 * mx * my * sy - n * mx * my * my;
     let svuu = sxxy - 2.0 * mx * sxy + mx * mx * sy - my * sxx + 2.0 * mx * my * sx - n * my * mx * mx;
-    let (r1, r2) = (0.5 * (suuu + suvv), 0.5 * (svvv + svuu));
+    kasa_solve([suu, suv, svv], [0.5 * (suuu + suvv), 0.5 * (svvv + svuu)], [mx, my], n)
+}
+
+/// The Kåsa circle from the centred second moments `[Suu, Suv, Svv]` and the right-hand side
+/// `½ [Suuu + Suvv, Svvv + Svuu]` of `n` points with mean `mean`: solve the 2×2 system for the centre offset.
+/// `None` for a degenerate (straight) set. Shared by the exact fit and the O(1) window screen.
+fn kasa_solve(s: [f64; 3], r: [f64; 2], mean: [f64; 2], n: f64) -> Option<([f64; 2], f64)> {
+    let [suu, suv, svv] = s;
     let det = suu * svv - suv * suv;
     if det.abs() < 1e-12 {
         return None;
     }
-    let uc = (r1 * svv - r2 * suv) / det;
-    let vc = (suu * r2 - suv * r1) / det;
+    let uc = (r[0] * svv - r[1] * suv) / det;
+    let vc = (suu * r[1] - suv * r[0]) / det;
     let radius = (uc * uc + vc * vc + (suu + svv) / n).sqrt();
-    radius.is_finite().then_some(([uc + mx, vc + my], radius))
+    radius.is_finite().then_some(([uc + mean[0], vc + mean[1]], radius))
 }
 
 /// Kåsa's least-squares circle through `points`: (centre, radius, RMS distance of the points from it), or
@@ -465,17 +479,10 @@ fn fit_circle(points: impl Iterator<Item = [f64; 2]> + Clone) -> Option<([f64; 2
         r1 += 0.5 * (u * u * u + u * v * v);
         r2 += 0.5 * (v * v * v + v * u * u);
     }
-    let det = suu * svv - suv * suv;
-    if det.abs() < 1e-12 {
-        return None;
-    }
-    let uc = (r1 * svv - r2 * suv) / det;
-    let vc = (suu * r2 - suv * r1) / det;
-    let radius = (uc * uc + vc * vc + (suu + svv) / n as f64).sqrt();
-    let centre = [uc + m[0], vc + m[1]];
+    let (centre, radius) = kasa_solve([suu, suv, svv], [r1, r2], m, n as f64)?;
     let rms =
         (points.map(|p| ((p[0] - centre[0]).hypot(p[1] - centre[1]) - radius).powi(2)).sum::<f64>() / n as f64).sqrt();
-    radius.is_finite().then_some((centre, radius, rms))
+    Some((centre, radius, rms))
 }
 
 #[cfg(test)]
